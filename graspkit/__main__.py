@@ -1,0 +1,3 @@
+from graspkit.cli import main
+
+main()

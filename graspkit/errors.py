@@ -1,0 +1,12 @@
+"""Errors graspkit reports to users as one line, with the file and the problem."""
+
+from __future__ import annotations
+
+
+class GraspkitError(Exception):
+    """A problem with the user's input; the CLI prints it as one line and exits with code 2."""
+
+    def __init__(self, source: str, problem: str) -> None:
+        super().__init__(f"{source}: {problem}")
+        self.source = source
+        self.problem = problem

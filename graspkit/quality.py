@@ -1,0 +1,187 @@
+"""The L1 grasp quality Q_mu of Ferrari-Canny as used by Borst et al. (paper Sec. III-B).
+
+Each contact's Coulomb cone is linearised by k edges. Contact i with inward unit normal n_i has
+primitive forces f_ij = n_i + mu (cos t_j a_i + sin t_j b_i), t_j = 2 pi j / k, and wrenches
+w_ij = (f_ij, (p_i - z) x f_ij). Q_mu is the radius of the largest origin-centred ball inside the
+convex hull of all w_ij, and 0 when the origin is not strictly inside (not force-closed).
+
+Tangents: a_i = normalise(n_i x e), where e is the coordinate axis least aligned with n_i (ties go
+to the lower axis index), and b_i = n_i x a_i. This depends on the normal alone, so the same contact
+always gets the same cone, whatever grasp it is part of.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import ConvexHull, QhullError
+
+#: Q values at or below this count as "origin on the boundary": not force-closed. It sits well
+#: above Qhull's joggle (about 1e-10 on these coordinates) and well below any useful grasp.
+FORCE_CLOSURE_TOL = 1e-7
+#: Qhull options: joggled input (QJ) is about twice as fast as the default on cone-edge wrenches
+#: and moves facet offsets by about 1e-10; it also turns flat sets into near-zero-volume hulls.
+QHULL_OPTIONS = "Qx QJ"
+
+
+def tangents(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Deterministic orthonormal tangents (a, b) for unit normals of shape (..., 3)."""
+    n = np.asarray(normals, dtype=np.float64)
+    axis = np.argmin(np.abs(n), axis=-1)
+    e = np.zeros_like(n)
+    np.put_along_axis(e, axis[..., None], 1.0, axis=-1)
+    a = np.cross(n, e)
+    a /= np.linalg.norm(a, axis=-1, keepdims=True)
+    b = np.cross(n, a)
+    return a, b
+
+
+def primitive_wrenches(
+    points: np.ndarray, normals: np.ndarray, center: np.ndarray, mu: float = 1.0, edges: int = 8
+) -> np.ndarray:
+    """Cone-edge wrenches of contacts: (..., 3) points and normals -> (..., edges, 6)."""
+    p = np.asarray(points, dtype=np.float64)
+    n = np.asarray(normals, dtype=np.float64)
+    n = n / np.linalg.norm(n, axis=-1, keepdims=True)
+    a, b = tangents(n)
+    t = 2.0 * np.pi * np.arange(edges) / edges
+    forces = n[..., None, :] + mu * (np.cos(t)[:, None] * a[..., None, :] + np.sin(t)[:, None] * b[..., None, :])
+    arm = (p - np.asarray(center, dtype=np.float64))[..., None, :]
+    torques = np.cross(np.broadcast_to(arm, forces.shape), forces)
+    return np.concatenate([forces, torques], axis=-1)
+
+
+def hull_facets(wrenches: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """Unit outward facet normals and offsets d (n . x <= d inside) of one wrench set, or None.
+
+    None means the hull is flat or Qhull could not build it.
+    """
+    try:
+        hull = ConvexHull(wrenches, qhull_options=QHULL_OPTIONS)
+    except (QhullError, ValueError):
+        return None
+    eq = hull.equations
+    return eq[:, :-1], -eq[:, -1]
+
+
+def hull_quality(wrenches: np.ndarray) -> float:
+    """Exact Q of one wrench set (n, 6): the smallest facet offset, or 0 if not force-closed."""
+    facets = hull_facets(wrenches)
+    if facets is None:
+        return 0.0
+    depth = float(facets[1].min())
+    return depth if depth > FORCE_CLOSURE_TOL else 0.0
+
+
+def wrench_set_quality(wrenches: np.ndarray) -> np.ndarray:
+    """Exact Q of a batch of grasps given as wrench sets (B, m, k, 6) -> (B,)."""
+    w = np.asarray(wrenches, dtype=np.float64)
+    flat = w.reshape(w.shape[0], -1, 6)
+    out = np.zeros(len(flat))
+    bound = support_bound(flat, _FIXED_DIRECTIONS)
+    for i in np.flatnonzero(bound > FORCE_CLOSURE_TOL):
+        out[i] = hull_quality(flat[i])
+    return out
+
+
+def l1_quality(
+    points: np.ndarray,
+    normals: np.ndarray,
+    center: np.ndarray,
+    mu: float = 1.0,
+    edges: int = 8,
+) -> np.ndarray:
+    """Q_mu of a batch of grasps: points and inward normals (B, m, 3), centre of mass (3,) -> (B,).
+
+    A (m, 3) input is treated as a batch of one.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    n = np.asarray(normals, dtype=np.float64)
+    if p.ndim == 2:
+        p, n = p[None], n[None]
+    if p.shape != n.shape or p.shape[-1] != 3 or p.ndim != 3:
+        raise ValueError(f"points and normals must both have shape (B, m, 3); got {p.shape}, {n.shape}")
+    return wrench_set_quality(primitive_wrenches(p, n, center, mu, edges))
+
+
+def support_bound(wrench_sets: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    """Upper bound on Q: min over unit directions u of max_w u . w, for (B, n, 6) -> (B,).
+
+    The ball of radius Q fits inside the hull only if the support value in every direction is at
+    least Q, so this never underestimates Q; a value <= 0 proves the grasp is not force-closed.
+    """
+    return np.einsum("bnc,dc->bnd", wrench_sets, directions).max(axis=1).min(axis=1)
+
+
+def _fixed_directions() -> np.ndarray:
+    """The 12 signed coordinate axes and 64 sign patterns of 6D, normalised."""
+    axes = np.concatenate([np.eye(6), -np.eye(6)])
+    signs = np.array(np.meshgrid(*[[-1.0, 1.0]] * 6, indexing="ij")).reshape(6, -1).T / np.sqrt(6)
+    return np.concatenate([axes, signs])
+
+
+_FIXED_DIRECTIONS = _fixed_directions()
+
+
+class L1:
+    """The paper's Q_mu as a strategy, with a per-level fast path for the search."""
+
+    description = "L1 (Ferrari-Canny) epsilon quality of the linearised friction cones (Sec. III-B)"
+
+    def __init__(self, mu: float = 1.0, edges: int = 8) -> None:
+        self.mu, self.edges = float(mu), int(edges)
+
+    def __call__(self, points: np.ndarray, normals: np.ndarray, center: np.ndarray) -> np.ndarray:
+        return l1_quality(points, normals, center, self.mu, self.edges)
+
+    def for_level(self, midpoints: np.ndarray, normals: np.ndarray, center: np.ndarray) -> L1Level:
+        return L1Level(primitive_wrenches(midpoints, normals, center, self.mu, self.edges))
+
+
+class L1Level:
+    """Exact Q and cheap upper bounds for grasps given as face indices of one level.
+
+    Every face's k primitive wrenches are computed once, so a grasp's wrench set is a gather.
+    """
+
+    #: cap on how many facet normals of the anchor grasp's hull serve as bound directions
+    max_anchor_directions = 96
+
+    def __init__(self, wrenches: np.ndarray) -> None:
+        self.wrenches = wrenches  # (F, k, 6)
+        self._anchor_key: tuple[int, ...] | None = None
+        self._directions = _FIXED_DIRECTIONS
+
+    def evaluate(self, faces: np.ndarray) -> np.ndarray:
+        """Exact Q for grasps (B, m) of face indices."""
+        sets = self.wrenches[np.asarray(faces)].reshape(len(faces), -1, 6)
+        return np.array([hull_quality(s) for s in sets])
+
+    def directions(self, anchor: np.ndarray) -> np.ndarray:
+        """Bound directions: the binding facet normals of the anchor's hull and fixed ones.
+
+        Neighbouring grasps have similar hulls, so the anchor's tightest facets give tight bounds.
+        """
+        key = tuple(sorted(int(f) for f in anchor))
+        if key != self._anchor_key:
+            facets = hull_facets(self.wrenches[list(key)].reshape(-1, 6))
+            dirs = _FIXED_DIRECTIONS
+            if facets is not None:
+                normals, offsets = facets
+                take = np.argsort(offsets, kind="stable")[: self.max_anchor_directions]
+                dirs = np.concatenate([normals[take], _FIXED_DIRECTIONS])
+            self._anchor_key, self._directions = key, dirs
+        return self._directions
+
+    def bound(self, faces: np.ndarray, anchor: np.ndarray) -> np.ndarray:
+        """Upper bounds on Q for grasps (B, m), from support values per face and direction."""
+        faces = np.asarray(faces)
+        dirs = self.directions(anchor)
+        uniq, inverse = np.unique(faces, return_inverse=True)
+        inverse = inverse.reshape(faces.shape)
+        support = np.einsum("fkc,dc->fdk", self.wrenches[uniq], dirs).max(axis=2)  # (U, D)
+        out = np.empty(len(faces))
+        chunk = max(1, (1 << 22) // max(1, support.shape[1] * faces.shape[1]))
+        for start in range(0, len(faces), chunk):
+            idx = inverse[start : start + chunk]
+            out[start : start + chunk] = support[idx].max(axis=1).min(axis=1)
+        return out

@@ -1,0 +1,183 @@
+"""Refinement by hill climbing (Sec. IV-C, Alg. 2) on one level of the hierarchy.
+
+The climber moves to the best grasp of the Cartesian product of the contacts' neighbourhoods
+(Eq. 4) until none improves theta. Two paths give the same argmax:
+
+- exhaustive: every distinct candidate's Q is computed exactly (with the look-up table);
+- pruned (default): a cheap upper bound on Q (support function of the wrench set) orders the
+  candidates, exact hulls are computed in descending bound order and the scan stops as soon as
+  no remaining bound can reach the best exact objective. Bounds <= 0 prove Q = 0 outright.
+
+Ties are broken by the candidate's position in the product, identically on both paths.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from graspkit.hierarchy import Level
+from graspkit.quality import FORCE_CLOSURE_TOL
+from graspkit.reachability import penalty
+
+#: rounding allowance between a computed bound and the exact value it bounds
+BOUND_SLACK = 1e-9
+#: smallest rise of theta that counts as an improvement
+IMPROVEMENT = 1e-12
+
+
+class GenericLevelQuality:
+    """Adapts any batched quality callable to the per-level interface (no bounds, no pruning)."""
+
+    def __init__(self, quality: Callable[..., np.ndarray], level: Level, center: np.ndarray) -> None:
+        self.quality, self.level, self.center = quality, level, center
+
+    def evaluate(self, faces: np.ndarray) -> np.ndarray:
+        return np.asarray(
+            self.quality(self.level.midpoints[faces], self.level.normals[faces], self.center), dtype=np.float64
+        )
+
+    def bound(self, faces: np.ndarray, anchor: np.ndarray) -> np.ndarray:
+        return np.full(len(faces), np.inf)
+
+
+def level_quality(quality: Any, level: Level, center: np.ndarray) -> Any:
+    """The quality strategy's per-level evaluator, or a generic adapter if it has none."""
+    if hasattr(quality, "for_level"):
+        return quality.for_level(level.midpoints, level.normals, center)
+    return GenericLevelQuality(quality, level, center)
+
+
+@dataclass
+class LevelObjective:
+    """theta on one level, with the look-up table of evaluated grasps (unordered face sets)."""
+
+    level: Level
+    quality: Any  # per-level evaluator: evaluate(faces), bound(faces, anchor)
+    reach: Callable[[np.ndarray], np.ndarray]
+    bound: float
+    alpha: float
+    exhaustive: bool = False
+    allowed: np.ndarray | None = None  # (F,) bool: faces a contact may occupy (None: all)
+    grasp_filter: Callable[[np.ndarray], np.ndarray] | None = None  # rows (P, m) -> (P,) bool feasible
+    table: dict[tuple[int, ...], float] = field(default_factory=dict)
+    evaluations: int = 0
+    candidates: int = 0
+
+    def penalties(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Reachability R and its penalty for grasps (B, m)."""
+        reach = self.reach(self.level.midpoints[rows])
+        return reach, penalty(reach, self.bound, self.alpha)
+
+    def exact(self, keys: np.ndarray) -> np.ndarray:
+        """Exact Q for canonical (sorted) grasps, through the look-up table."""
+        out = np.empty(len(keys))
+        missing = []
+        for i, key in enumerate(map(tuple, keys.tolist())):
+            q = self.table.get(key)
+            if q is None:
+                missing.append(i)
+            else:
+                out[i] = q
+        if missing:
+            q = self.quality.evaluate(keys[missing])
+            q = np.where(q > FORCE_CLOSURE_TOL, q, np.minimum(q, 0.0))
+            self.evaluations += len(missing)
+            for i, value in zip(missing, q.tolist(), strict=False):
+                self.table[tuple(keys[i].tolist())] = value
+                out[i] = value
+        return out
+
+    def score(self, grasp: np.ndarray) -> tuple[float, float, float]:
+        """(theta, Q, R) of one grasp."""
+        key = np.sort(np.asarray(grasp))[None]
+        q = float(self.exact(key)[0])
+        reach, pen = self.penalties(np.asarray(grasp)[None])
+        return q - float(pen[0]), q, float(reach[0])
+
+    def best(self, rows: np.ndarray, anchor: np.ndarray) -> tuple[int, float]:
+        """Index and theta of the best candidate grasp in `rows` (P, m)."""
+        keys = np.sort(rows, axis=1)
+        self.candidates += len(rows)
+        _, pen = self.penalties(rows)
+        if self.exhaustive:
+            theta = self.exact(keys) - pen
+            i = int(np.argmax(theta))
+            return i, float(theta[i])
+        ub = self.quality.bound(keys, anchor)
+        certain = ub <= FORCE_CLOSURE_TOL  # proven not force-closed: theta = -penalty exactly
+        best_i, best_t = -1, -np.inf
+        if certain.any():
+            cand = np.flatnonzero(certain)
+            j = int(np.argmax(-pen[cand]))
+            best_i, best_t = int(cand[j]), float(-pen[cand[j]])
+        open_ = np.flatnonzero(~certain)
+        ub_theta = ub[open_] - pen[open_]
+        order = open_[np.lexsort((open_, -ub_theta))]
+        ub_sorted = ub[order] - pen[order]
+        pos, batch = 0, 4
+        while pos < len(order) and ub_sorted[pos] >= best_t - BOUND_SLACK:
+            end = pos + batch
+            stop = np.searchsorted(-ub_sorted[pos:end], -(best_t - BOUND_SLACK), side="right")
+            take = order[pos : pos + max(1, stop)]
+            theta = self.exact(keys[take]) - pen[take]
+            for i, t in zip(take.tolist(), theta.tolist(), strict=False):
+                if t > best_t or (t == best_t and i < best_i):
+                    best_i, best_t = i, t
+            pos += len(take)
+            batch = min(2 * batch, 64)
+        return best_i, best_t
+
+
+def product(sets: list[np.ndarray]) -> np.ndarray:
+    """Distinct grasps of the Cartesian product of per-contact face sets (Eq. 4).
+
+    Rows that repeat a face are dropped; of rows that are the same unordered set, the first in
+    product order is kept. The order of the remaining rows is product order.
+    """
+    grids = np.meshgrid(*sets, indexing="ij")
+    rows = np.stack([g.reshape(-1) for g in grids], axis=1)
+    s = np.sort(rows, axis=1)
+    rows = rows[np.all(s[:, 1:] != s[:, :-1], axis=1)]
+    _, first = np.unique(np.sort(rows, axis=1), axis=0, return_index=True)
+    return rows[np.sort(first)]
+
+
+@dataclass
+class Climb:
+    """Outcome of one hill climb on one level."""
+
+    faces: np.ndarray
+    theta: float
+    quality: float
+    reach: float
+    steps: int
+    path: list[list[int]]
+
+
+def hill_climb(objective: LevelObjective, neighborhood: Callable[..., list[np.ndarray]], start: np.ndarray) -> Climb:
+    """Alg. 2: move to the best grasp of N(C) until none improves theta."""
+    current = np.asarray(start, dtype=np.int64)
+    theta, q, reach = objective.score(current)
+    path = [current.tolist()]
+    steps = 0
+    while True:
+        sets = neighborhood(objective.level.adjacency, current, q > 0)
+        if objective.allowed is not None:
+            sets = [s[objective.allowed[s]] for s in sets]
+        rows = product(sets)
+        if objective.grasp_filter is not None:
+            keep = objective.grasp_filter(rows)
+            keep |= np.all(rows == current, axis=1)
+            rows = rows[keep]
+        i, best_t = objective.best(rows, current)
+        if not best_t > theta + IMPROVEMENT:
+            break
+        current = rows[i]
+        theta, q, reach = objective.score(current)
+        path.append(current.tolist())
+        steps += 1
+    return Climb(current, theta, q, reach, steps, path)

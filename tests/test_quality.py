@@ -1,0 +1,139 @@
+"""Q_mu against hand-derived facts and an independent brute-force hull."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import brute_force_quality
+
+from graspkit.quality import FORCE_CLOSURE_TOL, L1, hull_quality, l1_quality, primitive_wrenches, tangents
+
+
+def equator(m: int, phase: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    t = phase + 2 * np.pi * np.arange(m) / m
+    p = np.stack([np.cos(t), np.sin(t), np.zeros(m)], axis=1)
+    return p, -p
+
+
+def test_tangents_are_orthonormal_and_deterministic():
+    rng = np.random.default_rng(0)
+    n = rng.normal(size=(200, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    a, b = tangents(n)
+    for x, y in [(a, b), (a, n), (b, n)]:
+        assert np.allclose(np.einsum("ij,ij->i", x, y), 0, atol=1e-12)
+    assert np.allclose(np.linalg.norm(a, axis=1), 1) and np.allclose(np.linalg.norm(b, axis=1), 1)
+    # right-handed frame (a, b, n) and the documented rule for an axis-aligned normal
+    assert np.allclose(np.cross(a, b), n)
+    a0, b0 = tangents(np.array([[0.0, 0.0, 1.0]]))
+    # n = z: least aligned axis x, a = z x x = y, b = z x y = -x
+    assert np.allclose(a0, [[0.0, 1.0, 0.0]]) and np.allclose(b0, [[-1.0, 0.0, 0.0]])
+    a2, _ = tangents(n)
+    assert np.array_equal(a, a2)
+
+
+def test_primitive_wrenches_by_hand():
+    # contact at (1,0,0) pushing in -x, z = 0, mu = 1, k = 4: a = n x e_y... computed by hand
+    p, n = np.array([1.0, 0.0, 0.0]), np.array([-1.0, 0.0, 0.0])
+    w = primitive_wrenches(p, n, np.zeros(3), mu=1.0, edges=4)
+    a, b = tangents(n[None])
+    for j, t in enumerate(2 * np.pi * np.arange(4) / 4):
+        f = n + np.cos(t) * a[0] + np.sin(t) * b[0]
+        assert np.allclose(w[j, :3], f)
+        assert np.allclose(w[j, 3:], np.cross(p, f))
+    # the normal component of every primitive force is 1 and the tangential one is mu
+    assert np.allclose(w[:, :3] @ n, 1.0)
+    assert np.allclose(np.linalg.norm(w[:, :3] - n, axis=1), 1.0)
+
+
+def test_three_contacts_on_equator_are_force_closed_with_the_right_value():
+    p, n = equator(3)
+    q = l1_quality(p[None], n[None], np.zeros(3))[0]
+    ref = brute_force_quality(primitive_wrenches(p, n, np.zeros(3)))
+    assert q > 0.05
+    assert q == pytest.approx(ref, rel=1e-6)
+
+
+def test_antipodal_point_contacts_are_not_force_closed():
+    # two antipodal contacts cannot resist torque about their axis: the wrenches span 5 dimensions
+    p = np.array([[1.0, 0, 0], [-1.0, 0, 0]])
+    assert l1_quality(p[None], -p[None], np.zeros(3))[0] == 0.0
+    assert brute_force_quality(primitive_wrenches(p, -p, np.zeros(3))) == 0.0
+
+
+def test_contacts_on_one_side_are_not_force_closed():
+    p = np.array([[1.0, 0, 0], [0.9, 0.43589, 0], [0.9, -0.43589, 0]])
+    assert l1_quality(p[None], -p[None], np.zeros(3))[0] == 0.0
+
+
+def test_box_grasps_match_brute_force():
+    # contacts on faces of the box [-1,1] x [-0.5,0.5] x [-0.3,0.3], inward normals
+    center = np.zeros(3)
+    grasps = [
+        (np.array([[1, 0.1, 0], [-1, -0.2, 0.1], [0.3, 0.5, 0]]), np.array([[-1, 0, 0], [1, 0, 0], [0, -1, 0]])),
+        (np.array([[0.2, 0.5, 0], [-0.4, -0.5, 0.1], [0, 0, 0.3]]), np.array([[0, -1, 0], [0, 1, 0], [0, 0, -1]])),
+        (
+            np.array([[1, 0, 0], [-1, 0, 0], [0, 0.5, 0], [0, -0.5, 0]]),
+            np.array([[-1, 0, 0], [1, 0, 0], [0, -1, 0], [0, 1, 0]]),
+        ),
+    ]
+    for p, n in grasps:
+        p, n = p.astype(float), n.astype(float)
+        q = l1_quality(p[None], n[None], center)[0]
+        ref = brute_force_quality(primitive_wrenches(p, n, center))
+        assert q == pytest.approx(ref, rel=1e-6, abs=1e-9)
+    # the first two are typical force-closed grasps, not the silent zero of a broken hull wrapper
+    assert l1_quality(grasps[0][0][None].astype(float), grasps[0][1][None].astype(float), center)[0] > 0.01
+
+
+def test_random_sphere_grasps_match_brute_force_and_are_mostly_force_closed():
+    rng = np.random.default_rng(3)
+    p = rng.normal(size=(12, 3, 3))
+    p /= np.linalg.norm(p, axis=2, keepdims=True)
+    q = l1_quality(p, -p, np.zeros(3))
+    ref = np.array([brute_force_quality(primitive_wrenches(g, -g, np.zeros(3))) for g in p[:6]])
+    assert np.allclose(q[:6], ref, rtol=1e-6, atol=1e-9)
+    assert (q > 0).sum() >= 3
+
+
+def test_batched_shapes_and_contact_order_invariance():
+    rng = np.random.default_rng(1)
+    p = rng.normal(size=(20, 4, 3))
+    p /= np.linalg.norm(p, axis=2, keepdims=True)
+    q = l1_quality(p, -p, np.zeros(3))
+    assert q.shape == (20,) and q.dtype == np.float64
+    perm = rng.permutation(4)
+    assert np.allclose(l1_quality(p[:, perm], -p[:, perm], np.zeros(3)), q, atol=1e-9)
+    single = l1_quality(p[0], -p[0], np.zeros(3))
+    assert single.shape == (1,) and single[0] == pytest.approx(q[0])
+    with pytest.raises(ValueError):
+        l1_quality(p[:, :, :2], p[:, :, :2], np.zeros(3))
+
+
+def test_more_friction_never_lowers_quality_and_zero_friction_is_not_force_closed():
+    p, n = equator(3, 0.3)
+    qs = [l1_quality(p[None], n[None], np.zeros(3), mu=mu)[0] for mu in (0.0, 0.3, 0.6, 1.0)]
+    assert qs[0] == 0.0
+    assert all(b >= a - 1e-12 for a, b in zip(qs, qs[1:], strict=False))
+
+
+def test_flat_or_degenerate_hulls_are_zero_not_errors():
+    same = np.zeros((10, 6))
+    assert hull_quality(same) == 0.0
+    flat = np.hstack([np.random.default_rng(0).normal(size=(24, 5)), np.zeros((24, 1))])
+    assert hull_quality(flat) == 0.0
+    assert FORCE_CLOSURE_TOL < 1e-6
+
+
+def test_level_evaluator_agrees_with_batched_function_and_bounds_hold():
+    rng = np.random.default_rng(5)
+    pts = rng.normal(size=(30, 3))
+    pts /= np.linalg.norm(pts, axis=1, keepdims=True)
+    metric = L1()
+    lvl = metric.for_level(pts, -pts, np.zeros(3))
+    faces = np.array([rng.choice(30, 3, replace=False) for _ in range(40)])
+    exact = lvl.evaluate(faces)
+    assert np.allclose(exact, metric(pts[faces], -pts[faces], np.zeros(3)), atol=1e-9)
+    bound = lvl.bound(faces, faces[0])
+    assert np.all(np.maximum(bound, 0.0) >= exact - 1e-9)
+    assert np.all(exact[bound <= 0] == 0.0)
