@@ -7,8 +7,10 @@ farthest vertex at distance 1 (Sec. V), with the transform kept for reporting.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -107,7 +109,8 @@ def read_arrays(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
     except OSError as exc:
         raise GraspkitError(src, f"cannot be read ({exc.strerror})") from None
     o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
-    mesh = o3d.io.read_triangle_mesh(src, enable_post_processing=False, print_progress=False)
+    with _quiet_stderr():  # Open3D's readers print their own complaints; we report one line
+        mesh = o3d.io.read_triangle_mesh(src, enable_post_processing=False, print_progress=False)
     vertices = np.asarray(mesh.vertices, dtype=np.float64).copy()
     faces = np.asarray(mesh.triangles, dtype=np.int64).copy()
     if len(faces) == 0:
@@ -123,6 +126,23 @@ def read_arrays(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
             src, f"face indices out of range (valid 0..{len(vertices) - 1}, found {faces.min()}..{faces.max()})"
         )
     return vertices, faces
+
+
+@contextlib.contextmanager
+def _quiet_stderr() -> Iterator[None]:
+    """Silence the C-level stderr (file descriptor 2) for the duration of the block."""
+    try:
+        saved = os.dup(2)
+    except OSError:
+        yield
+        return
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+            yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
 
 
 def _mentions_non_finite(path: str) -> bool:

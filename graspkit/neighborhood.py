@@ -10,6 +10,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from graspkit.registry import Option
+
 
 def ring(adjacency: sp.csr_matrix, face: int, eta: int) -> np.ndarray:
     """Sorted faces within `eta` vertex-sharing steps of `face`, including it."""
@@ -31,6 +33,7 @@ class Ring:
     """Fixed order eta for every contact and step."""
 
     description = "fixed eta-ring of vertex-sharing faces (Fig. 3, Eq. 4)"
+    options = (Option("eta", int, 1, "neighbourhood order: faces within eta vertex-sharing steps"),)
 
     def __init__(self, eta: int = 1) -> None:
         if eta < 1:
@@ -45,8 +48,14 @@ class Adaptive:
     """eta = 1 while the grasp is force-closed, raised to 2 while it is not (Sec. IV-C)."""
 
     description = "eta 1, raised to 2 while the grasp is not force-closed (Sec. IV-C)"
+    options = (
+        Option("low", int, 1, "order eta while the grasp is force-closed"),
+        Option("high", int, 2, "order eta while it is not"),
+    )
 
     def __init__(self, low: int = 1, high: int = 2) -> None:
+        if low < 1 or high < 1:
+            raise ValueError("low and high must be at least 1")
         self.low, self.high = int(low), int(high)
 
     def __call__(self, adjacency: sp.csr_matrix, grasp: np.ndarray, force_closed: bool) -> list[np.ndarray]:

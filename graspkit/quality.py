@@ -15,6 +15,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
+from graspkit.bounds import fixed_directions, support_bound, transferred_facet_bounds
+
 #: Q values at or below this count as "origin on the boundary": not force-closed. It sits well
 #: above Qhull's joggle (about 1e-10 on these coordinates) and well below any useful grasp.
 FORCE_CLOSURE_TOL = 1e-7
@@ -103,23 +105,7 @@ def l1_quality(
     return wrench_set_quality(primitive_wrenches(p, n, center, mu, edges))
 
 
-def support_bound(wrench_sets: np.ndarray, directions: np.ndarray) -> np.ndarray:
-    """Upper bound on Q: min over unit directions u of max_w u . w, for (B, n, 6) -> (B,).
-
-    The ball of radius Q fits inside the hull only if the support value in every direction is at
-    least Q, so this never underestimates Q; a value <= 0 proves the grasp is not force-closed.
-    """
-    return np.einsum("bnc,dc->bnd", wrench_sets, directions).max(axis=1).min(axis=1)
-
-
-def _fixed_directions() -> np.ndarray:
-    """The 12 signed coordinate axes and 64 sign patterns of 6D, normalised."""
-    axes = np.concatenate([np.eye(6), -np.eye(6)])
-    signs = np.array(np.meshgrid(*[[-1.0, 1.0]] * 6, indexing="ij")).reshape(6, -1).T / np.sqrt(6)
-    return np.concatenate([axes, signs])
-
-
-_FIXED_DIRECTIONS = _fixed_directions()
+_FIXED_DIRECTIONS = fixed_directions()
 
 
 class L1:
@@ -141,47 +127,80 @@ class L1Level:
     """Exact Q and cheap upper bounds for grasps given as face indices of one level.
 
     Every face's k primitive wrenches are computed once, so a grasp's wrench set is a gather.
+    Bounds come in two tiers, both valid for any grasp (any unit direction u gives Q <= h(u)):
+
+    - `bound`: support values in fixed directions and the anchor hull's binding facet normals;
+      one matrix product per face, so it is cheap for a whole neighbourhood.
+    - `refine`: "transferred facets". Each binding facet of the anchor's hull is spanned by six
+      wrenches (contact slot, cone edge). The candidate's wrenches with the same (slot, edge)
+      span a hyperplane whose normal is, for a neighbour, almost exactly one of its own facet
+      normals, so the bound is almost exact where the cheap one is loose.
     """
 
-    #: cap on how many facet normals of the anchor grasp's hull serve as bound directions
+    #: cap on how many facet normals of the anchor grasp's hull serve as cheap bound directions
     max_anchor_directions = 96
+    #: how many of the anchor's binding facets are transferred to candidates (all, in practice)
+    transferred_facets = 4096
 
     def __init__(self, wrenches: np.ndarray) -> None:
-        self.wrenches = wrenches  # (F, k, 6)
+        self.wrenches = np.ascontiguousarray(wrenches, dtype=np.float64)  # (F, k, 6)
         self._anchor_key: tuple[int, ...] | None = None
         self._directions = _FIXED_DIRECTIONS
+        self._simplices = np.zeros((0, 6), dtype=np.int64)
 
     def evaluate(self, faces: np.ndarray) -> np.ndarray:
         """Exact Q for grasps (B, m) of face indices."""
         sets = self.wrenches[np.asarray(faces)].reshape(len(faces), -1, 6)
         return np.array([hull_quality(s) for s in sets])
 
-    def directions(self, anchor: np.ndarray) -> np.ndarray:
-        """Bound directions: the binding facet normals of the anchor's hull and fixed ones.
+    def _set_anchor(self, anchor: np.ndarray) -> None:
+        """Cache the anchor hull's binding facets: normals and spanning (slot, edge) indices."""
+        key = tuple(int(f) for f in anchor)
+        if key == self._anchor_key:
+            return
+        self._anchor_key = key
+        self._directions, self._simplices = _FIXED_DIRECTIONS, np.zeros((0, 6), dtype=np.int64)
+        try:
+            hull = ConvexHull(self.wrenches[list(key)].reshape(-1, 6), qhull_options=QHULL_OPTIONS)
+        except (QhullError, ValueError):
+            return
+        order = np.argsort(-hull.equations[:, -1], kind="stable")
+        normals = hull.equations[order[: self.max_anchor_directions], :-1]
+        self._directions = np.concatenate([normals, _FIXED_DIRECTIONS])
+        # a real facet takes at most 3 wrenches of one contact (they lie in a 2D affine plane);
+        # more come only from Qhull's joggle and would span a singular system
+        simplices = hull.simplices[order].astype(np.int64)
+        per_slot = (simplices[:, :, None] // self.wrenches.shape[1] == np.arange(len(key))).sum(axis=1)
+        self._simplices = simplices[per_slot.max(axis=1) <= 3][: self.transferred_facets]
 
-        Neighbouring grasps have similar hulls, so the anchor's tightest facets give tight bounds.
-        """
-        key = tuple(sorted(int(f) for f in anchor))
-        if key != self._anchor_key:
-            facets = hull_facets(self.wrenches[list(key)].reshape(-1, 6))
-            dirs = _FIXED_DIRECTIONS
-            if facets is not None:
-                normals, offsets = facets
-                take = np.argsort(offsets, kind="stable")[: self.max_anchor_directions]
-                dirs = np.concatenate([normals[take], _FIXED_DIRECTIONS])
-            self._anchor_key, self._directions = key, dirs
+    def directions(self, anchor: np.ndarray) -> np.ndarray:
+        """Cheap-bound directions for grasps near `anchor`."""
+        self._set_anchor(anchor)
         return self._directions
 
-    def bound(self, faces: np.ndarray, anchor: np.ndarray) -> np.ndarray:
-        """Upper bounds on Q for grasps (B, m), from support values per face and direction."""
-        faces = np.asarray(faces)
+    def bound(self, rows: np.ndarray, anchor: np.ndarray) -> np.ndarray:
+        """Cheap upper bounds on Q for grasps (B, m): support values per face and direction."""
+        rows = np.asarray(rows)
         dirs = self.directions(anchor)
-        uniq, inverse = np.unique(faces, return_inverse=True)
-        inverse = inverse.reshape(faces.shape)
+        uniq, inverse = np.unique(rows, return_inverse=True)
+        inverse = inverse.reshape(rows.shape)
         support = np.einsum("fkc,dc->fdk", self.wrenches[uniq], dirs).max(axis=2)  # (U, D)
-        out = np.empty(len(faces))
-        chunk = max(1, (1 << 22) // max(1, support.shape[1] * faces.shape[1]))
-        for start in range(0, len(faces), chunk):
+        out = np.empty(len(rows))
+        chunk = max(1, (1 << 22) // max(1, support.shape[1] * rows.shape[1]))
+        for start in range(0, len(rows), chunk):
             idx = inverse[start : start + chunk]
             out[start : start + chunk] = support[idx].max(axis=1).min(axis=1)
         return out
+
+    def refine(self, rows: np.ndarray, anchor: np.ndarray, decide: np.ndarray | None = None) -> np.ndarray:
+        """Tight upper bounds for grasps (B, m) whose slot s lies near anchor[s] (transferred facets).
+
+        A candidate's refinement stops once its bound falls below `decide` (default: never).
+        """
+        rows = np.ascontiguousarray(rows, dtype=np.int64)
+        self._set_anchor(anchor)
+        if not len(self._simplices) or not len(rows):
+            return np.full(len(rows), np.inf)
+        if decide is None:
+            decide = np.full(len(rows), -np.inf)
+        return transferred_facet_bounds(self.wrenches, rows, self._simplices, np.asarray(decide, dtype=np.float64))

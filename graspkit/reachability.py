@@ -39,3 +39,12 @@ class Centroid:
 
     def __call__(self, points: np.ndarray) -> np.ndarray:
         return centroid_reach(points)
+
+
+class Span:
+    """Half the largest pairwise contact distance: a hand opening model (how wide the fingers spread)."""
+
+    description = "half the largest pairwise contact distance (hand opening)"
+
+    def __call__(self, points: np.ndarray) -> np.ndarray:
+        return span_reach(points)

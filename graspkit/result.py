@@ -6,6 +6,7 @@ import json
 import os
 import sys
 import tempfile
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -17,13 +18,21 @@ from graspkit.quality import FORCE_CLOSURE_TOL
 
 SCHEMA = "graspkit.result/1"
 
+#: adds fields to a grasp's dict from its level-0 faces (e.g. fingertip clearances)
+Annotate = Callable[[np.ndarray], dict[str, Any]]
+
 
 def _round(x: Any) -> Any:
     return np.asarray(x, dtype=np.float64).tolist()
 
 
-def grasp_dict(mesh: Mesh, hierarchy: Hierarchy, run: Run, reach_bound: float) -> dict[str, Any]:
-    """One grasp on level 0: faces (input file indices), normalised and input-frame points."""
+def grasp_dict(
+    mesh: Mesh, hierarchy: Hierarchy, run: Run, reach_bound: float, annotate: Annotate | None = None
+) -> dict[str, Any]:
+    """One grasp on level 0: faces (input file indices), normalised and input-frame points.
+
+    `annotate(level-0 faces)` adds fields, e.g. the fingertip clearances of graspkit.collision.
+    """
     level0 = hierarchy.levels[0]
     faces = np.asarray(run.faces)
     points = level0.midpoints[faces]
@@ -38,14 +47,17 @@ def grasp_dict(mesh: Mesh, hierarchy: Hierarchy, run: Run, reach_bound: float) -
         "objective": float(run.objective),
         "force_closed": bool(run.quality > FORCE_CLOSURE_TOL),
         "reachable": bool(run.reachability <= reach_bound),
+        **(annotate(faces) if annotate is not None else {}),
     }
 
 
-def run_dict(mesh: Mesh, hierarchy: Hierarchy, run: Run, reach_bound: float) -> dict[str, Any]:
+def run_dict(
+    mesh: Mesh, hierarchy: Hierarchy, run: Run, reach_bound: float, annotate: Annotate | None = None
+) -> dict[str, Any]:
     return {
         "seed": run.seed,
         "start_faces": run.start,
-        "grasp": grasp_dict(mesh, hierarchy, run, reach_bound),
+        "grasp": grasp_dict(mesh, hierarchy, run, reach_bound, annotate),
         "evaluations": run.evaluations,
         "levels": [
             {
@@ -79,8 +91,10 @@ def build(
     runs: list[Run],
     params: dict[str, Any],
     timings: dict[str, float],
+    collision: dict[str, Any] | None = None,
+    annotate: Annotate | None = None,
 ) -> dict[str, Any]:
-    """The whole result document, runs best first."""
+    """The whole result document, runs best first; `collision` describes the fingertip checks."""
     order = ranked(runs)
     reach = float(params["reach"])
     return {
@@ -94,10 +108,11 @@ def build(
             "notes": list(mesh.notes) + list(hierarchy.notes),
         },
         "params": params,
-        "grasp": grasp_dict(mesh, hierarchy, order[0], reach),
-        "runs": [run_dict(mesh, hierarchy, r, reach) for r in order],
+        "grasp": grasp_dict(mesh, hierarchy, order[0], reach, annotate),
+        "runs": [run_dict(mesh, hierarchy, r, reach, annotate) for r in order],
         "evaluations": int(sum(r.evaluations for r in runs)),
         "timings": timings,
+        **({} if collision is None else {"collision": collision}),
     }
 
 

@@ -98,8 +98,14 @@ class LevelObjective:
         reach, pen = self.penalties(np.asarray(grasp)[None])
         return q - float(pen[0]), q, float(reach[0])
 
-    def best(self, rows: np.ndarray, anchor: np.ndarray) -> tuple[int, float]:
-        """Index and theta of the best candidate grasp in `rows` (P, m)."""
+    def best(self, rows: np.ndarray, anchor: np.ndarray, anchor_theta: float | None = None) -> tuple[int, float]:
+        """Index and theta of the best candidate grasp in `rows` (P, m), slot s near anchor[s].
+
+        `anchor_theta`, the known theta of the anchor (which must be one of the rows), seeds the
+        running best so that bounds prune from the start.
+        """
+        if not len(rows):
+            return -1, -np.inf
         keys = np.sort(rows, axis=1)
         self.candidates += len(rows)
         _, pen = self.penalties(rows)
@@ -107,29 +113,52 @@ class LevelObjective:
             theta = self.exact(keys) - pen
             i = int(np.argmax(theta))
             return i, float(theta[i])
-        ub = self.quality.bound(keys, anchor)
+        state = _Best()
+        if anchor_theta is not None:
+            at = np.flatnonzero(np.all(rows == np.asarray(anchor), axis=1))
+            state.offer(at, np.full(len(at), anchor_theta))
+        ub = np.asarray(self.quality.bound(rows, anchor), dtype=np.float64)
         certain = ub <= FORCE_CLOSURE_TOL  # proven not force-closed: theta = -penalty exactly
-        best_i, best_t = -1, -np.inf
-        if certain.any():
-            cand = np.flatnonzero(certain)
-            j = int(np.argmax(-pen[cand]))
-            best_i, best_t = int(cand[j]), float(-pen[cand[j]])
+        state.offer(np.flatnonzero(certain), -pen[certain])
         open_ = np.flatnonzero(~certain)
-        ub_theta = ub[open_] - pen[open_]
-        order = open_[np.lexsort((open_, -ub_theta))]
-        ub_sorted = ub[order] - pen[order]
-        pos, batch = 0, 4
-        while pos < len(order) and ub_sorted[pos] >= best_t - BOUND_SLACK:
-            end = pos + batch
-            stop = np.searchsorted(-ub_sorted[pos:end], -(best_t - BOUND_SLACK), side="right")
-            take = order[pos : pos + max(1, stop)]
-            theta = self.exact(keys[take]) - pen[take]
-            for i, t in zip(take.tolist(), theta.tolist(), strict=False):
-                if t > best_t or (t == best_t and i < best_i):
-                    best_i, best_t = i, t
-            pos += len(take)
-            batch = min(2 * batch, 64)
-        return best_i, best_t
+        order = open_[np.lexsort((open_, -(ub[open_] - pen[open_])))]
+        refine = getattr(self.quality, "refine", None)
+        pos, batch = 0, 16
+        # cheap-bound order, in growing batches: the running best rises early, so the tight
+        # bounds of later batches can stop after a few facets
+        while pos < len(order) and ub[order[pos]] - pen[order[pos]] >= state.theta - BOUND_SLACK:
+            take = order[pos : pos + batch]
+            pos, batch = pos + batch, min(2 * batch, 1024)
+            take = take[ub[take] - pen[take] >= state.theta - BOUND_SLACK]
+            if refine is not None:
+                decide = np.maximum(FORCE_CLOSURE_TOL, state.theta + pen[take] - BOUND_SLACK)
+                ub[take] = np.minimum(ub[take], refine(rows[take], anchor, decide))
+                done = take[ub[take] <= FORCE_CLOSURE_TOL]
+                state.offer(done, -pen[done])
+                take = take[ub[take] > FORCE_CLOSURE_TOL]
+            take = take[np.lexsort((take, -(ub[take] - pen[take])))]
+            for i in take.tolist():
+                if ub[i] - pen[i] < state.theta - BOUND_SLACK:
+                    break
+                theta = float(self.exact(keys[i : i + 1])[0] - pen[i])
+                state.offer(np.array([i]), np.array([theta]))
+        return state.index, state.theta
+
+
+@dataclass
+class _Best:
+    """Running argmax with ties to the lowest candidate index (as np.argmax on the full list)."""
+
+    index: int = -1
+    theta: float = -np.inf
+
+    def offer(self, idx: np.ndarray, theta: np.ndarray) -> None:
+        if not len(idx):
+            return
+        top = theta.max()
+        i = int(idx[theta == top].min())
+        if top > self.theta or (top == self.theta and i < self.index):
+            self.index, self.theta = i, float(top)
 
 
 def product(sets: list[np.ndarray]) -> np.ndarray:
@@ -159,9 +188,14 @@ class Climb:
 
 
 def hill_climb(objective: LevelObjective, neighborhood: Callable[..., list[np.ndarray]], start: np.ndarray) -> Climb:
-    """Alg. 2: move to the best grasp of N(C) until none improves theta."""
+    """Alg. 2: move to the best grasp of N(C) until none improves theta.
+
+    A start that the grasp filter rejects (e.g. overlapping fingertips after extension) counts as
+    theta = -inf, so the climb must move to a feasible grasp if the neighbourhood has one.
+    """
     current = np.asarray(start, dtype=np.int64)
     theta, q, reach = objective.score(current)
+    feasible = objective.grasp_filter is None or bool(objective.grasp_filter(current[None])[0])
     path = [current.tolist()]
     steps = 0
     while True:
@@ -170,13 +204,11 @@ def hill_climb(objective: LevelObjective, neighborhood: Callable[..., list[np.nd
             sets = [s[objective.allowed[s]] for s in sets]
         rows = product(sets)
         if objective.grasp_filter is not None:
-            keep = objective.grasp_filter(rows)
-            keep |= np.all(rows == current, axis=1)
-            rows = rows[keep]
-        i, best_t = objective.best(rows, current)
-        if not best_t > theta + IMPROVEMENT:
+            rows = rows[objective.grasp_filter(rows)]
+        i, best_t = objective.best(rows, current, theta if feasible else None)
+        if not best_t > (theta if feasible else -np.inf) + IMPROVEMENT:
             break
-        current = rows[i]
+        current, feasible = rows[i], True
         theta, q, reach = objective.score(current)
         path.append(current.tolist())
         steps += 1

@@ -14,7 +14,7 @@ REPO = Path(__file__).resolve().parent.parent
 
 def shared_dir() -> Path | None:
     value = os.environ.get("GRASPKIT_SHARED")
-    return Path(value) if value else None
+    return Path(value).resolve() if value else None
 
 
 @pytest.fixture

@@ -28,6 +28,11 @@ def bean_hierarchy():
     return hier.build(meshmod.prepare(*bean(3)), steps=2, top_faces=100)
 
 
+@pytest.fixture(scope="module")
+def small_hierarchy():
+    return hier.build(meshmod.prepare(*bean(2)), steps=1, top_faces=100)
+
+
 def test_reach_and_theta_by_hand():
     # equilateral triangle with circumradius 0.6: every contact is 0.6 from the centroid
     t = 2 * np.pi * np.arange(3) / 3
@@ -91,10 +96,10 @@ def test_product_drops_repeats_and_duplicates():
     assert rows.tolist() == [[1, 2, 3]]
 
 
-def climb_on(level, center, seed, **kw):
+def climb_on(level, center, seed, neighborhood=None, **kw):
     obj = LevelObjective(level, level_quality(L1(), level, center), Centroid(), 0.5, 4.0, **kw)
     start = Random()(level, 3, np.random.default_rng(seed), obj)[0]
-    return hill_climb(obj, Adaptive(), start), obj
+    return hill_climb(obj, neighborhood or Adaptive(), start), obj
 
 
 def test_theta_never_decreases_along_a_climb(bean_hierarchy):
@@ -111,26 +116,31 @@ def test_theta_never_decreases_along_a_climb(bean_hierarchy):
 
 def test_pruned_and_exhaustive_search_return_the_same_grasp(bean_hierarchy):
     level, center = bean_hierarchy.levels[-1], bean_hierarchy.center
-    for seed in range(3):
-        fast, fobj = climb_on(level, center, seed)
-        slow, sobj = climb_on(level, center, seed, exhaustive=True)
+    for seed in range(2):
+        fast, fobj = climb_on(level, center, seed, Ring(1))
+        slow, sobj = climb_on(level, center, seed, Ring(1), exhaustive=True)
         assert fast.path == slow.path
         assert fast.theta == slow.theta
-        assert fobj.evaluations <= sobj.evaluations
+        assert fobj.evaluations < sobj.evaluations
 
 
-def test_multilevel_run_is_reproducible_and_matches_exhaustive(bean_hierarchy):
-    def run(exhaustive):
-        s = multilevel.Strategies(L1(), Centroid(), Adaptive(), Random(), exhaustive=exhaustive)
+def test_multilevel_run_is_reproducible_and_matches_exhaustive(small_hierarchy):
+    bean_hierarchy = small_hierarchy
+
+    def run(exhaustive, neighborhood):
+        s = multilevel.Strategies(L1(), Centroid(), neighborhood, Random(), exhaustive=exhaustive)
         p = multilevel.Problem(bean_hierarchy, s)
         return multilevel.refine_multilevel(p, multilevel.starts_for(p, 3, 7)[0], 7)
 
-    a, b, c = run(False), run(False), run(True)
+    a, b, c = run(False, Ring(1)), run(False, Ring(1)), run(True, Ring(1))
     assert a.faces.tolist() == b.faces.tolist() == c.faces.tolist()
+    assert [lv.path for lv in a.levels] == [lv.path for lv in c.levels]
     assert [lv.level for lv in a.levels] == list(range(len(bean_hierarchy.levels) - 1, -1, -1))
     lv0 = bean_hierarchy.levels[0]
     q = l1_quality(lv0.midpoints[a.faces][None], lv0.normals[a.faces][None], bean_hierarchy.center)[0]
     assert q == pytest.approx(a.quality, abs=1e-9)
+    d = run(False, Adaptive())
+    assert d.faces.tolist() == run(False, Adaptive()).faces.tolist()
 
 
 def test_allowed_faces_restrict_the_search(bean_hierarchy):

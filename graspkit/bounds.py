@@ -1,0 +1,119 @@
+"""Upper bounds on Q_mu that let the search skip exact hulls without changing its argmax.
+
+For any unit direction u, a ball of radius Q inside the wrench hull needs h(u) = max_w u . w >= Q,
+so min over any set of directions of h(u) bounds Q from above, and a value <= 0 proves the grasp is
+not force-closed. The bounds differ only in where the directions come from.
+
+`transferred_facet_bounds` is the tight one. Each facet of an anchor grasp's hull is spanned by six
+wrenches, each named by (contact slot, cone edge). A candidate grasp that replaces the anchor's
+faces by neighbouring ones has wrenches with the same names; the hyperplane through the six
+same-named wrenches is, for a neighbour, nearly one of the candidate's own facets. The kernel
+walks the anchor's facets from the binding one outwards and stops as soon as the bound is low
+enough to decide the candidate, so most candidates cost a handful of 6x6 solves.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, nogil=True)
+def _solve6(a: np.ndarray, x: np.ndarray) -> bool:
+    """Solve a x = 1 in place by Gaussian elimination with partial pivoting; False if singular."""
+    n = 6
+    b = np.ones(n)
+    for col in range(n):
+        piv = col
+        big = abs(a[col, col])
+        for r in range(col + 1, n):
+            if abs(a[r, col]) > big:
+                big = abs(a[r, col])
+                piv = r
+        if big < 1e-13:
+            return False
+        if piv != col:
+            for c in range(n):
+                tmp = a[col, c]
+                a[col, c] = a[piv, c]
+                a[piv, c] = tmp
+            tmp = b[col]
+            b[col] = b[piv]
+            b[piv] = tmp
+        for r in range(col + 1, n):
+            f = a[r, col] / a[col, col]
+            if f != 0.0:
+                for c in range(col, n):
+                    a[r, c] -= f * a[col, c]
+                b[r] -= f * b[col]
+    for r in range(n - 1, -1, -1):
+        s = b[r]
+        for c in range(r + 1, n):
+            s -= a[r, c] * x[c]
+        x[r] = s / a[r, r]
+    return True
+
+
+@njit(cache=True, nogil=True)
+def transferred_facet_bounds(
+    wrenches: np.ndarray, rows: np.ndarray, simplices: np.ndarray, decide: np.ndarray
+) -> np.ndarray:
+    """Upper bounds on Q for candidate grasps, from the anchor's facets transferred to each.
+
+    wrenches (F, k, 6) per-face primitive wrenches; rows (P, m) candidate faces in the anchor's
+    slot order; simplices (T, 6) the anchor's facets as flat indices slot * k + edge, binding
+    first; decide (P,) stop refining a candidate once its bound is below this value.
+    """
+    n_rows, m = rows.shape
+    k = wrenches.shape[1]
+    n = m * k
+    out = np.empty(n_rows)
+    pts = np.empty((n, 6))
+    a = np.empty((6, 6))
+    x = np.empty(6)
+    for p in range(n_rows):
+        for s in range(m):
+            f = rows[p, s]
+            for e in range(k):
+                for c in range(6):
+                    pts[s * k + e, c] = wrenches[f, e, c]
+        best = np.inf
+        for t in range(simplices.shape[0]):
+            for i in range(6):
+                for c in range(6):
+                    a[i, c] = pts[simplices[t, i], c]
+            if not _solve6(a, x):
+                continue
+            norm = 0.0
+            for c in range(6):
+                norm += x[c] * x[c]
+            norm = np.sqrt(norm)
+            hi = -np.inf
+            lo = np.inf
+            for j in range(n):
+                d = 0.0
+                for c in range(6):
+                    d += pts[j, c] * x[c]
+                if d > hi:
+                    hi = d
+                if d < lo:
+                    lo = d
+            value = min(hi, -lo) / norm
+            if value < best:
+                best = value
+                if best < decide[p]:
+                    break
+        out[p] = best
+    return out
+
+
+def support_bound(wrench_sets: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    """min over directions u of max_w u . w, for wrench sets (B, n, 6) -> (B,)."""
+    return np.einsum("bnc,dc->bnd", wrench_sets, directions).max(axis=1).min(axis=1)
+
+
+def fixed_directions() -> np.ndarray:
+    """The 12 signed coordinate axes and the 64 sign patterns of 6D, normalised."""
+    axes = np.concatenate([np.eye(6), -np.eye(6)])
+    signs = np.array(np.meshgrid(*[[-1.0, 1.0]] * 6, indexing="ij")).reshape(6, -1).T / np.sqrt(6)
+    return np.concatenate([axes, signs])

@@ -1,0 +1,217 @@
+"""Off-screen reports rendered for real: sizes, coverage, contact pixels, landscape, renderers agree."""
+
+from __future__ import annotations
+
+import colorsys
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from graspkit import render as rd
+from graspkit import report
+from graspkit.shapes import bean, write_off
+
+W, H = 320, 240
+HAS_VTK = importlib.util.find_spec("vtk") is not None
+
+
+@pytest.fixture(scope="module")
+def result_file(tmp_path_factory):
+    """A real run on a small bean (2 levels, 60 top faces) saved as JSON."""
+    d = tmp_path_factory.mktemp("res")
+    mesh = d / "bean2.off"
+    write_off(str(mesh), *bean(2))
+    out = d / "result.json"
+    cmd = [sys.executable, "-m", "graspkit", "run", str(mesh), "--levels", "2", "--top-faces", "60",
+           "--workers", "1", "--no-collision", "--json", str(out), "-q"]  # fmt: skip
+    subprocess.run(cmd, check=True, timeout=300)
+    return out
+
+
+@pytest.fixture(scope="module")
+def osmesa_report(result_file, tmp_path_factory):
+    if not HAS_VTK:
+        pytest.skip("VTK is not installed: pip install 'graspkit[osmesa]'")
+    doc = report.load_result(str(result_file))
+    _, hierarchy = report.rebuild(doc, str(result_file))
+    out = tmp_path_factory.mktemp("rep") / "report"
+    rep = report.write(doc, hierarchy, str(out), "osmesa", W, H)
+    assert rep.renderer == "osmesa", rep.missing
+    return doc, hierarchy, rep
+
+
+def image(rep: report.Report, name: str) -> np.ndarray:
+    return np.asarray(Image.open(os.path.join(rep.directory, name)).convert("RGB"))
+
+
+def object_mask(img: np.ndarray) -> np.ndarray:
+    """Pixels that are not the white background."""
+    return img.min(axis=2) < 245
+
+
+def hue_near(img: np.ndarray, x: float, y: float, color: tuple[float, float, float], radius: int = 7) -> bool:
+    """Whether a saturated pixel of `color`'s hue lies within `radius` pixels of (x, y)."""
+    want = colorsys.rgb_to_hsv(*color)[0]
+    h, w, _ = img.shape
+    for yy in range(max(0, int(y) - radius), min(h, int(y) + radius + 1)):
+        for xx in range(max(0, int(x) - radius), min(w, int(x) + radius + 1)):
+            hh, s, v = colorsys.rgb_to_hsv(*(img[yy, xx] / 255.0))
+            if s > 0.45 and v > 0.2 and min(abs(hh - want), 1 - abs(hh - want)) < 0.06:
+                return True
+    return False
+
+
+def test_every_file_with_the_requested_size(osmesa_report):
+    _, _, rep = osmesa_report
+    expected = {f"grasp_{k}.png" for k in (1, 2, 3)} | {"path_1.png", "path_2.png", "hierarchy.png"}
+    expected |= {"landscape_1.png", "landscape_2.png", "objective.png", "evaluations.png", "steps.png", "index.html"}
+    assert set(rep.files) == expected
+    assert sorted(os.listdir(rep.directory)) == sorted(expected)
+    for name in expected - {"index.html"}:
+        assert Image.open(os.path.join(rep.directory, name)).size == (W, H), name
+    page = open(os.path.join(rep.directory, "index.html"), encoding="utf-8").read()
+    assert all(f'src="{n}"' in page for n in expected - {"index.html"})
+    assert "osmesa" in page and "top_faces" in page
+
+
+def test_grasp_views_show_the_object_and_each_contact_where_it_projects(osmesa_report):
+    doc, hierarchy, rep = osmesa_report
+    m = doc["params"]["contacts"]
+    seen = np.zeros(m, dtype=bool)
+    for k in (1, 2, 3):
+        name = f"grasp_{k}.png"
+        img = image(rep, name)
+        cover = object_mask(img).mean()
+        assert 0.08 < cover < 0.8, f"{name}: object covers {cover:.1%} of the image"
+        assert img[-1, -1].tolist() == [255, 255, 255]  # white background
+        px = rep.cameras[name].project(rep.contacts[name])
+        for i in np.flatnonzero(rep.visible[name]):
+            assert hue_near(img, px[i, 0], px[i, 1], report.contact_color(i)), (
+                f"{name}: contact {i + 1} not at {px[i, :2]}"
+            )
+            seen[i] = True
+    assert seen.all(), "every contact is visible in at least one grasp view"
+
+
+def test_projection_is_not_trivially_satisfied(osmesa_report):
+    """The contact-colour check fails at a wrong pixel: far from the contact there is no such colour."""
+    _, _, rep = osmesa_report
+    name = next(n for n in ("grasp_1.png", "grasp_2.png", "grasp_3.png") if rep.visible[n].any())
+    img = image(rep, name)
+    i = int(np.flatnonzero(rep.visible[name])[0])
+    x, y, _ = rep.cameras[name].project(rep.contacts[name])[i]
+    far = ((x + W / 2) % W, (y + H / 2) % H)
+    assert not hue_near(img, far[0], far[1], report.contact_color(i), radius=3)
+
+
+def test_landscape_colours_change_across_the_object(osmesa_report):
+    doc, hierarchy, rep = osmesa_report
+    theta = report.landscape(doc, hierarchy, 0)
+    assert theta.shape == (hierarchy.levels[0].n_faces,) and np.ptp(theta) > 0.05
+    img = image(rep, "landscape_1.png")
+    obj = img[object_mask(img)]
+    hues = np.array([colorsys.rgb_to_hsv(*(p / 255.0))[0] for p in obj[:: max(1, len(obj) // 3000)]])
+    assert np.ptp(np.percentile(hues, [5, 95])) > 0.1, "landscape shows one colour only"
+    # the moving contact's own face carries the best theta of the grasp found: the top of the legend
+    assert theta[report.final_faces(doc["runs"][0])[0]] >= np.percentile(theta, 90)
+
+
+def test_hierarchy_and_plots_are_not_blank(osmesa_report):
+    _, _, rep = osmesa_report
+    for name in ("hierarchy.png", "path_1.png", "objective.png", "evaluations.png", "steps.png"):
+        assert 0.01 < object_mask(image(rep, name)).mean() < 0.9, name
+
+
+def test_rendering_is_deterministic(osmesa_report):
+    doc, hierarchy, rep = osmesa_report
+    again = report.write(doc, hierarchy, rep.directory + "-again", "osmesa", W, H)
+    for name in rep.files:
+        with open(os.path.join(rep.directory, name), "rb") as a, open(os.path.join(again.directory, name), "rb") as b:
+            assert a.read() == b.read(), name
+
+
+def test_open3d_and_osmesa_agree(osmesa_report):
+    """Both renderers draw the same grasp view with nearly the same object mask and contact pixels."""
+    doc, hierarchy, rep = osmesa_report
+    name = "grasp_1.png"
+    jobs = report.build_jobs(doc, hierarchy, W, H, report.Report("unused"))
+    scene, cam = jobs[name][0], jobs[name][1]
+    try:
+        o3d_img = rd.render_batch("open3d", [(scene, cam)])[0]
+    except rd.RenderFailed as exc:
+        pytest.skip(f"open3d renderer unavailable here: {exc}")
+    vtk_img = rd.render_batch("osmesa", [(scene, cam)])[0]
+    a, b = object_mask(o3d_img), object_mask(vtk_img)
+    iou = (a & b).sum() / (a | b).sum()
+    assert iou > 0.95, f"object masks differ: IoU {iou:.3f}"
+    px = cam.project(rep.contacts[name])
+    for i in np.flatnonzero(rep.visible[name]):
+        assert hue_near(o3d_img, px[i, 0], px[i, 1], report.contact_color(i))
+
+
+def test_no_renderer_still_writes_plots_and_says_why(result_file, tmp_path, monkeypatch):
+    doc = report.load_result(str(result_file))
+    _, hierarchy = report.rebuild(doc, str(result_file))
+
+    def broken(name, jobs, timeout=None):
+        raise rd.RenderFailed(f"{name}: cannot start (test)")
+
+    monkeypatch.setattr(rd, "render_batch", broken)
+    lines: list[str] = []
+    rep = report.write(doc, hierarchy, str(tmp_path / "r"), "auto", W, H, lines.append)
+    assert rep.renderer is None and sorted(rep.files) == ["evaluations.png", "index.html", "objective.png", "steps.png"]
+    assert len(lines) == 1 and "3D images missing" in lines[0] and "libosmesa6" in lines[0] and "open3d" in lines[0]
+    assert "3D images missing" in (tmp_path / "r" / "index.html").read_text()
+
+
+def test_a_crashing_renderer_is_a_message_not_a_crash(monkeypatch):
+    """A renderer whose process dies (here: killed by a signal) is reported, graspkit goes on."""
+    monkeypatch.setattr(rd, "available", lambda: {"boom": "os:abort"})
+    cam = report.camera_for(np.array([0.0, 0.0, 1.0]), 64, 64)
+    with pytest.raises(rd.RenderFailed, match="boom"):
+        rd.render_batch("boom", [(rd.Scene(), cam)])
+
+
+def cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "graspkit", *args], capture_output=True, text=True, timeout=300)
+
+
+def test_cli_bad_inputs_are_one_line_errors_with_no_output(result_file, tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    out = tmp_path / "out"
+    for args, needle in [
+        (["report", str(bad), "--out", str(out)], "bad.json: not valid JSON"),
+        (["report", str(tmp_path / "missing.json"), "--out", str(out)], "missing.json: no such file"),
+        (["report", str(result_file), "--out", str(out), "--renderer", "nope"], "unknown renderer 'nope'"),
+        (["report", str(result_file), "--out", str(tmp_path / "no" / "dir")], "parent directory does not exist"),
+    ]:
+        proc = cli(*args)
+        assert proc.returncode == 2, (args, proc.stderr)
+        err = proc.stderr.strip().splitlines()
+        assert len(err) == 1 and needle in err[0] and "Traceback" not in proc.stderr, proc.stderr
+        assert not out.exists()
+    moved = json.loads(result_file.read_text())
+    moved["mesh"]["path"] = str(tmp_path / "gone.off")
+    (tmp_path / "moved.json").write_text(json.dumps(moved))
+    proc = cli("report", str(tmp_path / "moved.json"), "--out", str(out))
+    assert proc.returncode == 2 and "moved.json: its mesh" in proc.stderr and "gone.off" in proc.stderr
+    assert not out.exists() and not [p for p in os.listdir(tmp_path) if p.startswith(".graspkit-report")]
+
+
+@pytest.mark.skipif(not HAS_VTK, reason="VTK is not installed: pip install 'graspkit[osmesa]'")
+def test_cli_run_with_report(tmp_path):
+    mesh = tmp_path / "b.off"
+    write_off(str(mesh), *bean(2))
+    proc = cli("run", str(mesh), "--levels", "1", "--top-faces", "100", "--workers", "1", "--no-collision",
+               "--report", str(tmp_path / "rep"), "--renderer", "osmesa", "--width", "200", "--height", "160")  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "with the osmesa renderer" in proc.stderr
+    assert Image.open(tmp_path / "rep" / "grasp_1.png").size == (200, 160)
+    assert (tmp_path / "rep" / "index.html").exists()
