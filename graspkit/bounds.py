@@ -107,6 +107,81 @@ def transferred_facet_bounds(
     return out
 
 
+@njit(cache=True, nogil=True)
+def gathered_support_bound(support: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """min over directions d of max over slots s of support[index[p, s], d], for every row p."""
+    n_rows, m = index.shape
+    n_dirs = support.shape[1]
+    out = np.empty(n_rows)
+    for p in range(n_rows):
+        best = np.inf
+        for d in range(n_dirs):
+            hi = support[index[p, 0], d]
+            for s in range(1, m):
+                v = support[index[p, s], d]
+                if v > hi:
+                    hi = v
+            if hi < best:
+                best = hi
+        out[p] = best
+    return out
+
+
+@njit(cache=True, nogil=True)
+def separated(wrench_sets: np.ndarray, tol: float, iterations: int = 64) -> np.ndarray:
+    """True where a direction u with max_w u . w < -tol proves the origin outside the hull.
+
+    Frank-Wolfe towards the hull point nearest the origin: every iterate x that has all
+    wrenches strictly on its far side (w . x > tol |x|) separates the origin. Grasps whose origin
+    is inside or close are left undecided (False) for the exact hull.
+    """
+    n_sets, n, _ = wrench_sets.shape
+    out = np.zeros(n_sets, dtype=np.bool_)
+    x = np.empty(6)
+    for b in range(n_sets):
+        w = wrench_sets[b]
+        best, first = np.inf, 0
+        for i in range(n):
+            d = 0.0
+            for c in range(6):
+                d += w[i, c] * w[i, c]
+            if d < best:
+                best, first = d, i
+        for c in range(6):
+            x[c] = w[first, c]
+        for _ in range(iterations):
+            xx = 0.0
+            for c in range(6):
+                xx += x[c] * x[c]
+            norm = np.sqrt(xx)
+            if norm <= tol:
+                break
+            lo, arg = np.inf, 0
+            for i in range(n):
+                d = 0.0
+                for c in range(6):
+                    d += w[i, c] * x[c]
+                if d < lo:
+                    lo, arg = d, i
+            if lo > tol * norm:
+                out[b] = True
+                break
+            # exact line search on the segment x -> w[arg]
+            dd, dx = 0.0, 0.0
+            for c in range(6):
+                diff = w[arg, c] - x[c]
+                dd += diff * diff
+                dx += diff * x[c]
+            if dd <= 0.0:
+                break
+            gamma = min(1.0, max(0.0, -dx / dd))
+            if gamma == 0.0:
+                break
+            for c in range(6):
+                x[c] += gamma * (w[arg, c] - x[c])
+    return out
+
+
 def support_bound(wrench_sets: np.ndarray, directions: np.ndarray) -> np.ndarray:
     """min over directions u of max_w u . w, for wrench sets (B, n, 6) -> (B,)."""
     return np.einsum("bnc,dc->bnd", wrench_sets, directions).max(axis=1).min(axis=1)

@@ -11,6 +11,7 @@ from typing import Any
 import typer
 
 from graspkit import __version__, registry
+from graspkit.cache import load_hierarchy
 from graspkit.errors import GraspkitError
 
 app = typer.Typer(
@@ -94,6 +95,7 @@ def run(
     exhaustive: bool = typer.Option(
         False, "--exhaustive", help="Evaluate every candidate exactly (no bound pruning); same grasps, slower."
     ),
+    no_cache: bool = typer.Option(False, "--no-cache", help="Rebuild the hierarchy instead of reusing the on-disk cache."),
     json_out: str | None = typer.Option(None, "--json", help="Write the result as JSON to PATH ('-' for stdout)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress or summary on stderr/stdout."),
     finger_radius: float | None = typer.Option(
@@ -109,8 +111,6 @@ def run(
     height: int = typer.Option(600, "--height", min=64, max=8192, help="Report image height in pixels."),
 ) -> None:
     """Synthesise a force-closed, reachable fingertip grasp on MESH."""
-    from graspkit import hierarchy as hier
-    from graspkit import mesh as meshmod
     from graspkit import multilevel, result
 
     path = str(mesh) if mesh is not None else str(DEFAULT_MESH)
@@ -128,10 +128,7 @@ def run(
             alpha=alpha,
             exhaustive=exhaustive,
         )
-        t0 = time.perf_counter()
-        model = meshmod.load(path)
-        t1 = time.perf_counter()
-        hierarchy = hier.build(model, levels, top_faces)
+        model, hierarchy, loading = load_hierarchy(path, levels, top_faces, use_cache=not no_cache)
         t2 = time.perf_counter()
         if hierarchy.levels[-1].n_faces < contacts:
             raise GraspkitError(
@@ -187,7 +184,8 @@ def run(
         "exhaustive": exhaustive,
         "version": __version__,
     }
-    timings = {"load_s": t1 - t0, "hierarchy_s": t2 - t1, "search_s": t3 - t2}
+    timings = {"load_s": loading["load_s"], "hierarchy_s": loading["hierarchy_s"], "search_s": t3 - t2}
+    timings["hierarchy_cache"] = loading["cache"]
     if feas is not None:
         timings["collision_s"] = float(sum(feas.seconds))
     doc = result.build(path, model, hierarchy, runs, params, timings, **collision_result(feas, hierarchy, model))

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from graspkit.quality import (
-    _FIXED_DIRECTIONS,
+    FIXED_DIRECTIONS,
     FORCE_CLOSURE_TOL,
     L1,
     L1Level,
@@ -36,7 +36,7 @@ def signed_from_wrench_sets(sets: np.ndarray) -> np.ndarray:
     sets = np.asarray(sets, dtype=np.float64)
     if not len(sets):
         return np.zeros(0)
-    out = np.minimum(support_bound(sets, _FIXED_DIRECTIONS), 0.0)
+    out = np.minimum(support_bound(sets, FIXED_DIRECTIONS), 0.0)
     for i in range(len(sets)):
         facets = hull_facets(sets[i])
         if facets is not None:

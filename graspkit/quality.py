@@ -12,10 +12,20 @@ always gets the same cone, whatever grasp it is part of.
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
-from graspkit.bounds import fixed_directions, support_bound, transferred_facet_bounds
+from graspkit.bounds import (
+    fixed_directions,
+    gathered_support_bound,
+    separated,
+    support_bound,
+    transferred_facet_bounds,
+)
+from graspkit.registry import Option
 
 #: Q values at or below this count as "origin on the boundary": not force-closed. It sits well
 #: above Qhull's joggle (about 1e-10 on these coordinates) and well below any useful grasp.
@@ -75,14 +85,28 @@ def hull_quality(wrenches: np.ndarray) -> float:
 
 
 def wrench_set_quality(wrenches: np.ndarray) -> np.ndarray:
-    """Exact Q of a batch of grasps given as wrench sets (B, m, k, 6) -> (B,)."""
+    """Exact Q of a batch of grasps given as wrench sets (B, m, k, 6) -> (B,).
+
+    Grasps proven not force-closed (a support bound <= 0, or a separating direction found by
+    `bounds.separated`) get 0 without a hull; the rest get Qhull, over a small thread pool
+    (Qhull releases the GIL for much of its work).
+    """
     w = np.asarray(wrenches, dtype=np.float64)
-    flat = w.reshape(w.shape[0], -1, 6)
+    if w.shape[0] == 0:
+        return np.zeros(0)
+    flat = np.ascontiguousarray(w.reshape(w.shape[0], -1, 6))
     out = np.zeros(len(flat))
-    bound = support_bound(flat, _FIXED_DIRECTIONS)
-    for i in np.flatnonzero(bound > FORCE_CLOSURE_TOL):
-        out[i] = hull_quality(flat[i])
+    todo = np.flatnonzero(support_bound(flat, FIXED_DIRECTIONS) > FORCE_CLOSURE_TOL)
+    todo = todo[~separated(flat[todo], FORCE_CLOSURE_TOL)]
+    if len(todo) >= 64 and _THREADS > 1:
+        with ThreadPoolExecutor(_THREADS) as pool:
+            out[todo] = list(pool.map(hull_quality, flat[todo], chunksize=32))
+    else:
+        out[todo] = [hull_quality(s) for s in flat[todo]]
     return out
+
+
+_THREADS = min(2, os.cpu_count() or 1)
 
 
 def l1_quality(
@@ -105,13 +129,17 @@ def l1_quality(
     return wrench_set_quality(primitive_wrenches(p, n, center, mu, edges))
 
 
-_FIXED_DIRECTIONS = fixed_directions()
+FIXED_DIRECTIONS = fixed_directions()
 
 
 class L1:
     """The paper's Q_mu as a strategy, with a per-level fast path for the search."""
 
     description = "L1 (Ferrari-Canny) epsilon quality of the linearised friction cones (Sec. III-B)"
+    options = (
+        Option("mu", float, 1.0, "Coulomb friction coefficient (set from --mu)"),
+        Option("edges", int, 8, "edges k of the linearised friction cone (set from --cone-edges)"),
+    )
 
     def __init__(self, mu: float = 1.0, edges: int = 8) -> None:
         self.mu, self.edges = float(mu), int(edges)
@@ -145,7 +173,7 @@ class L1Level:
     def __init__(self, wrenches: np.ndarray) -> None:
         self.wrenches = np.ascontiguousarray(wrenches, dtype=np.float64)  # (F, k, 6)
         self._anchor_key: tuple[int, ...] | None = None
-        self._directions = _FIXED_DIRECTIONS
+        self._directions = FIXED_DIRECTIONS
         self._simplices = np.zeros((0, 6), dtype=np.int64)
 
     def evaluate(self, faces: np.ndarray) -> np.ndarray:
@@ -159,14 +187,14 @@ class L1Level:
         if key == self._anchor_key:
             return
         self._anchor_key = key
-        self._directions, self._simplices = _FIXED_DIRECTIONS, np.zeros((0, 6), dtype=np.int64)
+        self._directions, self._simplices = FIXED_DIRECTIONS, np.zeros((0, 6), dtype=np.int64)
         try:
             hull = ConvexHull(self.wrenches[list(key)].reshape(-1, 6), qhull_options=QHULL_OPTIONS)
         except (QhullError, ValueError):
             return
         order = np.argsort(-hull.equations[:, -1], kind="stable")
         normals = hull.equations[order[: self.max_anchor_directions], :-1]
-        self._directions = np.concatenate([normals, _FIXED_DIRECTIONS])
+        self._directions = np.concatenate([normals, FIXED_DIRECTIONS])
         # a real facet takes at most 3 wrenches of one contact (they lie in a 2D affine plane);
         # more come only from Qhull's joggle and would span a singular system
         simplices = hull.simplices[order].astype(np.int64)
@@ -184,13 +212,8 @@ class L1Level:
         dirs = self.directions(anchor)
         uniq, inverse = np.unique(rows, return_inverse=True)
         inverse = inverse.reshape(rows.shape)
-        support = np.einsum("fkc,dc->fdk", self.wrenches[uniq], dirs).max(axis=2)  # (U, D)
-        out = np.empty(len(rows))
-        chunk = max(1, (1 << 22) // max(1, support.shape[1] * rows.shape[1]))
-        for start in range(0, len(rows), chunk):
-            idx = inverse[start : start + chunk]
-            out[start : start + chunk] = support[idx].max(axis=1).min(axis=1)
-        return out
+        support = np.ascontiguousarray(np.einsum("fkc,dc->fdk", self.wrenches[uniq], dirs).max(axis=2))  # (U, D)
+        return gathered_support_bound(support, np.ascontiguousarray(inverse, dtype=np.int64))
 
     def refine(self, rows: np.ndarray, anchor: np.ndarray, decide: np.ndarray | None = None) -> np.ndarray:
         """Tight upper bounds for grasps (B, m) whose slot s lies near anchor[s] (transferred facets).

@@ -65,3 +65,9 @@ def brute_force_quality(wrenches: np.ndarray, tol: float = 1e-9) -> float:
         if facet.any():
             best = min(best, float(d[facet].min()))
     return best if np.isfinite(best) and best > tol else 0.0
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _private_cache(tmp_path_factory):
+    """Keep the hierarchy cache of test runs out of the user's cache directory."""
+    os.environ["GRASPKIT_CACHE"] = str(tmp_path_factory.mktemp("cache"))

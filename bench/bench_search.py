@@ -1,0 +1,160 @@
+"""Performance figures of issue 7, each with its baseline measured in the same run.
+
+    GRASPKIT_SHARED=../shared python bench/bench_search.py [--seeds 3] [--batch 10000]
+
+Prints one table: search time per grasp (pruned vs --exhaustive, same grasps), hierarchy build
+(uncached vs cached), l1_quality throughput vs a per-grasp scipy ConvexHull loop (same values),
+restarts on 1 vs 2 workers, and the peak memory of a whole `graspkit run` on the 69,451-face
+Stanford bunny. Ratios, not absolute times, are what to compare across machines: the machine
+this runs on is shared and noisy.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial import ConvexHull, QhullError
+
+from graspkit import cache, multilevel
+from graspkit.initialize import Random
+from graspkit.neighborhood import Adaptive
+from graspkit.quality import FORCE_CLOSURE_TOL, L1, l1_quality, primitive_wrenches
+from graspkit.reachability import Centroid
+
+
+def bunny() -> Path:
+    shared = os.environ.get("GRASPKIT_SHARED")
+    if not shared:
+        sys.exit("bench: set GRASPKIT_SHARED to the shared folder (it holds meshes/stanford-bunny.obj)")
+    return Path(shared) / "meshes" / "stanford-bunny.obj"
+
+
+def search_times(hierarchy, seeds: list[int], exhaustive: bool) -> tuple[list[float], list[list[int]]]:
+    """Seconds and final faces of one default multilevel run per seed."""
+    strategies = multilevel.Strategies(L1(), Centroid(), Adaptive(), Random(), exhaustive=exhaustive)
+    times, faces = [], []
+    for seed in seeds:
+        problem = multilevel.Problem(hierarchy, strategies)
+        start = multilevel.starts_for(problem, 3, seed)[0]
+        t0 = time.perf_counter()
+        run = multilevel.refine_multilevel(problem, start, seed)
+        times.append(time.perf_counter() - t0)
+        faces.append(run.faces.tolist())
+    return times, faces
+
+
+def hull_loop(wrench_sets: np.ndarray) -> np.ndarray:
+    """The baseline: scipy ConvexHull per grasp, default options."""
+    out = np.zeros(len(wrench_sets))
+    for i, w in enumerate(wrench_sets):
+        try:
+            depth = -ConvexHull(w).equations[:, -1].max()
+        except QhullError:
+            continue
+        out[i] = depth if depth > FORCE_CLOSURE_TOL else 0.0
+    return out
+
+
+def restart_times(hierarchy, n: int) -> tuple[float, float]:
+    strategies = multilevel.Strategies(L1(), Centroid(), Adaptive(), Random())
+    problem = multilevel.Problem(hierarchy, strategies)
+    tasks = [(multilevel.starts_for(problem, 3, s)[0], s) for s in range(100, 100 + n)]
+    multilevel.refine_multilevel(problem, *tasks[0])  # warm the per-level evaluators and the JIT
+    out = []
+    for workers in (1, 2):
+        t0 = time.perf_counter()
+        multilevel.run_all(multilevel.Problem(hierarchy, strategies), tasks, workers)
+        out.append(time.perf_counter() - t0)
+    return out[0], out[1]
+
+
+def peak_memory_mib(path: Path) -> float:
+    """Peak resident memory of a whole uncached `graspkit run` (its own process)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        env = dict(os.environ, GRASPKIT_CACHE=tmp)
+        subprocess.run(
+            [sys.executable, "-m", "graspkit", "run", str(path), "--no-cache", "--quiet", "--json", os.path.join(tmp, "r.json")],
+            check=True,
+            env=env,
+        )
+    return resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=3, help="grasps timed on each search path")
+    ap.add_argument("--batch", type=int, default=10000, help="grasps in the l1_quality throughput batch")
+    ap.add_argument("--restarts", type=int, default=6, help="runs timed on 1 and 2 workers")
+    args = ap.parse_args()
+    path = bunny()
+    rows: list[tuple[str, str, str, str]] = []
+
+    with tempfile.TemporaryDirectory() as tmp:
+        os.environ["GRASPKIT_CACHE"] = tmp
+        t0 = time.perf_counter()
+        mesh, hierarchy, info = cache.load_hierarchy(path, 4, 100)
+        build = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        cache.load_hierarchy(path, 4, 100)
+        cached = time.perf_counter() - t0
+    rows.append(("hierarchy build (load, clean, decimate, levels)", f"{build:.2f} s", f"cached: {cached:.2f} s", f"{build / cached:.1f}x"))
+    print(f"levels {hierarchy.faces_per_level}", file=sys.stderr)
+
+    seeds = list(range(args.seeds))
+    search_times(hierarchy, [99], False)  # load the JIT cache outside the timings
+    fast, fast_faces = search_times(hierarchy, seeds, False)
+    slow, slow_faces = search_times(hierarchy, seeds, True)
+    same = fast_faces == slow_faces
+    rows.append(
+        (
+            f"search per grasp, median of {len(seeds)} seeds",
+            f"{statistics.median(fast):.2f} s",
+            f"exhaustive: {statistics.median(slow):.2f} s",
+            f"{statistics.median(slow) / statistics.median(fast):.1f}x, same grasps: {'yes' if same else 'NO'}",
+        )
+    )
+
+    rng = np.random.default_rng(0)
+    lv = hierarchy.levels[0]
+    grasps = np.array([rng.choice(lv.n_faces, 3, replace=False) for _ in range(args.batch)])
+    wrenches = primitive_wrenches(lv.midpoints, lv.normals, hierarchy.center)
+    sets = wrenches[grasps].reshape(len(grasps), -1, 6)
+    l1_quality(lv.midpoints[grasps[:100]], lv.normals[grasps[:100]], hierarchy.center)
+    t0 = time.perf_counter()
+    q = l1_quality(lv.midpoints[grasps], lv.normals[grasps], hierarchy.center)
+    t_batch = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    ref = hull_loop(sets)
+    t_loop = time.perf_counter() - t0
+    rows.append(
+        (
+            f"l1_quality on {args.batch} grasps",
+            f"{t_batch:.2f} s",
+            f"ConvexHull loop: {t_loop:.2f} s",
+            f"{t_loop / t_batch:.1f}x, max |dQ| {np.abs(q - ref).max():.1e}",
+        )
+    )
+
+    one, two = restart_times(hierarchy, args.restarts)
+    rows.append((f"{args.restarts} restarts", f"2 workers: {two:.2f} s", f"1 worker: {one:.2f} s", f"{one / two:.2f}x"))
+
+    peak = peak_memory_mib(path)
+    rows.append(("peak memory, whole uncached run", f"{peak:.0f} MiB", "limit: 1024 MiB", f"{peak / 1024:.2f} of limit"))
+
+    print(f"\nmachine: {os.cpu_count()} cores, Python {sys.version.split()[0]}, numpy {np.__version__}")
+    print("| figure | graspkit | baseline | ratio |\n| --- | --- | --- | --- |")
+    for r in rows:
+        print("| " + " | ".join(r) + " |")
+
+
+if __name__ == "__main__":
+    main()
