@@ -77,6 +77,30 @@ def restart_times(hierarchy, n: int) -> tuple[float, float]:
     return out[0], out[1]
 
 
+def _spin(seed: int) -> int:
+    from graspkit.bounds import separated
+
+    sets = np.random.default_rng(seed).normal(size=(20000, 24, 6))
+    for _ in range(4):
+        separated(sets, 1e-7, 64)
+    return seed
+
+
+def machine_parallelism() -> float:
+    """How much faster 2 processes finish a fixed CPU-bound numeric job than 1: this machine's ceiling."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    _spin(0)
+    times = []
+    for workers in (1, 2):
+        t0 = time.perf_counter()
+        with ProcessPoolExecutor(workers, mp_context=mp.get_context("fork")) as pool:
+            list(pool.map(_spin, range(4)))
+        times.append(time.perf_counter() - t0)
+    return times[0] / times[1]
+
+
 def peak_memory_mib(path: Path) -> float:
     """Peak resident memory of a whole uncached `graspkit run` (its own process)."""
     with tempfile.TemporaryDirectory() as tmp:
@@ -146,6 +170,8 @@ def main() -> None:
 
     one, two = restart_times(hierarchy, args.restarts)
     rows.append((f"{args.restarts} restarts", f"2 workers: {two:.2f} s", f"1 worker: {one:.2f} s", f"{one / two:.2f}x"))
+    ceiling = machine_parallelism()
+    rows.append(("machine ceiling: fixed numeric job", "2 processes", "1 process", f"{ceiling:.2f}x"))
 
     peak = peak_memory_mib(path)
     rows.append(("peak memory, whole uncached run", f"{peak:.0f} MiB", "limit: 1024 MiB", f"{peak / 1024:.2f} of limit"))

@@ -56,13 +56,14 @@ def _solve6(a: np.ndarray, x: np.ndarray) -> bool:
 
 @njit(cache=True, nogil=True)
 def transferred_facet_bounds(
-    wrenches: np.ndarray, rows: np.ndarray, simplices: np.ndarray, decide: np.ndarray
+    wrenches: np.ndarray, rows: np.ndarray, simplices: np.ndarray, decide: np.ndarray, max_facets: int
 ) -> np.ndarray:
     """Upper bounds on Q for candidate grasps, from the anchor's facets transferred to each.
 
     wrenches (F, k, 6) per-face primitive wrenches; rows (P, m) candidate faces in the anchor's
     slot order; simplices (T, 6) the anchor's facets as flat indices slot * k + edge, binding
-    first; decide (P,) stop refining a candidate once its bound is below this value.
+    first; decide (P,) stop refining a candidate once its bound is below this value; only the
+    first `max_facets` facets are tried (a looser but still valid bound).
     """
     n_rows, m = rows.shape
     k = wrenches.shape[1]
@@ -78,7 +79,7 @@ def transferred_facet_bounds(
                 for c in range(6):
                     pts[s * k + e, c] = wrenches[f, e, c]
         best = np.inf
-        for t in range(simplices.shape[0]):
+        for t in range(min(max_facets, simplices.shape[0])):
             for i in range(6):
                 for c in range(6):
                     a[i, c] = pts[simplices[t, i], c]

@@ -324,6 +324,200 @@ def plugins(
 
 
 @app.command()
+def sample(
+    mesh: Path | None = typer.Argument(None, help="OFF, PLY, OBJ or STL mesh (default: the shipped meshes/bean.off)."),
+    contacts: int = typer.Option(3, "--contacts", "-m", min=2, help="Number of point contacts m."),
+    mu: float = typer.Option(1.0, "--mu", min=0.0, help="Coulomb friction coefficient."),
+    cone_edges: int = typer.Option(8, "--cone-edges", min=3, help="Edges k of the linearised friction cone."),
+    reach: float = typer.Option(0.5, "--reach", "-r", min=0.0, help="Reachability bound r: only grasps with R <= r are kept."),
+    alpha: float = typer.Option(4.0, "--alpha", min=0.0, help="Penalty factor alpha of Eq. (2) (reported objective)."),
+    samples: int = typer.Option(50_000, "--samples", "-n", min=1, help="Reachable grasps per batch N."),
+    batches: int = typer.Option(1, "--batches", min=1, help="Independent batches; batch i uses seed + i."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the first batch."),
+    exhaustive: bool = typer.Option(False, "--exhaustive", help="Compute every hull (no bound pruning); same grasps, slower."),
+    json_out: str | None = typer.Option(None, "--json", help="Write the result as JSON to PATH ('-' for stdout)."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress or summary."),
+) -> None:
+    """Sec. V-E baseline: best of N reachable grasps drawn uniformly from MESH's faces, per batch."""
+    import numpy as np
+
+    from graspkit import baselines, result
+    from graspkit import hierarchy as hier
+    from graspkit import mesh as meshmod
+
+    path = str(mesh) if mesh is not None else str(DEFAULT_MESH)
+    log = (lambda msg: None) if quiet else (lambda msg: typer.echo(msg, err=True))
+    try:
+        check_output(json_out)
+        t0 = time.perf_counter()
+        model = meshmod.load(path)
+        hierarchy = hier.build(model, 0)
+        t1 = time.perf_counter()
+        level = hierarchy.levels[0]
+        if level.n_faces < contacts:
+            raise GraspkitError(path, f"mesh has {level.n_faces} faces, fewer than {contacts} contacts")
+        evaluator = baselines.L1Level(baselines.primitive_wrenches(level.midpoints, level.normals, hierarchy.center, mu, cone_edges))
+        runs, extra = [], []
+        for i in range(batches):
+            try:
+                b = baselines.sample_batch(level, hierarchy.center, contacts, reach, samples, np.random.default_rng(seed + i),
+                                           evaluator=evaluator, exhaustive=exhaustive)  # fmt: skip
+            except ValueError as exc:
+                raise GraspkitError(path, str(exc)) from None
+            runs.append(baselines.batch_run(b, level, seed + i, reach, alpha))
+            extra.append({"batch": i, "draws": b.draws, "reachable": b.size, "exact_evaluations": b.evaluations, "seconds": b.seconds})
+            log(f"  batch {i + 1}/{batches} seed {seed + i}: Q {b.quality:.4f}  R {b.reachability:.3f}  "
+                f"{b.draws} draws for {b.size} reachable, {b.evaluations} exact hulls, {b.seconds:.1f}s")  # fmt: skip
+        t2 = time.perf_counter()
+    except GraspkitError as exc:
+        fail(str(exc))
+        return
+    params = {"method": "sample", "contacts": contacts, "mu": mu, "cone_edges": cone_edges, "reach": reach, "alpha": alpha,
+              "levels": 0, "samples": samples, "batches": batches, "quality": "l1", "reachability": "centroid",
+              "seed": seed, "restarts": batches, "exhaustive": exhaustive, "version": __version__}  # fmt: skip
+    doc = result.build(path, model, hierarchy, runs, params, {"load_s": t1 - t0, "search_s": t2 - t1})
+    by_seed = {e["batch"] + seed: e for e in extra}
+    for r in doc["runs"]:
+        r["sampling"] = by_seed[r["seed"]]
+    doc["draws"] = int(sum(e["draws"] for e in extra))
+    if json_out is not None:
+        result.write_json(doc, json_out)
+    if not quiet:
+        g = doc["grasp"]
+        print(f"best sampled grasp: Q {g['quality']:.4f}  R {g['reachability']:.3f} (bound {reach})  "
+              f"force-closed {'yes' if g['force_closed'] else 'no'}\nfaces {g['faces']}  draws {doc['draws']}  "
+              f"exact hulls {doc['evaluations']}  time {t2 - t1:.2f}s", file=sys.stderr if json_out == "-" else sys.stdout)  # fmt: skip
+
+
+@app.command()
+def close(
+    mesh: Path | None = typer.Argument(None, help="OFF, PLY, OBJ or STL mesh (default: the shipped meshes/bean.off)."),
+    contacts: int = typer.Option(3, "--contacts", "-m", min=2, help="Number of point contacts m."),
+    mu: float = typer.Option(1.0, "--mu", min=0.0, help="Coulomb friction coefficient."),
+    cone_edges: int = typer.Option(8, "--cone-edges", min=3, help="Edges k of the linearised friction cone."),
+    reach: float = typer.Option(0.5, "--reach", "-r", min=0.0, help="Reachability bound r (reported objective)."),
+    alpha: float = typer.Option(4.0, "--alpha", min=0.0, help="Penalty factor alpha of Eq. (2)."),
+    levels: int = typer.Option(4, "--levels", min=0, help="Coarsening steps u (the starts are top-level faces, as in `run`)."),
+    top_faces: int = typer.Option(100, "--top-faces", min=4, help="Faces o wanted at the top level (Eq. 3)."),
+    init: str = typer.Option("random", "--init", help="Initialiser of the starts: 'random', 'kmeans' or a plugin's."),
+    opt: list[str] = typer.Option([], "--opt", metavar="KEY=VALUE", help="Strategy option, repeatable (as in `run`)."),
+    approach: str = typer.Option("normal", "--approach", help="Approach line: 'normal' (start face's inward normal) or 'center' (towards the centre of mass)."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the first start set; run i uses seed + i (as in `run`)."),
+    restarts: int = typer.Option(1, "--restarts", min=1, help="Start sets, as `run --restarts`."),
+    json_out: str | None = typer.Option(None, "--json", help="Write the result as JSON to PATH ('-' for stdout)."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress or summary."),
+) -> None:
+    """Sec. V-F baseline: close one virtual fingertip per contact along an approach line onto MESH.
+
+    The starts are exactly `run`'s with --no-collision and the same options (top-level faces of the
+    initialiser); each fingertip starts outside the object and stops at the first hit.
+    """
+    from graspkit import baselines, multilevel, result
+    from graspkit import hierarchy as hier
+    from graspkit import mesh as meshmod
+
+    path = str(mesh) if mesh is not None else str(DEFAULT_MESH)
+    try:
+        check_output(json_out)
+        if approach not in ("normal", "center"):
+            raise GraspkitError("--approach", f"must be 'normal' or 'center', got {approach!r}")
+        built, strategy_options = build_strategies("l1", "centroid", "adaptive", init, opt, mu, cone_edges)
+        strategies = multilevel.Strategies(built["quality"], built["reachability"], built["neighborhood"],
+                                           built["initializer"], reach=reach, alpha=alpha)  # fmt: skip
+        t0 = time.perf_counter()
+        model = meshmod.load(path)
+        hierarchy = hier.build(model, levels, top_faces)
+        t1 = time.perf_counter()
+        if hierarchy.levels[-1].n_faces < contacts:
+            raise GraspkitError(path, f"top level has {hierarchy.levels[-1].n_faces} faces, fewer than {contacts} contacts")
+        problem = multilevel.Problem(hierarchy, strategies)
+        top = hierarchy.levels[-1]
+        closer = baselines.Closer(hierarchy.levels[0], hierarchy.center, mu, cone_edges)
+        runs, closings = [], []
+        for i in range(restarts):
+            for start in multilevel.starts_for(problem, contacts, seed + i):
+                c = closer.close(top.midpoints[start], top.normals[start], approach, reach, alpha, start)
+                runs.append(baselines.closing_run(c, seed + i, hierarchy.levels[0]))
+                closings.append(c)
+        t2 = time.perf_counter()
+    except GraspkitError as exc:
+        fail(str(exc))
+        return
+    params = {"method": "close", "approach": approach, "contacts": contacts, "mu": mu, "cone_edges": cone_edges,
+              "reach": reach, "alpha": alpha, "levels": levels, "top_faces": top_faces, "init": init,
+              "options": strategy_options, "quality": "l1", "reachability": "centroid", "seed": seed,
+              "restarts": restarts, "version": __version__}  # fmt: skip
+    doc = result.build(path, model, hierarchy, runs, params, {"load_s": t1 - t0, "search_s": t2 - t1})
+    # result.build ranks runs best first (stable); patch in the hit points, which are not face centroids
+    order = sorted(range(len(runs)), key=lambda i: -runs[i].objective)
+    for r, i in zip(doc["runs"], order, strict=True):
+        c = closings[i]
+        g = r["grasp"]
+        g["points"], g["normals"] = c.points.tolist(), c.normals.tolist()
+        g["points_input"] = model.to_input(c.points).tolist()
+        g["closing"] = {"hit": c.hit, "origins": c.origins.tolist(), "directions": c.directions.tolist(),
+                        "travel": c.travel.tolist(), "notes": c.notes}  # fmt: skip
+    doc["grasp"] = doc["runs"][0]["grasp"]
+    if json_out is not None:
+        result.write_json(doc, json_out)
+    if not quiet:
+        g = doc["grasp"]
+        print(f"best closed grasp of {len(runs)}: Q {g['quality']:.4f}  R {g['reachability']:.3f} (bound {reach})  "
+              f"objective {g['objective']:.4f}  force-closed {'yes' if g['force_closed'] else 'no'}\nfaces {g['faces']}",
+              file=sys.stderr if json_out == "-" else sys.stdout)  # fmt: skip
+
+
+@app.command()
+def experiment(
+    name: str = typer.Argument(..., help="levels, neighbors, complexity, neighborhood, sampling, heuristic or contacts."),
+    meshes: list[Path] = typer.Argument(..., help="One or more meshes."),
+    runs: int = typer.Option(100, "--runs", min=1, help="Runs per mesh and setting (heuristic: kmeans start sets of 20)."),
+    out: str = typer.Option("experiments", "--out", "-o", help="Directory for NAME.csv, NAME.json and the PNGs."),
+    seed: int = typer.Option(0, "--seed", help="Seed of run 0; run i uses seed + i."),
+    levels: str | None = typer.Option(None, "--levels", help="Coarsening steps: a comma list for `levels` (default 0,1,2,3,4,6,8,10), else one number (default 4; `neighbors` 10)."),
+    top_faces: int = typer.Option(100, "--top-faces", min=4, help="Faces o wanted at the top level."),
+    samples: int = typer.Option(50_000, "--samples", min=1, help="`sampling`: reachable grasps per batch."),
+    contacts: str | None = typer.Option(None, "--contacts", help="`contacts`: comma list of m (default 3,4,5)."),
+    workers: int = typer.Option(0, "--workers", min=0, help="Processes (0: one per core)."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
+) -> None:
+    """Run (or resume from OUT/NAME.csv) one of the paper's experiments of Sec. V and plot it."""
+    from graspkit import experiments, multilevel
+    from graspkit import mesh as meshmod
+
+    try:
+        def ints(flag: str, value: str | None) -> list[int] | None:
+            if value is None:
+                return None
+            try:
+                vals = [int(v) for v in value.split(",") if v.strip()]
+            except ValueError:
+                raise GraspkitError(flag, f"expected comma-separated integers, got {value!r}") from None
+            if not vals or min(vals) < 0:
+                raise GraspkitError(flag, f"expected non-negative integers, got {value!r}")
+            return vals
+
+        if name not in experiments.EXPERIMENTS:
+            raise GraspkitError(name, f"unknown experiment; choose one of {', '.join(experiments.EXPERIMENTS)}")
+        lv, ms = ints("--levels", levels), ints("--contacts", contacts)
+        if ms is not None and min(ms) < 2:
+            raise GraspkitError("--contacts", "need at least 2 contacts")
+        if os.path.exists(out) and not os.path.isdir(out):
+            raise GraspkitError(out, "output exists and is not a directory")
+        for m in meshes:
+            meshmod.load(str(m))  # fail before any work on a bad mesh
+        cfg = experiments.Config(runs=runs, seed=seed, levels=lv, top_faces=top_faces, samples=samples, contacts=ms,
+                                 workers=workers or multilevel.default_workers(2))  # fmt: skip
+        summary = experiments.run_experiment(name, [str(m) for m in meshes], cfg, out, progress=not quiet)
+    except GraspkitError as exc:
+        fail(str(exc))
+        return
+    if not quiet:
+        typer.echo(f"graspkit: {name}: {summary['rows']} rows in {os.path.join(out, name + '.csv')}; "
+                   f"summary {name}.json; plots {', '.join(summary['plots'])}", err=True)  # fmt: skip
+
+
+@app.command()
 def version() -> None:
     """Print graspkit's version."""
     typer.echo(__version__)

@@ -111,13 +111,27 @@ class Problem:
 
     def extend(self, grasp: np.ndarray, lv: int) -> np.ndarray:
         """Eq. (5): carry a grasp of level lv + 1 to level lv by 6D nearest-face matching."""
+        matcher, ids = self._matcher(lv)
+        return ids[matcher.match(self.hierarchy.levels[lv + 1].features[grasp])]
+
+    def _matcher(self, lv: int) -> tuple[FaceMatcher, np.ndarray]:
+        """The k-d tree over level lv's allowed faces, and their indices."""
         if lv not in self._matchers:
             ids = np.arange(self.hierarchy.levels[lv].n_faces)
             if self.allowed is not None:
                 ids = np.flatnonzero(self.allowed[lv])
             self._matchers[lv] = (FaceMatcher(self.hierarchy.levels[lv].features[ids]), ids)
-        matcher, ids = self._matchers[lv]
-        return ids[matcher.match(self.hierarchy.levels[lv + 1].features[grasp])]
+        return self._matchers[lv]
+
+    def warm(self) -> None:
+        """Build every level's evaluator and matcher now (e.g. before forking workers)."""
+        for lv in range(self.top + 1):
+            self.objective(lv)
+            if lv < self.top:
+                self._matcher(lv)
+        warm_up = getattr(self._quality.get(0), "warm_up", None)
+        if warm_up is not None:
+            warm_up()
 
     def refine(self, grasp: np.ndarray, lv: int) -> tuple[Climb, LevelObjective]:
         """Alg. 2 on level lv."""
@@ -195,6 +209,7 @@ def run_all(
         return runs
     import multiprocessing as mp
 
+    problem.warm()  # forked workers inherit the per-level data and the compiled kernels
     ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else None)
     out: list[Run] = []
     with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=(problem,)) as pool:

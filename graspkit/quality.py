@@ -181,6 +181,12 @@ class L1Level:
         sets = self.wrenches[np.asarray(faces)].reshape(len(faces), -1, 6)
         return np.array([hull_quality(s) for s in sets])
 
+    def warm_up(self) -> None:
+        """Load the compiled bound kernels now rather than inside the first search step."""
+        rows = np.arange(min(3, len(self.wrenches)), dtype=np.int64)[None]
+        self.bound(rows, rows[0])
+        self.refine(rows, rows[0])
+
     def _set_anchor(self, anchor: np.ndarray) -> None:
         """Cache the anchor hull's binding facets: normals and spanning (slot, edge) indices."""
         key = tuple(int(f) for f in anchor)
@@ -215,10 +221,13 @@ class L1Level:
         support = np.ascontiguousarray(np.einsum("fkc,dc->fdk", self.wrenches[uniq], dirs).max(axis=2))  # (U, D)
         return gathered_support_bound(support, np.ascontiguousarray(inverse, dtype=np.int64))
 
-    def refine(self, rows: np.ndarray, anchor: np.ndarray, decide: np.ndarray | None = None) -> np.ndarray:
+    def refine(
+        self, rows: np.ndarray, anchor: np.ndarray, decide: np.ndarray | None = None, max_facets: int | None = None
+    ) -> np.ndarray:
         """Tight upper bounds for grasps (B, m) whose slot s lies near anchor[s] (transferred facets).
 
-        A candidate's refinement stops once its bound falls below `decide` (default: never).
+        A candidate's refinement stops once its bound falls below `decide` (default: never), or
+        after the anchor's `max_facets` most binding facets (default: all).
         """
         rows = np.ascontiguousarray(rows, dtype=np.int64)
         self._set_anchor(anchor)
@@ -226,4 +235,7 @@ class L1Level:
             return np.full(len(rows), np.inf)
         if decide is None:
             decide = np.full(len(rows), -np.inf)
-        return transferred_facet_bounds(self.wrenches, rows, self._simplices, np.asarray(decide, dtype=np.float64))
+        cap = len(self._simplices) if max_facets is None else int(max_facets)
+        return transferred_facet_bounds(
+            self.wrenches, rows, self._simplices, np.asarray(decide, dtype=np.float64), cap
+        )

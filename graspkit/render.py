@@ -208,10 +208,14 @@ class Open3DRenderer:
     """Open3D's Filament OffscreenRenderer; the slow screen-space effects are off for software GL."""
 
     name = "open3d"
+    #: Filament (0.20, software Vulkan) can stall forever on a frame after the scene changed, so
+    #: every frame gets its own process
+    frames_per_process = 1
     install_hint = "Open3D needs Mesa's drivers: apt-get install libvulkan1 mesa-vulkan-drivers libegl1 libgl1"
 
     def __init__(self) -> None:
         self._renderers: dict[tuple[int, int], Any] = {}
+        self._frame = 0
 
     def _renderer(self, width: int, height: int) -> Any:
         from open3d.visualization import rendering
@@ -235,6 +239,7 @@ class Open3DRenderer:
 
         o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
         r = self._renderer(camera.width, camera.height)
+        self._frame += 1
         r.scene.clear_geometry()
         for k, g in enumerate(merge(scene.geometries)):
             mesh = o3d.geometry.TriangleMesh(
@@ -247,7 +252,7 @@ class Open3DRenderer:
             mat.base_color = [1.0, 1.0, 1.0, 1.0]
             mat.base_roughness = 0.8
             mat.base_reflectance = 0.2
-            r.scene.add_geometry(f"g{k}", mesh, mat)
+            r.scene.add_geometry(f"f{self._frame}g{k}", mesh, mat)  # fresh names: reusing one can stall Filament
         r.scene.scene.set_sun_light(camera.light_direction().tolist(), [1.0, 1.0, 1.0], 60000)
         r.scene.scene.enable_sun_light(True)
         r.scene.scene.set_indirect_light_intensity(20000)
@@ -383,15 +388,20 @@ def load(name: str) -> Any:
     return getattr(importlib.import_module(module), attr)()
 
 
-def install_hint(name: str) -> str:
-    """What to install for renderer `name`, read without starting it."""
+def _attribute(name: str, key: str, default: Any) -> Any:
+    """A class attribute of renderer `name`, read without starting it."""
     try:
         import importlib
 
         module, _, attr = available()[name].partition(":")
-        return str(getattr(getattr(importlib.import_module(module), attr), "install_hint", ""))
+        return getattr(getattr(importlib.import_module(module), attr), key, default)
     except Exception:
-        return ""
+        return default
+
+
+def install_hint(name: str) -> str:
+    """What to install for renderer `name`."""
+    return str(_attribute(name, "install_hint", ""))
 
 
 class RenderFailed(Exception):
@@ -402,7 +412,15 @@ def render_batch(name: str, jobs: list[tuple[Scene, Camera]], timeout: float | N
     """Render every (scene, camera) with renderer `name` in a child process; RenderFailed if it cannot."""
     if name not in available():
         raise RenderFailed(f"unknown renderer {name!r}")
-    timeout = timeout if timeout is not None else 120.0 + 60.0 * len(jobs)
+    per = int(_attribute(name, "frames_per_process", 0) or 0) or max(1, len(jobs))
+    images: list[np.ndarray] = []
+    for start in range(0, len(jobs), per):
+        images += _render_in_child(name, jobs[start : start + per], timeout)
+    return images
+
+
+def _render_in_child(name: str, jobs: list[tuple[Scene, Camera]], timeout: float | None) -> list[np.ndarray]:
+    timeout = timeout if timeout is not None else 90.0 + 30.0 * len(jobs)
     with tempfile.TemporaryDirectory(prefix="graspkit-render-") as tmp:
         job_file, out_file = os.path.join(tmp, "jobs.pkl"), os.path.join(tmp, "images.npz")
         with open(job_file, "wb") as fh:

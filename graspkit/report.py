@@ -297,7 +297,14 @@ def annotate(
         rgb = tuple(int(round(255 * c)) for c in shade(color, 0.3, 0.0))
         if "\n" in text:  # a centred block under a panel: x is its centre
             draw.multiline_text(
-                (x, yy), text, fill=rgb, font=font, anchor="ma", align="center", stroke_width=2, stroke_fill=(255, 255, 255)
+                (x, yy),
+                text,
+                fill=rgb,
+                font=font,
+                anchor="ma",
+                align="center",
+                stroke_width=2,
+                stroke_fill=(255, 255, 255),
             )
         else:
             draw.text((x, yy), text, fill=rgb, font=font, stroke_width=2, stroke_fill=(255, 255, 255))

@@ -137,3 +137,19 @@ def test_level_evaluator_agrees_with_batched_function_and_bounds_hold():
     bound = lvl.bound(faces, faces[0])
     assert np.all(np.maximum(bound, 0.0) >= exact - 1e-9)
     assert np.all(exact[bound <= 0] == 0.0)
+
+
+def test_separation_certificates_are_sound_and_find_most_non_force_closed_grasps():
+    from graspkit.bounds import separated
+
+    rng = np.random.default_rng(11)
+    p = rng.normal(size=(300, 3, 3))
+    p /= np.linalg.norm(p, axis=2, keepdims=True)
+    n = -p + 0.6 * rng.normal(size=p.shape)
+    n /= np.linalg.norm(n, axis=2, keepdims=True)
+    sets = primitive_wrenches(p, n, np.zeros(3)).reshape(300, -1, 6)
+    sep = separated(np.ascontiguousarray(sets), FORCE_CLOSURE_TOL)
+    exact = np.array([hull_quality(s) for s in sets])
+    assert np.all(exact[sep] == 0.0)  # a certificate never lies
+    assert sep.sum() >= 0.6 * (exact == 0).sum()  # and it catches most of them (70% here)
+    assert np.array_equal(l1_quality(p, n, np.zeros(3)), exact)

@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# Regenerate every experiment of docs/results.md (CSV, JSON summary and PNGs in docs/images/results/).
+#
+#   GRASPKIT_SHARED=/path/to/shared bash scripts/reproduce.sh          # the modest setting used in the docs
+#   GRASPKIT_SHARED=/path/to/shared FULL=1 bash scripts/reproduce.sh   # the paper's setting (100 runs each)
+#
+# Interrupted? Run it again: every experiment resumes from its CSV. To start afresh, delete the CSVs.
+# Extra arguments are passed to every `graspkit experiment` call (e.g. --workers 4).
+set -euo pipefail
+: "${GRASPKIT_SHARED:?set GRASPKIT_SHARED to the directory holding meshes/}"
+here="$(cd "$(dirname "$0")/.." && pwd)"
+G="${GRASPKIT:-$here/../venv/bin/graspkit}"
+[ -x "$G" ] || G="$(command -v graspkit)"
+M="$GRASPKIT_SHARED/meshes"
+MESHES=("$M/bunny.off" "$M/dinopet.off" "$M/octopus.off" "$M/stanford-bunny.obj")
+OUT="${OUT:-$here/docs/images/results}"
+if [ "${FULL:-0}" = 1 ]; then
+  R=100; RH=1; RS=100; CONTACTS=3,4,5
+else
+  # modest: what docs/results.md shows (2 shared cores, about half an hour)
+  R=3; RH=1; RS=2; CONTACTS=3,4
+fi
+mkdir -p "$OUT"
+"$G" experiment neighbors "${MESHES[@]}" --out "$OUT" "$@"
+"$G" experiment complexity "${MESHES[@]}" --runs "$((R + 2))" --out "$OUT" "$@"
+"$G" experiment levels "${MESHES[@]}" --runs "$R" --out "$OUT" "$@"
+"$G" experiment heuristic "${MESHES[@]}" --runs "$RH" --out "$OUT" "$@"   # 20 kmeans starts per run
+"$G" experiment sampling "${MESHES[@]}" --runs "$RS" --out "$OUT" "$@"
+"$G" experiment neighborhood "${MESHES[@]}" --runs "$R" --out "$OUT" "$@"
+"$G" experiment contacts "${MESHES[@]}" --runs "$R" --contacts "$CONTACTS" --out "$OUT" "$@"
