@@ -28,7 +28,7 @@ from graspkit.reachability import centroid_reach, penalty
 #: rounding allowance between a bound and the exact value it bounds (as in the search)
 BOUND_SLACK = 1e-9
 #: most draws `draw_reachable` makes before giving up (reachable grasps too rare for this r)
-MAX_DRAWS = 2_000_000_000
+MAX_DRAWS = 1_000_000_000
 
 
 @dataclass
@@ -59,7 +59,8 @@ def draw_reachable(
     kept: list[np.ndarray] = []
     have, draws = 0, 0
     while have < size:
-        if draws >= MAX_DRAWS:
+        # give up at MAX_DRAWS, or early when the acceptance rate so far says it would be reached
+        if draws >= MAX_DRAWS or (draws >= 10 * chunk and (have == 0 or draws / have * size > MAX_DRAWS)):
             raise ValueError(f"only {have} of {size} reachable grasps (r = {reach}) in {draws} draws")
         rows = rng.integers(level.n_faces, size=(chunk, contacts))
         draws += chunk

@@ -161,7 +161,19 @@ def run(
                 )
 
         n_workers = workers or multilevel.default_workers(len(tasks))
-        runs = multilevel.run_all(problem, tasks, n_workers, progress)
+        try:
+            runs = multilevel.run_all(problem, tasks, n_workers, progress)
+        except (GraspkitError, KeyboardInterrupt):
+            raise
+        except Exception as exc:  # a strategy (often a plugin) failed mid-search
+            if os.environ.get("GRASPKIT_DEBUG"):
+                raise
+            raise GraspkitError(
+                path,
+                f"search failed in a strategy (quality {quality}, reachability {reachability}, "
+                f"neighborhood {neighborhood}, init {init}): {type(exc).__name__}: {exc} "
+                "(set GRASPKIT_DEBUG=1 for the traceback)",
+            ) from None
         t3 = time.perf_counter()
     except GraspkitError as exc:
         fail(str(exc))
@@ -316,8 +328,13 @@ def plugins(
     verbose: bool = typer.Option(False, "--verbose", "-v", help="Also show entry points and options."),
 ) -> None:
     """List every registered strategy per group, with its package, version and description."""
+    from graspkit import render
+
     for line in registry.listing(verbose):
         typer.echo(line)
+    typer.echo("renderer (entry point group graspkit.renderer):")
+    for name, value in render.available().items():
+        typer.echo(f"  {name:<14} {value}")
     bad = registry.broken()
     if bad:
         typer.echo(f"{len(bad)} broken plugin(s): " + ", ".join(f"{e.group} {e.name!r} ({e.source})" for e in bad))

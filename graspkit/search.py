@@ -121,7 +121,7 @@ class LevelObjective:
         certain = ub <= FORCE_CLOSURE_TOL  # proven not force-closed: theta = -penalty exactly
         state.offer(np.flatnonzero(certain), -pen[certain])
         open_ = np.flatnonzero(~certain)
-        order = open_[np.lexsort((open_, -(ub[open_] - pen[open_])))]
+        order = open_[np.argsort(pen[open_] - ub[open_], kind="stable")]  # ties keep index order
         refine = getattr(self.quality, "refine", None)
         pos, batch = 0, 16
         # cheap-bound order, in growing batches: the running best rises early, so the tight
@@ -136,7 +136,7 @@ class LevelObjective:
                 done = take[ub[take] <= FORCE_CLOSURE_TOL]
                 state.offer(done, -pen[done])
                 take = take[ub[take] > FORCE_CLOSURE_TOL]
-            take = take[np.lexsort((take, -(ub[take] - pen[take])))]
+            take = take[np.argsort(pen[take] - ub[take], kind="stable")]
             for i in take.tolist():
                 if ub[i] - pen[i] < state.theta - BOUND_SLACK:
                     break
@@ -170,8 +170,16 @@ def product(sets: list[np.ndarray]) -> np.ndarray:
     grids = np.meshgrid(*sets, indexing="ij")
     rows = np.stack([g.reshape(-1) for g in grids], axis=1)
     s = np.sort(rows, axis=1)
-    rows = rows[np.all(s[:, 1:] != s[:, :-1], axis=1)]
-    _, first = np.unique(np.sort(rows, axis=1), axis=0, return_index=True)
+    distinct = np.all(s[:, 1:] != s[:, :-1], axis=1)
+    rows, s = rows[distinct], s[distinct]
+    base = int(s.max()) + 1 if len(s) else 1
+    if base ** s.shape[1] < 2**62:  # one int64 key per unordered set
+        key = np.zeros(len(s), dtype=np.int64)
+        for col in s.T:
+            key = key * base + col
+        _, first = np.unique(key, return_index=True)
+    else:
+        _, first = np.unique(s, axis=0, return_index=True)
     return rows[np.sort(first)]
 
 

@@ -40,7 +40,7 @@ def reference_reach(points: np.ndarray) -> np.ndarray:
     return np.sqrt(((points - c) ** 2).sum(axis=2)).mean(axis=1)
 
 
-@pytest.mark.parametrize("reach, size", [(0.5, 400), (0.2, 400), (0.05, 200)])
+@pytest.mark.parametrize("reach, size", [(0.5, 400), (0.2, 400), (0.12, 200)])
 def test_best_of_batch_equals_brute_force(bean_level, reach, size):
     level, center = bean_level
     rows, draws = baselines.draw_reachable(level, 3, reach, size, np.random.default_rng(3))
@@ -68,6 +68,12 @@ def test_batch_with_duplicates_and_no_force_closure(bean_level):
     q = l1_quality(level.midpoints[rows], level.normals[rows], center)
     i, best, _ = baselines.best_exact(evaluator, rows)
     assert best == pytest.approx(q.max(), abs=1e-12) and i == int(np.argmax(q))
+
+
+def test_unreachable_bound_fails_fast(bean_level):
+    level, _ = bean_level
+    with pytest.raises(ValueError, match="reachable"):
+        baselines.draw_reachable(level, 3, 0.001, 10, np.random.default_rng(0), chunk=10_000)
 
 
 def test_draw_counts_are_the_draws_of_the_generator(bean_level):

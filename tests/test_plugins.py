@@ -54,6 +54,13 @@ class WrongArity:
         return np.zeros(len(points))
 
 
+class FailsLater:
+    """Loads fine, raises on its first evaluation (a bug in a plugin's numerics)."""
+
+    def __call__(self, points, normals, center):
+        raise FloatingPointError("division by zero in my metric")
+
+
 class BadOptions:
     options = ("mu",)
 
@@ -71,6 +78,7 @@ broken-import = graspkit_fake_missing_dependency:Metric
 raises = graspkit_fake_plugin:Raises
 not-callable = graspkit_fake_plugin:NotCallable
 wrong-arity = graspkit_fake_plugin:WrongArity
+fails-later = graspkit_fake_plugin:FailsLater
 """
 
 
@@ -280,6 +288,19 @@ def test_cli_runs_with_a_plugin_strategy_and_records_its_options(fake_plugin, tm
     doc = json.loads((tmp_path / "r.json").read_text())
     assert doc["params"]["options"]["reachability"] == {"scale": 0.5}
     assert doc["params"]["options"]["quality"] == {"mu": 0.8, "edges": 8}
+
+
+def test_a_plugin_failing_mid_search_is_a_one_line_error(fake_plugin, tmp_path):
+    from graspkit.shapes import bean, write_off
+
+    mesh = tmp_path / "bean.off"
+    write_off(str(mesh), *bean(2))
+    out = cli("run", str(mesh), "--levels", "1", "--top-faces", "60", "--no-collision", "--quality", "fails-later",
+              "--json", str(tmp_path / "r.json"), path=fake_plugin)  # fmt: skip
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert out.stderr.strip().splitlines()[-1].count("search failed in a strategy (quality fails-later") == 1
+    assert "FloatingPointError: division by zero in my metric" in out.stderr
+    assert not (tmp_path / "r.json").exists()
 
 
 def test_l1_signed_is_l1_where_force_closed_and_a_slope_elsewhere():
