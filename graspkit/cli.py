@@ -392,7 +392,7 @@ def sample(
     params = {"method": "sample", "contacts": contacts, "mu": mu, "cone_edges": cone_edges, "reach": reach, "alpha": alpha,
               "levels": 0, "samples": samples, "batches": batches, "quality": "l1", "reachability": "centroid",
               "seed": seed, "restarts": batches, "exhaustive": exhaustive, "version": __version__}  # fmt: skip
-    doc = result.build(path, model, hierarchy, runs, params, {"load_s": t1 - t0, "search_s": t2 - t1})
+    doc = result.build(path, model, hierarchy, runs, params, {"load_s": t1 - t0, "search_s": t2 - t1}, collision={"enabled": False})
     by_seed = {e["batch"] + seed: e for e in extra}
     for r in doc["runs"]:
         r["sampling"] = by_seed[r["seed"]]
@@ -464,7 +464,7 @@ def close(
               "reach": reach, "alpha": alpha, "levels": levels, "top_faces": top_faces, "init": init,
               "options": strategy_options, "quality": "l1", "reachability": "centroid", "seed": seed,
               "restarts": restarts, "version": __version__}  # fmt: skip
-    doc = result.build(path, model, hierarchy, runs, params, {"load_s": t1 - t0, "search_s": t2 - t1})
+    doc = result.build(path, model, hierarchy, runs, params, {"load_s": t1 - t0, "search_s": t2 - t1}, collision={"enabled": False})
     # result.build ranks runs best first (stable); patch in the hit points, which are not face centroids
     order = sorted(range(len(runs)), key=lambda i: -runs[i].objective)
     for r, i in zip(doc["runs"], order, strict=True):

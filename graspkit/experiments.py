@@ -24,7 +24,6 @@ import time
 from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
-from itertools import combinations
 from pathlib import Path
 from typing import Any
 
@@ -36,7 +35,7 @@ COLUMNS = [
     "experiment", "mesh", "setting", "run", "task_rows", "method", "seed", "start", "levels", "top_faces",
     "faces_top", "faces_level0", "neighborhood", "reach", "contacts", "quality", "reachability", "objective",
     "force_closed", "reachable", "evaluations", "steps", "seconds", "draws", "faces", "level", "n_faces",
-    "nb_min", "nb_q1", "nb_median", "nb_q3", "nb_max", "nb_mean",
+    "nb_min", "nb_q1", "nb_median", "nb_q3", "nb_max", "nb_mean", "candidates",
 ]  # fmt: skip
 
 LEVEL_STEPS = [0, 1, 2, 3, 4, 6, 8, 10]  # Sec. V-A
@@ -175,7 +174,7 @@ def _run_row(task: Task, p: dict[str, Any], problem: Any, run: Any, seconds: flo
         "neighborhood": p["neighborhood"], "reach": p["reach"], "contacts": p["contacts"],
         "quality": run.quality, "reachability": run.reachability, "objective": run.objective,
         "force_closed": int(run.quality > 1e-7), "reachable": int(run.reachability <= p["reach"]),
-        "evaluations": run.evaluations, "steps": _fmt(lv.steps for lv in run.levels), "seconds": seconds,
+        "evaluations": run.evaluations, "candidates": sum(lv.candidates for lv in run.levels), "steps": _fmt(lv.steps for lv in run.levels), "seconds": seconds,
         "faces": _fmt(run.faces),
     }  # fmt: skip
 
@@ -216,7 +215,7 @@ def execute(task: Task) -> list[dict[str, Any]]:
         rows.append({"method": "sampling", "seed": seed, "levels": 0, "faces_level0": level0.n_faces,
                      "reach": p["reach"], "contacts": p["contacts"], "quality": b.quality,
                      "reachability": b.reachability, "objective": b.quality, "force_closed": int(b.quality > 1e-7),
-                     "reachable": 1, "evaluations": b.evaluations, "seconds": b.seconds, "draws": b.draws,
+                     "reachable": 1, "evaluations": b.evaluations, "candidates": b.size, "seconds": b.seconds, "draws": b.draws,
                      "faces": _fmt(b.faces)})  # fmt: skip
         return rows
     if task.kind == "heuristic":
@@ -225,7 +224,10 @@ def execute(task: Task) -> list[dict[str, Any]]:
         problem = _problem(p, task.mesh)
         per_seed = math.comb(6, p["contacts"])
         seed = p["seed"] + task.run // per_seed
-        starts = _cached(("starts", task.mesh, p["levels"], p["top_faces"], seed), lambda: multilevel.starts_for(problem, p["contacts"], seed))
+        starts = _cached(
+            ("starts", task.mesh, p["levels"], p["top_faces"], seed),
+            lambda: multilevel.starts_for(problem, p["contacts"], seed),
+        )
         start = starts[task.run % per_seed]
         h = problem.hierarchy
         top = h.levels[-1]
@@ -235,7 +237,7 @@ def execute(task: Task) -> list[dict[str, Any]]:
         rows = [{"method": "closing", "seed": seed, "start": _fmt(start), "reach": p["reach"],
                  "contacts": p["contacts"], "quality": c.quality, "reachability": c.reachability,
                  "objective": c.objective, "force_closed": int(c.quality > 1e-7),
-                 "reachable": int(c.reachability <= p["reach"]), "evaluations": 1,
+                 "reachable": int(c.reachability <= p["reach"]), "evaluations": 1, "candidates": 1,
                  "seconds": time.perf_counter() - t0, "faces": _fmt(c.faces)}]  # fmt: skip
         t0 = time.perf_counter()
         run = multilevel.refine_multilevel(problem, start, seed)
@@ -261,7 +263,7 @@ def read_rows(path: str, name: str) -> list[dict[str, str]]:
     header = next(reader, None)
     if header is None:
         return []
-    if header != COLUMNS:
+    if header != COLUMNS[: len(header)]:  # an older graspkit's CSV lacks only the newest columns
         raise GraspkitError(path, "not a graspkit experiment CSV (unexpected columns); use another --out")
     complete_text = text if text.endswith("\n") else text[: text.rfind("\n") + 1]  # drop a cut-off last line
     rows = [r for r in csv.DictReader(io.StringIO(complete_text)) if None not in r.values() and None not in r]
@@ -280,6 +282,9 @@ def write_atomic(path: str, write: Callable[[Any], None], mode: str = "w") -> No
     try:
         with os.fdopen(fd, mode) as fh:
             write(fh)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; outputs are ordinary files
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -316,9 +321,7 @@ class Progress:
             sys.stderr.write("\n")
 
 
-def run_experiment(
-    name: str, meshes: list[str], cfg: Config, out: str, progress: bool = True
-) -> dict[str, Any]:
+def run_experiment(name: str, meshes: list[str], cfg: Config, out: str, progress: bool = True) -> dict[str, Any]:
     """Run (or resume) experiment `name` on `meshes`; write NAME.csv, NAME.json and the plots into `out`."""
     if name not in EXPERIMENTS:
         raise GraspkitError(name, f"unknown experiment; choose one of {', '.join(EXPERIMENTS)}")
@@ -358,7 +361,7 @@ def run_experiment(
     bar.close()
     rows = read_rows(csv_path, name)
     summary = summarize(name, rows, cfg)
-    summary["plots"] = plot(name, rows, out)
+    summary["plots"] = plot(name, rows, out, [Path(m).stem for m in meshes])
     write_atomic(os.path.join(out, f"{name}.json"), lambda fh: fh.write(json.dumps(summary, indent=2) + "\n"))
     return summary
 
@@ -430,6 +433,7 @@ def summarize(name: str, rows: list[dict[str, str]], cfg: Config) -> dict[str, A
             "reachable_share": len(reachable) / len(g), "force_closed_share": float(_num(g, "force_closed").mean()),
             "quality": _stats(q), "quality_reachable": _stats(_num(reachable, "quality")),
             "reachability": _stats(_num(g, "reachability")), "evaluations": _stats(_num(g, "evaluations")),
+            "candidates": _stats(_num(g, "candidates")),
             "seconds": _stats(_num(g, "seconds")),
         }  # fmt: skip
         if method == "sampling":
@@ -458,6 +462,7 @@ def summarize(name: str, rows: list[dict[str, str]], cfg: Config) -> dict[str, A
 
 
 def _save(fig: Any, path: str) -> str:
+    fig.tight_layout()
     write_atomic(path, lambda fh: fig.savefig(fh, format="png", dpi=110, bbox_inches="tight"), "wb")
     import matplotlib.pyplot as plt
 
@@ -488,11 +493,16 @@ def _box(ax: Any, data: list[np.ndarray], labels: list[str]) -> None:
     ax.grid(axis="y", alpha=0.3)
 
 
-def plot(name: str, rows: list[dict[str, str]], out: str) -> list[str]:
-    """The experiment's PNGs (paper figure style); returns their file names."""
+def plot(name: str, rows: list[dict[str, str]], out: str, order: list[str] | None = None) -> list[str]:
+    """The experiment's PNGs (paper figure style), meshes in `order` first; returns their file names."""
     if not rows:
         return []
-    meshes = list(dict.fromkeys(r["mesh"] for r in rows))
+    import matplotlib
+
+    matplotlib.use("Agg")
+    present = set(r["mesh"] for r in rows)
+    meshes = [m for m in (order or []) if m in present]
+    meshes += [m for m in dict.fromkeys(r["mesh"] for r in rows) if m not in meshes]
     files: list[str] = []
 
     def save(fig: Any, suffix: str) -> None:
@@ -507,7 +517,7 @@ def plot(name: str, rows: list[dict[str, str]], out: str) -> list[str]:
                       "whislo": float(r["nb_min"]), "whishi": float(r["nb_max"]), "mean": float(r["nb_mean"]),
                       "label": r["level"]} for r in g]  # fmt: skip
             ax.bxp(stats, showmeans=True, showfliers=False)
-            ax.set(title=f"{mesh}: 1st-order neighbours (Fig. 7)", xlabel="level", ylabel="faces in ring 1")
+            ax.set(title=f"{mesh}: ring-1 sizes (Fig. 7)", xlabel="level", ylabel="faces in ring 1")
             ax.grid(axis="y", alpha=0.3)
         save(fig, "fig7-ring1")
         return files
@@ -522,16 +532,19 @@ def plot(name: str, rows: list[dict[str, str]], out: str) -> list[str]:
             ax.bar(np.arange(len(settings_)) + j * width, share, width, label=mesh)
         ax.set_xticks(np.arange(len(settings_)) + 0.4 - width / 2, [s.split("=")[1] for s in settings_])
         ax.set(xlabel="coarsening steps", ylabel="reachable grasps (%)", ylim=(0, 105), title="Fig. 4: reachable share")
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
         save(fig, "fig4-reachable")
         fig, axes = _axes(len(meshes))
         for ax, mesh in zip(axes, meshes, strict=True):
             g = _group([r for r in by_mesh[(mesh,)] if r["reachable"] == "1"], "setting")
             _box(ax, [_num(g.get((s,), []), "quality") for s in settings_], [s.split("=")[1] for s in settings_])
-            ax.set(title=f"{mesh}: Q of reachable grasps (Fig. 5)", xlabel="coarsening steps", ylabel="Q")
+            ax.set(title=mesh, xlabel="coarsening steps", ylabel="Q")
+        fig.suptitle("Fig. 5: Q of the reachable grasps (r = 0.5, eta = 1)")
         save(fig, "fig5-quality")
-        fig, axes = _axes(len(meshes), 6.5, 3.0)
-        for ax, mesh in zip(axes, meshes, strict=True):
+        import matplotlib.pyplot as plt
+
+        fig, grid = plt.subplots(len(meshes), 1, figsize=(9.0, 3.0 * len(meshes)), squeeze=False)
+        for ax, mesh in zip(grid[:, 0], meshes, strict=True):
             table = steps_table(by_mesh[(mesh,)])
             us = sorted(table, key=int, reverse=True)
             cols = sorted({int(lv) for t in table.values() for lv in t}, reverse=True)
@@ -540,7 +553,8 @@ def plot(name: str, rows: list[dict[str, str]], out: str) -> list[str]:
             ax.axis("off")
             t = ax.table(cells, rowLabels=[f"u={u}" for u in us], colLabels=[f"L{c}" for c in cols], loc="center")
             t.auto_set_font_size(False)
-            t.set_fontsize(7)
+            t.set_fontsize(8)
+            t.scale(1.0, 1.3)
             ax.set_title(f"{mesh}: max/avg hill-climbing steps per level (Fig. 6)")
         save(fig, "fig6-steps")
         return files
@@ -551,17 +565,24 @@ def plot(name: str, rows: list[dict[str, str]], out: str) -> list[str]:
         save(fig, "fig8-quality")
         return files
     if name in ("neighborhood", "contacts"):
-        cols = ["quality", "evaluations"] if name == "neighborhood" else ["quality"]
-        fig, axes = _axes(len(meshes) * len(cols))
+        cols = ["quality", "evaluations", "candidates"] if name == "neighborhood" else ["quality"]
+        cols = [c for c in cols if len(_num(rows, c))]  # rows of older CSVs may lack candidates
+        import matplotlib.pyplot as plt
+
+        if name == "neighborhood":  # one row of panels per mesh
+            fig, grid = plt.subplots(len(meshes), len(cols), figsize=(4.0 * len(cols), 3.0 * len(meshes)), squeeze=False)
+        else:
+            fig, grid = plt.subplots(1, len(meshes), figsize=(4.0 * len(meshes), 3.2), squeeze=False)
+            grid = grid.T
         for i, mesh in enumerate(meshes):
             g = _group(by_mesh[(mesh,)], "setting")
             order = sorted(g, key=lambda k: _setting_key(k[0]))
             for j, col in enumerate(cols):
-                ax = axes[i * len(cols) + j]
+                ax = grid[i, j]
                 _box(ax, [_num(g[k], col) for k in order], [k[0].split("=")[1] for k in order])
                 fig_no = "Fig. 9" if name == "neighborhood" else "Fig. 13"
-                ax.set(title=f"{mesh}: {col} ({fig_no})", xlabel="eta" if name == "neighborhood" else "contacts m",
-                       ylabel="Q" if col == "quality" else "exact Q evaluations")  # fmt: skip
+                ax.set(title=f"{mesh} ({fig_no})", xlabel="eta" if name == "neighborhood" else "contacts m",
+                       ylabel={"quality": "Q", "evaluations": "exact hulls computed"}.get(col, "grasps compared"))  # fmt: skip
         save(fig, "fig9-eta" if name == "neighborhood" else "fig13-contacts")
         return files
     if name == "sampling":
@@ -569,11 +590,23 @@ def plot(name: str, rows: list[dict[str, str]], out: str) -> list[str]:
         for ax, mesh in zip(axes, meshes, strict=True):
             g = _group(by_mesh[(mesh,)], "method")
             ml, sm = _num(g.get(("multilevel",), []), "quality"), _num(g.get(("sampling",), []), "quality")
-            hi = max(float(np.max(np.concatenate([ml, sm, [1e-3]]))), 1e-3)
-            bins = np.linspace(0, hi * 1.05, 21)
-            ax.hist(sm, bins, color="tab:green", alpha=0.6, label=f"best of batch ({np.mean(_num(g.get(('sampling',), []), 'seconds')):.1f} s)")
-            ax.hist(ml, bins, color="tab:blue", alpha=0.6, label=f"multilevel ({np.mean(_num(g.get(('multilevel',), []), 'seconds')):.1f} s)")
-            ax.set(title=f"{mesh}: Q, r = 0.133 (Fig. 10)", xlabel="Q", ylabel="runs")
+            both = np.concatenate([ml, sm]) if len(ml) + len(sm) else np.array([0.0, 1e-3])
+            bins = np.linspace(0.9 * float(both.min()), 1.05 * float(both.max()) + 1e-9, 21)
+            ax.hist(
+                sm,
+                bins,
+                color="tab:green",
+                alpha=0.6,
+                label=f"best of batch ({np.mean(_num(g.get(('sampling',), []), 'seconds')):.1f} s)",
+            )
+            ax.hist(
+                ml,
+                bins,
+                color="tab:blue",
+                alpha=0.6,
+                label=f"multilevel ({np.mean(_num(g.get(('multilevel',), []), 'seconds')):.1f} s)",
+            )
+            ax.set(title=f"{mesh} (Fig. 10, r = 0.133)", xlabel="Q", ylabel="runs")
             ax.legend(fontsize=8)
         save(fig, "fig10-sampling")
         return files

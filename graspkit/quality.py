@@ -218,8 +218,9 @@ class L1Level:
         dirs = self.directions(anchor)
         uniq, inverse = np.unique(rows, return_inverse=True)
         inverse = inverse.reshape(rows.shape)
-        support = np.ascontiguousarray(np.einsum("fkc,dc->fdk", self.wrenches[uniq], dirs).max(axis=2))  # (U, D)
-        return gathered_support_bound(support, np.ascontiguousarray(inverse, dtype=np.int64))
+        k = self.wrenches.shape[1]
+        support = (self.wrenches[uniq].reshape(-1, 6) @ dirs.T).reshape(len(uniq), k, -1).max(axis=1)  # (U, D)
+        return gathered_support_bound(np.ascontiguousarray(support), np.ascontiguousarray(inverse, dtype=np.int64))
 
     def refine(
         self, rows: np.ndarray, anchor: np.ndarray, decide: np.ndarray | None = None, max_facets: int | None = None

@@ -127,6 +127,9 @@ def write_json(doc: dict[str, Any], target: str) -> None:
     try:
         with os.fdopen(fd, "w") as fh:
             fh.write(text + "\n")
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it private; results are ordinary files
         os.replace(tmp, target)
     except BaseException:
         if os.path.exists(tmp):

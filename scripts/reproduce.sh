@@ -14,17 +14,18 @@ G="${GRASPKIT:-$here/../venv/bin/graspkit}"
 M="$GRASPKIT_SHARED/meshes"
 MESHES=("$M/bunny.off" "$M/dinopet.off" "$M/octopus.off" "$M/stanford-bunny.obj")
 OUT="${OUT:-$here/docs/images/results}"
+# runs per setting: levels, complexity, neighborhood, sampling, contacts; heuristic: sets of 20 kmeans starts
 if [ "${FULL:-0}" = 1 ]; then
-  R=100; RH=1; RS=100; CONTACTS=3,4,5
+  RL=100; RC=100; RN=100; RS=100; RM=100; RH=5; CONTACTS=3,4,5
 else
-  # modest: what docs/results.md shows (2 shared cores, about half an hour)
-  R=3; RH=1; RS=2; CONTACTS=3,4
+  # modest: what docs/results.md shows (2 shared cores, about 45 minutes)
+  RL=20; RC=20; RN=3; RS=6; RM=8; RH=1; CONTACTS=3,4
 fi
 mkdir -p "$OUT"
 "$G" experiment neighbors "${MESHES[@]}" --out "$OUT" "$@"
-"$G" experiment complexity "${MESHES[@]}" --runs "$((R + 2))" --out "$OUT" "$@"
-"$G" experiment levels "${MESHES[@]}" --runs "$R" --out "$OUT" "$@"
-"$G" experiment heuristic "${MESHES[@]}" --runs "$RH" --out "$OUT" "$@"   # 20 kmeans starts per run
+"$G" experiment complexity "${MESHES[@]}" --runs "$RC" --out "$OUT" "$@"
+"$G" experiment levels "${MESHES[@]}" --runs "$RL" --out "$OUT" "$@"
+"$G" experiment heuristic "${MESHES[@]}" --runs "$RH" --out "$OUT" "$@"
 "$G" experiment sampling "${MESHES[@]}" --runs "$RS" --out "$OUT" "$@"
-"$G" experiment neighborhood "${MESHES[@]}" --runs "$R" --out "$OUT" "$@"
-"$G" experiment contacts "${MESHES[@]}" --runs "$R" --contacts "$CONTACTS" --out "$OUT" "$@"
+"$G" experiment neighborhood "${MESHES[@]}" --runs "$RN" --out "$OUT" "$@"
+"$G" experiment contacts "${MESHES[@]}" --runs "$RM" --contacts "$CONTACTS" --out "$OUT" "$@"
