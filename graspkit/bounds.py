@@ -17,8 +17,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+# fast-math without the no-NaN / no-inf assumptions: the kernels use infinities as sentinels
+_FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
-@njit(cache=True, nogil=True)
+
+@njit(cache=True, nogil=True, fastmath=_FAST)
 def _solve6(a: np.ndarray, x: np.ndarray) -> bool:
     """Solve a x = 1 in place by Gaussian elimination with partial pivoting; False if singular."""
     n = 6
@@ -54,7 +57,7 @@ def _solve6(a: np.ndarray, x: np.ndarray) -> bool:
     return True
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, fastmath=_FAST)
 def transferred_facet_bounds(
     wrenches: np.ndarray, rows: np.ndarray, simplices: np.ndarray, decide: np.ndarray, max_facets: int
 ) -> np.ndarray:
