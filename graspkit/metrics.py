@@ -20,11 +20,11 @@ from graspkit.quality import (
     FORCE_CLOSURE_TOL,
     L1,
     L1Level,
+    contact_batch,
     hull_facets,
     primitive_wrenches,
     support_bound,
 )
-from graspkit.registry import Option
 
 
 def signed_from_wrench_sets(sets: np.ndarray) -> np.ndarray:
@@ -49,12 +49,7 @@ def signed_l1_quality(
     points: np.ndarray, normals: np.ndarray, center: np.ndarray, mu: float = 1.0, edges: int = 8
 ) -> np.ndarray:
     """l1-signed of a batch: points and inward normals (B, m, 3), centre (3,) -> (B,)."""
-    p = np.asarray(points, dtype=np.float64)
-    n = np.asarray(normals, dtype=np.float64)
-    if p.ndim == 2:
-        p, n = p[None], n[None]
-    if p.shape != n.shape or p.ndim != 3 or p.shape[-1] != 3:
-        raise ValueError(f"points and normals must both have shape (B, m, 3); got {p.shape}, {n.shape}")
+    p, n = contact_batch(points, normals)
     w = primitive_wrenches(p, n, center, mu, edges)
     return signed_from_wrench_sets(w.reshape(len(w), -1, 6))
 
@@ -63,10 +58,6 @@ class SignedL1(L1):
     """L1 quality, continued below force closure by minus the origin's depth outside the hull."""
 
     description = "L1 quality where force-closed, minus the origin's depth outside the wrench hull elsewhere"
-    options = (
-        Option("mu", float, 1.0, "Coulomb friction coefficient (set from --mu)"),
-        Option("edges", int, 8, "edges k of the linearised friction cone (set from --cone-edges)"),
-    )
 
     def __init__(self, mu: float = 1.0, edges: int = 8) -> None:
         if mu < 0 or edges < 3:

@@ -120,13 +120,19 @@ def l1_quality(
 
     A (m, 3) input is treated as a batch of one.
     """
+    p, n = contact_batch(points, normals)
+    return wrench_set_quality(primitive_wrenches(p, n, center, mu, edges))
+
+
+def contact_batch(points: np.ndarray, normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Validate a batch of contacts for a quality metric: (B, m, 3) float arrays, (m, 3) as B = 1."""
     p = np.asarray(points, dtype=np.float64)
     n = np.asarray(normals, dtype=np.float64)
     if p.ndim == 2:
         p, n = p[None], n[None]
-    if p.shape != n.shape or p.shape[-1] != 3 or p.ndim != 3:
+    if p.shape != n.shape or p.ndim != 3 or p.shape[-1] != 3:
         raise ValueError(f"points and normals must both have shape (B, m, 3); got {p.shape}, {n.shape}")
-    return wrench_set_quality(primitive_wrenches(p, n, center, mu, edges))
+    return p, n
 
 
 FIXED_DIRECTIONS = fixed_directions()

@@ -103,9 +103,8 @@ def load_result(path: str) -> dict[str, Any]:
 
 
 def rebuild(doc: dict[str, Any], result_path: str | None = None) -> tuple[Any, Hierarchy]:
-    """Re-load the result's mesh and rebuild its hierarchy with the result's parameters."""
-    from graspkit import hierarchy as hier
-    from graspkit import mesh as meshmod
+    """Re-load the result's mesh and its hierarchy (cached) with the result's parameters."""
+    from graspkit.cache import load_hierarchy
 
     where = result_path or "result"
     mesh_path = doc["mesh"]["path"]
@@ -116,10 +115,9 @@ def rebuild(doc: dict[str, Any], result_path: str | None = None) -> tuple[Any, H
     if found is None:
         raise GraspkitError(where, f"its mesh {mesh_path} does not exist (the report re-loads the mesh)")
     try:
-        model = meshmod.load(found)
+        model, hierarchy, _ = load_hierarchy(found, int(doc["params"]["levels"]), int(doc["params"]["top_faces"]))
     except GraspkitError as exc:
         raise GraspkitError(where, f"its mesh {exc}") from None
-    hierarchy = hier.build(model, int(doc["params"]["levels"]), int(doc["params"]["top_faces"]))
     want = doc["mesh"].get("faces_per_level")
     if want is not None and list(want) != hierarchy.faces_per_level:
         raise GraspkitError(

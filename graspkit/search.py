@@ -4,9 +4,11 @@ The climber moves to the best grasp of the Cartesian product of the contacts' ne
 (Eq. 4) until none improves theta. Two paths give the same argmax:
 
 - exhaustive: every distinct candidate's Q is computed exactly (with the look-up table);
-- pruned (default): a cheap upper bound on Q (support function of the wrench set) orders the
-  candidates, exact hulls are computed in descending bound order and the scan stops as soon as
-  no remaining bound can reach the best exact objective. Bounds <= 0 prove Q = 0 outright.
+- pruned (default): a cheap upper bound on Q (support values in fixed and anchor-facet
+  directions) orders the candidates; in growing batches the evaluator's `refine` (transferred
+  facets, see bounds.py) tightens the bounds, exact hulls are computed in descending bound order,
+  and the scan stops as soon as no remaining bound can reach the best exact objective. Bounds
+  <= the force-closure tolerance prove Q = 0 outright.
 
 Ties are broken by the candidate's position in the product, identically on both paths.
 """

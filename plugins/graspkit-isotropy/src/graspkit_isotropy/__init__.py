@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from graspkit.quality import FORCE_CLOSURE_TOL, L1, l1_quality
+from graspkit.quality import FORCE_CLOSURE_TOL, L1, contact_batch, l1_quality
 from graspkit.registry import Option
 
 __version__ = "0.1.0"
@@ -69,12 +69,7 @@ class _GraspMatrixMetric:
         self.mu, self.edges, self.gate, self.lever = float(mu), int(edges), bool(gate), float(lever)
 
     def __call__(self, points: np.ndarray, normals: np.ndarray, center: np.ndarray) -> np.ndarray:
-        p = np.asarray(points, dtype=np.float64)
-        n = np.asarray(normals, dtype=np.float64)
-        if p.ndim == 2:
-            p, n = p[None], n[None]
-        if p.shape != n.shape or p.ndim != 3 or p.shape[-1] != 3:
-            raise ValueError(f"points and normals must both have shape (B, m, 3); got {p.shape}, {n.shape}")
+        p, n = contact_batch(points, normals)
         value = _score(singular_values(contact_grams(p, center, self.lever).sum(axis=1)), self.kind)
         if self.gate and len(p):
             value = np.where(l1_quality(p, n, center, self.mu, self.edges) > FORCE_CLOSURE_TOL, value, 0.0)
