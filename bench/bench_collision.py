@@ -57,10 +57,10 @@ def main() -> int:
             t = time.perf_counter()
             exact = ~model.collides(lv0.midpoints, lv0.normals, finger, prefilter=False)
             dt = time.perf_counter() - t
-            same = "identical" if (exact == feas.allowed[0]).all() else f"{int((exact != feas.allowed[0]).sum())} differ"
-            print(
-                f"  fcl on every level-0 face: {dt:.2f} s ({dt / lv0.n_faces * 1e6:.0f} us/face); verdicts {same}"
+            same = (
+                "identical" if (exact == feas.allowed[0]).all() else f"{int((exact != feas.allowed[0]).sum())} differ"
             )
+            print(f"  fcl on every level-0 face: {dt:.2f} s ({dt / lv0.n_faces * 1e6:.0f} us/face); verdicts {same}")
     return 0
 
 

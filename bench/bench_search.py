@@ -106,7 +106,17 @@ def peak_memory_mib(path: Path) -> float:
     with tempfile.TemporaryDirectory() as tmp:
         env = dict(os.environ, GRASPKIT_CACHE=tmp)
         subprocess.run(
-            [sys.executable, "-m", "graspkit", "run", str(path), "--no-cache", "--quiet", "--json", os.path.join(tmp, "r.json")],
+            [
+                sys.executable,
+                "-m",
+                "graspkit",
+                "run",
+                str(path),
+                "--no-cache",
+                "--quiet",
+                "--json",
+                os.path.join(tmp, "r.json"),
+            ],
             check=True,
             env=env,
         )
@@ -130,7 +140,14 @@ def main() -> None:
         t0 = time.perf_counter()
         cache.load_hierarchy(path, 4, 100)
         cached = time.perf_counter() - t0
-    rows.append(("hierarchy build (load, clean, decimate, levels)", f"{build:.2f} s", f"cached: {cached:.2f} s", f"{build / cached:.1f}x"))
+    rows.append(
+        (
+            "hierarchy build (load, clean, decimate, levels)",
+            f"{build:.2f} s",
+            f"cached: {cached:.2f} s",
+            f"{build / cached:.1f}x",
+        )
+    )
     print(f"levels {hierarchy.faces_per_level}", file=sys.stderr)
 
     seeds = list(range(args.seeds))
@@ -174,7 +191,9 @@ def main() -> None:
     rows.append(("machine ceiling: fixed numeric job", "2 processes", "1 process", f"{ceiling:.2f}x"))
 
     peak = peak_memory_mib(path)
-    rows.append(("peak memory, whole uncached run", f"{peak:.0f} MiB", "limit: 1024 MiB", f"{peak / 1024:.2f} of limit"))
+    rows.append(
+        ("peak memory, whole uncached run", f"{peak:.0f} MiB", "limit: 1024 MiB", f"{peak / 1024:.2f} of limit")
+    )
 
     print(f"\nmachine: {os.cpu_count()} cores, Python {sys.version.split()[0]}, numpy {np.__version__}")
     print("| figure | graspkit | baseline | ratio |\n| --- | --- | --- | --- |")

@@ -59,14 +59,14 @@ def _solve6(a: np.ndarray, x: np.ndarray) -> bool:
 
 @njit(cache=True, nogil=True, fastmath=_FAST)
 def transferred_facet_bounds(
-    wrenches: np.ndarray, rows: np.ndarray, simplices: np.ndarray, decide: np.ndarray, max_facets: int
+    wrenches: np.ndarray, rows: np.ndarray, first: np.ndarray, then: np.ndarray, decide: np.ndarray
 ) -> np.ndarray:
-    """Upper bounds on Q for candidate grasps, from the anchor's facets transferred to each.
+    """Upper bounds on Q for candidate grasps, from facets transferred to each.
 
     wrenches (F, k, 6) per-face primitive wrenches; rows (P, m) candidate faces in the anchor's
-    slot order; simplices (T, 6) the anchor's facets as flat indices slot * k + edge, binding
-    first; decide (P,) stop refining a candidate once its bound is below this value; only the
-    first `max_facets` facets are tried (a looser but still valid bound).
+    slot order; first (T1, 6) then (T2, 6) the facets to walk, as flat indices slot * k + edge,
+    most binding first; decide (P,) stop a candidate's walk once its bound is below this value.
+    Any subset of facets gives a valid (if looser) bound; inf when no facet applies.
     """
     n_rows, m = rows.shape
     k = wrenches.shape[1]
@@ -75,6 +75,7 @@ def transferred_facet_bounds(
     pts = np.empty((n, 6))
     a = np.empty((6, 6))
     x = np.empty(6)
+    n_first = first.shape[0]
     for p in range(n_rows):
         for s in range(m):
             f = rows[p, s]
@@ -82,10 +83,11 @@ def transferred_facet_bounds(
                 for c in range(6):
                     pts[s * k + e, c] = wrenches[f, e, c]
         best = np.inf
-        for t in range(min(max_facets, simplices.shape[0])):
+        for t in range(n_first + then.shape[0]):
             for i in range(6):
+                j = first[t, i] if t < n_first else then[t - n_first, i]
                 for c in range(6):
-                    a[i, c] = pts[simplices[t, i], c]
+                    a[i, c] = pts[j, c]
             if not _solve6(a, x):
                 continue
             norm = 0.0

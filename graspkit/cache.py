@@ -22,7 +22,7 @@ from graspkit import hierarchy as hier
 from graspkit import mesh as meshmod
 
 #: bump when mesh cleaning, normalisation or coarsening changes what they produce
-FORMAT = 1
+FORMAT = 2
 
 
 def cache_dir() -> Path:

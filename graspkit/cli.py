@@ -95,14 +95,18 @@ def run(
     exhaustive: bool = typer.Option(
         False, "--exhaustive", help="Evaluate every candidate exactly (no bound pruning); same grasps, slower."
     ),
-    no_cache: bool = typer.Option(False, "--no-cache", help="Rebuild the hierarchy instead of reusing the on-disk cache."),
+    no_cache: bool = typer.Option(
+        False, "--no-cache", help="Rebuild the hierarchy instead of reusing the on-disk cache."
+    ),
     json_out: str | None = typer.Option(None, "--json", help="Write the result as JSON to PATH ('-' for stdout)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress or summary on stderr/stdout."),
     finger_radius: float | None = typer.Option(
         None, "--finger-radius", help="Fingertip sphere radius, input mesh units (default: 0.05 x the object radius)."
     ),
     finger_length: float = typer.Option(
-        0.0, "--finger-length", help="Capsule length behind the fingertip along the approach, input units (0: a sphere)."
+        0.0,
+        "--finger-length",
+        help="Capsule length behind the fingertip along the approach, input units (0: a sphere).",
     ),
     no_collision: bool = typer.Option(False, "--no-collision", help="Skip the python-fcl fingertip collision checks."),
     report_dir: str | None = typer.Option(None, "--report", help="Also write a PNG + index.html report into DIR."),
@@ -134,7 +138,11 @@ def run(
             raise GraspkitError(
                 path, f"top level has {hierarchy.levels[-1].n_faces} faces, fewer than {contacts} contacts"
             )
-        feas = None if no_collision else fingertip_feasibility(path, model, hierarchy, finger_radius, finger_length, contacts)
+        feas = (
+            None
+            if no_collision
+            else fingertip_feasibility(path, model, hierarchy, finger_radius, finger_length, contacts)
+        )
         if feas is not None:
             strategies.initializer = feas_initializer(strategies.initializer)
         problem = multilevel.Problem(
@@ -286,7 +294,9 @@ def check_report(report_dir: str | None, renderer: str) -> None:
         )
 
 
-def write_report(doc: dict[str, Any], hierarchy: Any, out: str, renderer: str, width: int, height: int, quiet: bool) -> None:
+def write_report(
+    doc: dict[str, Any], hierarchy: Any, out: str, renderer: str, width: int, height: int, quiet: bool
+) -> None:
     """Write the PNG report; a GraspkitError becomes the one-line error and exit code 2."""
     from graspkit import report
 
@@ -346,12 +356,16 @@ def sample(
     contacts: int = typer.Option(3, "--contacts", "-m", min=2, help="Number of point contacts m."),
     mu: float = typer.Option(1.0, "--mu", min=0.0, help="Coulomb friction coefficient."),
     cone_edges: int = typer.Option(8, "--cone-edges", min=3, help="Edges k of the linearised friction cone."),
-    reach: float = typer.Option(0.5, "--reach", "-r", min=0.0, help="Reachability bound r: only grasps with R <= r are kept."),
+    reach: float = typer.Option(
+        0.5, "--reach", "-r", min=0.0, help="Reachability bound r: only grasps with R <= r are kept."
+    ),
     alpha: float = typer.Option(4.0, "--alpha", min=0.0, help="Penalty factor alpha of Eq. (2) (reported objective)."),
     samples: int = typer.Option(50_000, "--samples", "-n", min=1, help="Reachable grasps per batch N."),
     batches: int = typer.Option(1, "--batches", min=1, help="Independent batches; batch i uses seed + i."),
     seed: int = typer.Option(0, "--seed", help="Seed of the first batch."),
-    exhaustive: bool = typer.Option(False, "--exhaustive", help="Compute every hull (no bound pruning); same grasps, slower."),
+    exhaustive: bool = typer.Option(
+        False, "--exhaustive", help="Compute every hull (no bound pruning); same grasps, slower."
+    ),
     json_out: str | None = typer.Option(None, "--json", help="Write the result as JSON to PATH ('-' for stdout)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress or summary."),
 ) -> None:
@@ -373,7 +387,9 @@ def sample(
         level = hierarchy.levels[0]
         if level.n_faces < contacts:
             raise GraspkitError(path, f"mesh has {level.n_faces} faces, fewer than {contacts} contacts")
-        evaluator = baselines.L1Level(baselines.primitive_wrenches(level.midpoints, level.normals, hierarchy.center, mu, cone_edges))
+        evaluator = baselines.L1Level(
+            baselines.primitive_wrenches(level.midpoints, level.normals, hierarchy.center, mu, cone_edges)
+        )
         runs, extra = [], []
         for i in range(batches):
             try:
@@ -382,7 +398,15 @@ def sample(
             except ValueError as exc:
                 raise GraspkitError(path, str(exc)) from None
             runs.append(baselines.batch_run(b, level, seed + i, reach, alpha))
-            extra.append({"batch": i, "draws": b.draws, "reachable": b.size, "exact_evaluations": b.evaluations, "seconds": b.seconds})
+            extra.append(
+                {
+                    "batch": i,
+                    "draws": b.draws,
+                    "reachable": b.size,
+                    "exact_evaluations": b.evaluations,
+                    "seconds": b.seconds,
+                }
+            )
             log(f"  batch {i + 1}/{batches} seed {seed + i}: Q {b.quality:.4f}  R {b.reachability:.3f}  "
                 f"{b.draws} draws for {b.size} reachable, {b.evaluations} exact hulls, {b.seconds:.1f}s")  # fmt: skip
         t2 = time.perf_counter()
@@ -392,7 +416,9 @@ def sample(
     params = {"method": "sample", "contacts": contacts, "mu": mu, "cone_edges": cone_edges, "reach": reach, "alpha": alpha,
               "levels": 0, "samples": samples, "batches": batches, "quality": "l1", "reachability": "centroid",
               "seed": seed, "restarts": batches, "exhaustive": exhaustive, "version": __version__}  # fmt: skip
-    doc = result.build(path, model, hierarchy, runs, params, {"load_s": t1 - t0, "search_s": t2 - t1}, collision={"enabled": False})
+    doc = result.build(
+        path, model, hierarchy, runs, params, {"load_s": t1 - t0, "search_s": t2 - t1}, collision={"enabled": False}
+    )
     by_seed = {e["batch"] + seed: e for e in extra}
     for r in doc["runs"]:
         r["sampling"] = by_seed[r["seed"]]
@@ -414,11 +440,17 @@ def close(
     cone_edges: int = typer.Option(8, "--cone-edges", min=3, help="Edges k of the linearised friction cone."),
     reach: float = typer.Option(0.5, "--reach", "-r", min=0.0, help="Reachability bound r (reported objective)."),
     alpha: float = typer.Option(4.0, "--alpha", min=0.0, help="Penalty factor alpha of Eq. (2)."),
-    levels: int = typer.Option(4, "--levels", min=0, help="Coarsening steps u (the starts are top-level faces, as in `run`)."),
+    levels: int = typer.Option(
+        4, "--levels", min=0, help="Coarsening steps u (the starts are top-level faces, as in `run`)."
+    ),
     top_faces: int = typer.Option(100, "--top-faces", min=4, help="Faces o wanted at the top level (Eq. 3)."),
     init: str = typer.Option("random", "--init", help="Initialiser of the starts: 'random', 'kmeans' or a plugin's."),
     opt: list[str] = typer.Option([], "--opt", metavar="KEY=VALUE", help="Strategy option, repeatable (as in `run`)."),
-    approach: str = typer.Option("normal", "--approach", help="Approach line: 'normal' (start face's inward normal) or 'center' (towards the centre of mass)."),
+    approach: str = typer.Option(
+        "normal",
+        "--approach",
+        help="Approach line: 'normal' (start face's inward normal) or 'center' (towards the centre of mass).",
+    ),
     seed: int = typer.Option(0, "--seed", help="Seed of the first start set; run i uses seed + i (as in `run`)."),
     restarts: int = typer.Option(1, "--restarts", min=1, help="Start sets, as `run --restarts`."),
     json_out: str | None = typer.Option(None, "--json", help="Write the result as JSON to PATH ('-' for stdout)."),
@@ -446,7 +478,9 @@ def close(
         hierarchy = hier.build(model, levels, top_faces)
         t1 = time.perf_counter()
         if hierarchy.levels[-1].n_faces < contacts:
-            raise GraspkitError(path, f"top level has {hierarchy.levels[-1].n_faces} faces, fewer than {contacts} contacts")
+            raise GraspkitError(
+                path, f"top level has {hierarchy.levels[-1].n_faces} faces, fewer than {contacts} contacts"
+            )
         problem = multilevel.Problem(hierarchy, strategies)
         top = hierarchy.levels[-1]
         closer = baselines.Closer(hierarchy.levels[0], hierarchy.center, mu, cone_edges)
@@ -464,7 +498,9 @@ def close(
               "reach": reach, "alpha": alpha, "levels": levels, "top_faces": top_faces, "init": init,
               "options": strategy_options, "quality": "l1", "reachability": "centroid", "seed": seed,
               "restarts": restarts, "version": __version__}  # fmt: skip
-    doc = result.build(path, model, hierarchy, runs, params, {"load_s": t1 - t0, "search_s": t2 - t1}, collision={"enabled": False})
+    doc = result.build(
+        path, model, hierarchy, runs, params, {"load_s": t1 - t0, "search_s": t2 - t1}, collision={"enabled": False}
+    )
     # result.build ranks runs best first (stable); patch in the hit points, which are not face centroids
     order = sorted(range(len(runs)), key=lambda i: -runs[i].objective)
     for r, i in zip(doc["runs"], order, strict=True):
@@ -486,12 +522,20 @@ def close(
 
 @app.command()
 def experiment(
-    name: str = typer.Argument(..., help="levels, neighbors, complexity, neighborhood, sampling, heuristic or contacts."),
+    name: str = typer.Argument(
+        ..., help="levels, neighbors, complexity, neighborhood, sampling, heuristic or contacts."
+    ),
     meshes: list[Path] = typer.Argument(..., help="One or more meshes."),
-    runs: int = typer.Option(100, "--runs", min=1, help="Runs per mesh and setting (heuristic: kmeans start sets of 20)."),
+    runs: int = typer.Option(
+        100, "--runs", min=1, help="Runs per mesh and setting (heuristic: kmeans start sets of 20)."
+    ),
     out: str = typer.Option("experiments", "--out", "-o", help="Directory for NAME.csv, NAME.json and the PNGs."),
     seed: int = typer.Option(0, "--seed", help="Seed of run 0; run i uses seed + i."),
-    levels: str | None = typer.Option(None, "--levels", help="Coarsening steps: a comma list for `levels` (default 0,1,2,3,4,6,8,10), else one number (default 4; `neighbors` 10)."),
+    levels: str | None = typer.Option(
+        None,
+        "--levels",
+        help="Coarsening steps: a comma list for `levels` (default 0,1,2,3,4,6,8,10), else one number (default 4; `neighbors` 10).",
+    ),
     top_faces: int = typer.Option(100, "--top-faces", min=4, help="Faces o wanted at the top level."),
     samples: int = typer.Option(50_000, "--samples", min=1, help="`sampling`: reachable grasps per batch."),
     contacts: str | None = typer.Option(None, "--contacts", help="`contacts`: comma list of m (default 3,4,5)."),
@@ -503,6 +547,7 @@ def experiment(
     from graspkit import mesh as meshmod
 
     try:
+
         def ints(flag: str, value: str | None) -> list[int] | None:
             if value is None:
                 return None

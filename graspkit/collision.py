@@ -103,7 +103,9 @@ class Fingertip:
 # ---------------------------------------------------------------- pure numpy core
 
 
-def fingertip_segments(points: np.ndarray, inward_normals: np.ndarray, finger: Fingertip) -> tuple[np.ndarray, np.ndarray]:
+def fingertip_segments(
+    points: np.ndarray, inward_normals: np.ndarray, finger: Fingertip
+) -> tuple[np.ndarray, np.ndarray]:
     """Axis ends (tip centre c = p + r u, back end c + L u) of fingertips at contacts, (N, 3) each."""
     out = -np.asarray(inward_normals, dtype=np.float64)
     tip = np.asarray(points, dtype=np.float64) + finger.radius * out
@@ -126,7 +128,9 @@ def segment_distance(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndar
     safe_a, safe_e = np.where(a > eps, a, 1.0), np.where(e > eps, e, 1.0)
     denom = a * e - b * b
     # s on the first segment: unconstrained optimum for non-parallel segments, else 0
-    s = np.where(denom > eps * np.maximum(a * e, eps), np.clip((b * f - c * e) / np.where(denom > 0, denom, 1.0), 0, 1), 0.0)
+    s = np.where(
+        denom > eps * np.maximum(a * e, eps), np.clip((b * f - c * e) / np.where(denom > 0, denom, 1.0), 0, 1), 0.0
+    )
     s = np.where(a > eps, s, 0.0)
     s = np.where((e <= eps) & (a > eps), np.clip(-c / safe_a, 0.0, 1.0), s)  # second segment is a point
     t = np.where(e > eps, (b * s + f) / safe_e, 0.0)

@@ -570,7 +570,9 @@ def plot(name: str, rows: list[dict[str, str]], out: str, order: list[str] | Non
         import matplotlib.pyplot as plt
 
         if name == "neighborhood":  # one row of panels per mesh
-            fig, grid = plt.subplots(len(meshes), len(cols), figsize=(4.0 * len(cols), 3.0 * len(meshes)), squeeze=False)
+            fig, grid = plt.subplots(
+                len(meshes), len(cols), figsize=(4.0 * len(cols), 3.0 * len(meshes)), squeeze=False
+            )
         else:
             fig, grid = plt.subplots(1, len(meshes), figsize=(4.0 * len(meshes), 3.2), squeeze=False)
             grid = grid.T

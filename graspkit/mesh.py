@@ -1,8 +1,8 @@
 """Reading, validating, cleaning and normalising triangle meshes.
 
-The core works on plain arrays; Open3D is used only to read files and for its fast cleaning
-primitives. A `Mesh` is always in the paper's normalised frame: centroid at the origin and the
-farthest vertex at distance 1 (Sec. V), with the transform kept for reporting.
+The core works on plain arrays; Open3D is used only to read files. A `Mesh` is always in the
+paper's normalised frame: centroid at the origin and the farthest vertex at distance 1 (Sec. V),
+with the transform kept for reporting.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from graspkit.errors import GraspkitError
 
@@ -71,11 +72,38 @@ def signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
     return float(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6.0)
 
 
+def unique_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Distinct rows of a 2D array in lexicographic order, each one's first index, and the inverse.
+
+    Like np.unique(a, axis=0, return_index=True, return_inverse=True) but several times faster
+    (one stable lexsort instead of a structured-dtype sort); -0.0 and 0.0 count as equal.
+    """
+    order = np.lexsort(a.T[::-1])
+    s = a[order]
+    new = np.ones(len(a), dtype=bool)
+    new[1:] = np.any(s[1:] != s[:-1], axis=1)
+    inverse = np.empty(len(a), dtype=np.int64)
+    inverse[order] = np.cumsum(new) - 1
+    return s[new], order[new], inverse
+
+
+def directed_edges(faces: np.ndarray) -> np.ndarray:
+    """The three directed edges of every face, (3F, 2): face i owns rows 3i .. 3i + 2."""
+    return faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+
+
+def edge_ids(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Undirected edge id of each directed edge (as `directed_edges`) and each edge's face count."""
+    _, _, inverse = unique_rows(np.sort(directed_edges(faces), axis=1))
+    return inverse, np.bincount(inverse)
+
+
 def is_closed(faces: np.ndarray) -> bool:
     """True when every undirected edge is shared by exactly two faces."""
-    edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    _, counts = np.unique(edges, axis=0, return_counts=True)
-    return bool(len(counts) and np.all(counts == 2))
+    if not len(faces):
+        return False
+    _, uses = edge_ids(faces)
+    return bool(np.all(uses == 2))
 
 
 def center_of_mass(vertices: np.ndarray, faces: np.ndarray, closed: bool) -> np.ndarray:
@@ -167,8 +195,7 @@ def clean_arrays(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, n
 def clean_indexed(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
     """`clean_arrays`, also returning each kept face's index in the input."""
     notes: list[str] = []
-    uniq, inverse = np.unique(vertices, axis=0, return_inverse=True)
-    inverse = inverse.reshape(-1)
+    uniq, _, inverse = unique_rows(vertices)
     if len(uniq) < len(vertices):
         notes.append(f"merged {len(vertices) - len(uniq)} duplicate vertices")
     faces = inverse[faces]
@@ -179,7 +206,7 @@ def clean_indexed(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, 
         notes.append(f"dropped {int((~keep).sum())} degenerate (zero-area) faces")
     source = np.flatnonzero(keep)
     faces = faces[keep]
-    _, first = np.unique(np.sort(faces, axis=1), axis=0, return_index=True)
+    _, first, _ = unique_rows(np.sort(faces, axis=1))
     if len(first) < len(faces):
         notes.append(f"dropped {len(faces) - len(first)} duplicate faces")
     first = np.sort(first)
@@ -190,26 +217,75 @@ def clean_indexed(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, 
     return uniq[used], remap[faces], source, notes
 
 
+@njit(cache=True)
+def _orientation_flips(indptr: np.ndarray, neighbours: np.ndarray, opposed: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Breadth-first 2-colouring of the face graph: flip[g] = flip[f] xor opposed[f -> g].
+
+    Each connected component keeps its lowest-index face as read. False when the constraints
+    conflict (a non-orientable surface such as a Moebius strip).
+    """
+    n = len(indptr) - 1
+    flip = np.full(n, -1, dtype=np.int8)
+    queue = np.empty(n, dtype=np.int64)
+    ok = True
+    for seed in range(n):
+        if flip[seed] >= 0:
+            continue
+        flip[seed] = 0
+        head, tail = 0, 1
+        queue[0] = seed
+        while head < tail:
+            f = queue[head]
+            head += 1
+            for e in range(indptr[f], indptr[f + 1]):
+                g = neighbours[e]
+                want = flip[f] ^ opposed[e]
+                if flip[g] < 0:
+                    flip[g] = want
+                    queue[tail] = g
+                    tail += 1
+                elif flip[g] != want:
+                    ok = False
+    return flip, ok
+
+
+def consistent_orientation(faces: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Faces re-wound so that the two faces of every manifold edge traverse it in opposite
+    directions, and whether that is possible. Edges of more than two faces are ignored."""
+    directed = directed_edges(faces)
+    ids, uses = edge_ids(faces)
+    half = np.flatnonzero(uses[ids] == 2)
+    half = half[np.argsort(ids[half], kind="stable")].reshape(-1, 2)  # the two uses of each edge
+    forward = directed[:, 0] < directed[:, 1]
+    same = (forward[half[:, 0]] == forward[half[:, 1]]).astype(np.int8)  # same direction: one flips
+    src = np.concatenate([half[:, 0], half[:, 1]]) // 3
+    dst = np.concatenate([half[:, 1], half[:, 0]]) // 3
+    order = np.argsort(src, kind="stable")
+    indptr = np.zeros(len(faces) + 1, dtype=np.int64)
+    indptr[1:] = np.cumsum(np.bincount(src, minlength=len(faces)))
+    flip, ok = _orientation_flips(indptr, dst[order].astype(np.int64), np.concatenate([same, same])[order])
+    if not ok:
+        return faces, False
+    out = faces.copy()
+    out[flip == 1] = out[flip == 1][:, [0, 2, 1]]
+    return out, True
+
+
 def orient_outward(vertices: np.ndarray, faces: np.ndarray, closed: bool) -> tuple[np.ndarray, list[str]]:
-    """Orient faces consistently (Open3D) and outward by the sign of the enclosed volume.
+    """Orient faces consistently and outward by the sign of the enclosed volume.
 
     For an open mesh the volume is taken about the vertex centroid, a heuristic that holds for
     scans with holes; the note says so.
     """
-    import open3d as o3d
-
     notes: list[str] = []
-    mesh = o3d.geometry.TriangleMesh(
-        o3d.utility.Vector3dVector(vertices), o3d.utility.Vector3iVector(faces.astype(np.int32))
-    )
-    if mesh.orient_triangles():
-        oriented = np.asarray(mesh.triangles, dtype=np.int64)
+    oriented, ok = consistent_orientation(faces)
+    if ok:
         flips = int(np.any(oriented != faces, axis=1).sum())
         if flips:
             notes.append(f"re-oriented {flips} faces for consistency")
         faces = oriented
     else:
-        notes.append("faces cannot be oriented consistently (non-orientable or non-manifold); kept as read")
+        notes.append("faces cannot be oriented consistently (non-orientable surface); kept as read")
     if signed_volume(vertices - vertices.mean(axis=0), faces) < 0:
         faces = faces[:, [0, 2, 1]]
         notes.append("flipped all faces to point outward")

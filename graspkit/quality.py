@@ -50,16 +50,22 @@ def tangents(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def primitive_wrenches(
     points: np.ndarray, normals: np.ndarray, center: np.ndarray, mu: float = 1.0, edges: int = 8
 ) -> np.ndarray:
-    """Cone-edge wrenches of contacts: (..., 3) points and normals -> (..., edges, 6)."""
+    """Cone-edge wrenches of contacts: (..., 3) points and normals -> (..., edges, 6).
+
+    Torques are linear in the force, so arm x f_ij = arm x n + mu (cos t_j arm x a + sin t_j arm x b):
+    three cross products per contact instead of one per cone edge.
+    """
     p = np.asarray(points, dtype=np.float64)
     n = np.asarray(normals, dtype=np.float64)
     n = n / np.linalg.norm(n, axis=-1, keepdims=True)
     a, b = tangents(n)
     t = 2.0 * np.pi * np.arange(edges) / edges
-    forces = n[..., None, :] + mu * (np.cos(t)[:, None] * a[..., None, :] + np.sin(t)[:, None] * b[..., None, :])
-    arm = (p - np.asarray(center, dtype=np.float64))[..., None, :]
-    torques = np.cross(np.broadcast_to(arm, forces.shape), forces)
-    return np.concatenate([forces, torques], axis=-1)
+    cos, sin = mu * np.cos(t)[:, None], mu * np.sin(t)[:, None]
+    arm = p - np.asarray(center, dtype=np.float64)
+    out = np.empty(p.shape[:-1] + (edges, 6))
+    for part, (base, da, db) in enumerate([(n, a, b), (np.cross(arm, n), np.cross(arm, a), np.cross(arm, b))]):
+        out[..., 3 * part : 3 * part + 3] = base[..., None, :] + cos * da[..., None, :] + sin * db[..., None, :]
+    return out
 
 
 def hull_facets(wrenches: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
@@ -169,23 +175,77 @@ class L1Level:
       wrenches (contact slot, cone edge). The candidate's wrenches with the same (slot, edge)
       span a hyperplane whose normal is, for a neighbour, almost exactly one of its own facet
       normals, so the bound is almost exact where the cheap one is loose.
+
+    A neighbour's hull can have binding facets the anchor's lacks. `learn` adds the most binding
+    facets of a candidate just evaluated exactly to the transferred set (walked first), so the
+    candidates after it that share such a facet are pruned without a hull of their own.
     """
 
     #: cap on how many facet normals of the anchor grasp's hull serve as cheap bound directions
     max_anchor_directions = 96
     #: how many of the anchor's binding facets are transferred to candidates (all, in practice)
     transferred_facets = 4096
+    #: anchor facets walked in a batch's cheap pass (`refine(..., part="first")`)
+    first_facets = 16
+    #: how many of an evaluated candidate's most binding facets `learn` adds
+    learned_facets = 8
+    #: at most this many evaluated hulls are kept for `learn` and for the next anchor
+    kept_hulls = 256
 
     def __init__(self, wrenches: np.ndarray) -> None:
         self.wrenches = np.ascontiguousarray(wrenches, dtype=np.float64)  # (F, k, 6)
         self._anchor_key: tuple[int, ...] | None = None
         self._directions = FIXED_DIRECTIONS
         self._simplices = np.zeros((0, 6), dtype=np.int64)
+        self._learned = np.zeros((0, 6), dtype=np.int64)
+        self._hulls: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray] | None] = {}
+
+    def _hull(self, key: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray] | None:
+        """Qhull's (equations, simplices) of the grasp `key` (sorted faces), None if flat or failed.
+
+        Hulls computed since the anchor last changed are kept, for `learn` and the next anchor.
+        """
+        if key in self._hulls:
+            return self._hulls[key]
+        try:
+            hull = ConvexHull(self.wrenches[list(key)].reshape(-1, 6), qhull_options=QHULL_OPTIONS)
+            entry = (hull.equations, hull.simplices)
+        except (QhullError, ValueError):
+            entry = None
+        if len(self._hulls) >= self.kept_hulls:
+            self._hulls.clear()
+        self._hulls[key] = entry
+        return entry
+
+    def _binding(self, key: tuple[int, ...], row: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
+        """Normals and spanning simplices of up to `count` facets of the hull of `key`, binding first.
+
+        Simplices are flat indices slot * k + edge in the slot order of `row` (the same faces as
+        `key`). A real facet takes at most 3 wrenches of one contact (they lie in a 2D affine
+        plane); more come only from Qhull's joggle and would span a singular system, so such
+        simplices are dropped.
+        """
+        entry = self._hull(key)
+        if entry is None:
+            return np.zeros((0, 6)), np.zeros((0, 6), dtype=np.int64)
+        equations, simplices = entry
+        order = np.argsort(-equations[:, -1], kind="stable")
+        k = self.wrenches.shape[1]
+        simplices = simplices[order].astype(np.int64)
+        per_slot = (simplices[:, :, None] // k == np.arange(len(key))).sum(axis=1)
+        simplices = simplices[per_slot.max(axis=1) <= 3][:count]
+        perm = np.argsort(row, kind="stable")  # key slot j holds row slot perm[j]
+        return equations[order[:count], :-1], perm[simplices // k] * k + simplices % k
 
     def evaluate(self, faces: np.ndarray) -> np.ndarray:
-        """Exact Q for grasps (B, m) of face indices."""
-        sets = self.wrenches[np.asarray(faces)].reshape(len(faces), -1, 6)
-        return np.array([hull_quality(s) for s in sets])
+        """Exact Q for grasps (B, m) of face indices: the smallest facet offset, 0 if not force-closed."""
+        out = np.zeros(len(faces))
+        for i, row in enumerate(np.sort(np.asarray(faces), axis=1).tolist()):
+            entry = self._hull(tuple(row))
+            if entry is not None:
+                depth = float(-entry[0][:, -1].max())
+                out[i] = depth if depth > FORCE_CLOSURE_TOL else 0.0
+        return out
 
     def warm_up(self) -> None:
         """Load the compiled bound kernels now rather than inside the first search step."""
@@ -199,19 +259,24 @@ class L1Level:
         if key == self._anchor_key:
             return
         self._anchor_key = key
+        self._learned = np.zeros((0, 6), dtype=np.int64)
         self._directions, self._simplices = FIXED_DIRECTIONS, np.zeros((0, 6), dtype=np.int64)
-        try:
-            hull = ConvexHull(self.wrenches[list(key)].reshape(-1, 6), qhull_options=QHULL_OPTIONS)
-        except (QhullError, ValueError):
+        sorted_key = tuple(sorted(key))
+        entry = self._hull(sorted_key)
+        self._hulls = {sorted_key: entry}
+        if entry is None:
             return
-        order = np.argsort(-hull.equations[:, -1], kind="stable")
-        normals = hull.equations[order[: self.max_anchor_directions], :-1]
-        self._directions = np.concatenate([normals, FIXED_DIRECTIONS])
-        # a real facet takes at most 3 wrenches of one contact (they lie in a 2D affine plane);
-        # more come only from Qhull's joggle and would span a singular system
-        simplices = hull.simplices[order].astype(np.int64)
-        per_slot = (simplices[:, :, None] // self.wrenches.shape[1] == np.arange(len(key))).sum(axis=1)
-        self._simplices = simplices[per_slot.max(axis=1) <= 3][: self.transferred_facets]
+        normals, self._simplices = self._binding(sorted_key, np.asarray(key), self.transferred_facets)
+        self._directions = np.concatenate([normals[: self.max_anchor_directions], FIXED_DIRECTIONS])
+
+    def learn(self, row: np.ndarray) -> int:
+        """Add the most binding facets of `row` (slot order of the anchor, evaluated exactly) to the
+        transferred set; returns how many facets the set now holds beyond the anchor's own."""
+        key = tuple(sorted(int(f) for f in row))
+        if key in self._hulls and self._anchor_key is not None:
+            new = self._binding(key, np.asarray(row), self.learned_facets)[1]
+            self._learned = np.concatenate([self._learned, new])
+        return len(self._learned)
 
     def directions(self, anchor: np.ndarray) -> np.ndarray:
         """Cheap-bound directions for grasps near `anchor`."""
@@ -229,20 +294,32 @@ class L1Level:
         return gathered_support_bound(np.ascontiguousarray(support), np.ascontiguousarray(inverse, dtype=np.int64))
 
     def refine(
-        self, rows: np.ndarray, anchor: np.ndarray, decide: np.ndarray | None = None, max_facets: int | None = None
+        self,
+        rows: np.ndarray,
+        anchor: np.ndarray,
+        decide: np.ndarray | None = None,
+        part: str = "all",
+        learned_from: int = 0,
     ) -> np.ndarray:
         """Tight upper bounds for grasps (B, m) whose slot s lies near anchor[s] (transferred facets).
 
-        A candidate's refinement stops once its bound falls below `decide` (default: never), or
-        after the anchor's `max_facets` most binding facets (default: all).
+        The learned facets from `learned_from` on are walked first, then the anchor's: all of them
+        (`part` "all"), the `first_facets` most binding ("first", the cheap pass over a batch), the
+        others ("rest", for the candidates that pass left open) or none ("none": learned facets
+        only). A candidate's walk stops
+        once its bound falls below `decide` (default: never).
         """
         rows = np.ascontiguousarray(rows, dtype=np.int64)
         self._set_anchor(anchor)
-        if not len(self._simplices) or not len(rows):
+        own = {
+            "all": slice(None),
+            "first": slice(self.first_facets),
+            "rest": slice(self.first_facets, None),
+            "none": slice(0),
+        }[part]
+        first, then = self._learned[learned_from:], self._simplices[own]
+        if not (len(first) or len(then)) or not len(rows):
             return np.full(len(rows), np.inf)
         if decide is None:
             decide = np.full(len(rows), -np.inf)
-        cap = len(self._simplices) if max_facets is None else int(max_facets)
-        return transferred_facet_bounds(
-            self.wrenches, rows, self._simplices, np.asarray(decide, dtype=np.float64), cap
-        )
+        return transferred_facet_bounds(self.wrenches, rows, first, then, np.asarray(decide, dtype=np.float64))

@@ -125,6 +125,8 @@ class LevelObjective:
         open_ = np.flatnonzero(~certain)
         order = open_[np.argsort(pen[open_] - ub[open_], kind="stable")]  # ties keep index order
         refine = getattr(self.quality, "refine", None)
+        staged = refine is not None and hasattr(self.quality, "learn")  # refine(part=..., learned_from=...)
+        learned = 0  # facets the evaluator has learned from this call's exact hulls so far
         pos, batch = 0, 16
         # cheap-bound order, in growing batches: the running best rises early, so the tight
         # bounds of later batches can stop after a few facets
@@ -132,18 +134,36 @@ class LevelObjective:
             take = order[pos : pos + batch]
             pos, batch = pos + batch, min(2 * batch, 1024)
             take = take[ub[take] - pen[take] >= state.theta - BOUND_SLACK]
-            if refine is not None:
+            seen = learned
+            parts = ("first", "rest") if staged else ("all",)
+            for part in parts if refine is not None else ():
+                # the most binding facets for the whole batch, the rest for the few they left open
                 decide = np.maximum(FORCE_CLOSURE_TOL, state.theta + pen[take] - BOUND_SLACK)
-                ub[take] = np.minimum(ub[take], refine(rows[take], anchor, decide))
+                if staged:
+                    tight = refine(rows[take], anchor, decide, part=part, learned_from=0 if part == "first" else seen)
+                else:
+                    tight = refine(rows[take], anchor, decide)
+                ub[take] = np.minimum(ub[take], tight)
                 done = take[ub[take] <= FORCE_CLOSURE_TOL]
                 state.offer(done, -pen[done])
-                take = take[ub[take] > FORCE_CLOSURE_TOL]
+                take = take[(ub[take] > FORCE_CLOSURE_TOL) & (ub[take] - pen[take] >= state.theta - BOUND_SLACK)]
             take = take[np.argsort(pen[take] - ub[take], kind="stable")]
             for i in take.tolist():
                 if ub[i] - pen[i] < state.theta - BOUND_SLACK:
                     break
+                if learned > seen:  # facets of hulls evaluated since this batch was refined
+                    decide = np.array([max(FORCE_CLOSURE_TOL, state.theta + pen[i] - BOUND_SLACK)])
+                    extra = refine(rows[i : i + 1], anchor, decide, part="none", learned_from=seen)
+                    ub[i] = min(ub[i], float(extra[0]))
+                    if ub[i] <= FORCE_CLOSURE_TOL:
+                        state.offer(np.array([i]), np.array([-pen[i]]))
+                        continue
+                    if ub[i] - pen[i] < state.theta - BOUND_SLACK:
+                        continue
                 theta = float(self.exact(keys[i : i + 1])[0] - pen[i])
                 state.offer(np.array([i]), np.array([theta]))
+                if staged:
+                    learned = self.quality.learn(rows[i])
         return state.index, state.theta
 
 

@@ -278,7 +278,22 @@ def test_cli_reports_the_finger_model_and_clearances(tmp_path):
     out = tmp_path / "r.json"
     runner = CliRunner()
     res = runner.invoke(
-        app, ["run", str(path), "--levels", "1", "--top-faces", "100", "--finger-radius", "0.2", "--workers", "1", "--json", str(out), "-q"]
+        app,
+        [
+            "run",
+            str(path),
+            "--levels",
+            "1",
+            "--top-faces",
+            "100",
+            "--finger-radius",
+            "0.2",
+            "--workers",
+            "1",
+            "--json",
+            str(out),
+            "-q",
+        ],
     )
     assert res.exit_code == 0, res.output
     doc = json.loads(out.read_text())
@@ -291,7 +306,9 @@ def test_cli_reports_the_finger_model_and_clearances(tmp_path):
     assert len(g["clearance"]) == 3 and min(g["clearance"]) > 0 and g["collision_free"]
     # no contact can be clearer than the tolerance: the contact face itself is that close
     assert max(g["clearance"]) <= c["finger"]["tolerance"] + 1e-9
-    res = runner.invoke(app, ["run", str(path), "--levels", "1", "--no-collision", "--workers", "1", "--json", str(out), "-q"])
+    res = runner.invoke(
+        app, ["run", str(path), "--levels", "1", "--no-collision", "--workers", "1", "--json", str(out), "-q"]
+    )
     assert res.exit_code == 0 and json.loads(out.read_text())["collision"] == {"enabled": False}
 
 

@@ -102,3 +102,65 @@ def test_formats_read_through_open3d(tmp_path, suffix):
     o3d.io.write_triangle_mesh(str(path), mesh)
     m = meshmod.load(path)
     assert len(m.faces) == len(f) and m.closed
+
+
+def test_unique_rows_matches_numpy():
+    rng = np.random.default_rng(4)
+    for a in (rng.integers(0, 5, size=(500, 3)), rng.integers(0, 4, size=(300, 2)).astype(float) / 3):
+        uniq, first, inverse = meshmod.unique_rows(a)
+        want, want_first, want_inverse = np.unique(a, axis=0, return_index=True, return_inverse=True)
+        assert np.array_equal(uniq, want) and np.array_equal(first, want_first)
+        assert np.array_equal(inverse, want_inverse.reshape(-1)) and np.array_equal(uniq[inverse], a)
+    # signed zeros are one vertex
+    assert len(meshmod.unique_rows(np.array([[0.0, 1.0, 2.0], [-0.0, 1.0, 2.0]]))[0]) == 1
+
+
+def _consistent(faces: np.ndarray) -> bool:
+    """Every edge shared by two faces is traversed in opposite directions (independent check)."""
+    directed = {}
+    for f in faces.tolist():
+        for a, b in ((f[0], f[1]), (f[1], f[2]), (f[2], f[0])):
+            directed[(a, b)] = directed.get((a, b), 0) + 1
+    return all(count == 1 for count in directed.values())
+
+
+def test_orientation_matches_open3d_and_handles_several_components():
+    import open3d as o3d
+
+    rng = np.random.default_rng(9)
+    v, f = icosphere(2)
+    v2, f2 = np.vstack([v, v + 3.0]), np.vstack([f, f[:, [0, 2, 1]] + len(v)])  # second shell inside out
+    flipped = f2.copy()
+    flip = rng.random(len(f2)) < 0.4
+    flipped[flip] = flipped[flip][:, [0, 2, 1]]
+    assert not _consistent(flipped)
+    ours, ok = meshmod.consistent_orientation(flipped)
+    assert ok and _consistent(ours)
+    assert np.array_equal(np.sort(ours, axis=1), np.sort(flipped, axis=1))  # same triangles, re-wound
+    mesh = o3d.geometry.TriangleMesh(
+        o3d.utility.Vector3dVector(v2), o3d.utility.Vector3iVector(flipped.astype(np.int32))
+    )
+    assert mesh.orient_triangles()
+    theirs = np.asarray(mesh.triangles)
+    same = np.array([tuple(b) in {tuple(np.roll(a, r)) for r in range(3)} for a, b in zip(ours, theirs, strict=True)])
+    # each shell's orientation is fixed up to one flip of the whole shell (the seed face's winding)
+    for shell in (same[: len(f)], same[len(f) :]):
+        assert shell.all() or not shell.any()
+
+
+def test_a_moebius_strip_cannot_be_oriented():
+    n = 12  # a strip of 2n triangles whose ends are glued with a half twist
+    t = 2 * np.pi * np.arange(n) / n
+    v = np.concatenate([np.stack([np.cos(t), np.sin(t), np.full(n, s)], axis=1) for s in (-0.2, 0.2)])
+    faces = []
+    for i in range(n):
+        j = (i + 1) % n
+        a, b, c, d = i, j, i + n, j + n
+        if j == 0:  # the twist: bottom meets top
+            b, d = d, b
+        faces += [[a, b, d], [a, d, c]]
+    faces = np.array(faces)
+    oriented, ok = meshmod.consistent_orientation(faces)
+    assert not ok and np.array_equal(oriented, faces)
+    _, notes = meshmod.orient_outward(v, faces, False)
+    assert any("cannot be oriented" in note for note in notes)

@@ -153,3 +153,59 @@ def test_separation_certificates_are_sound_and_find_most_non_force_closed_grasps
     assert np.all(exact[sep] == 0.0)  # a certificate never lies
     assert sep.sum() >= 0.6 * (exact == 0).sum()  # and it catches most of them (70% here)
     assert np.array_equal(l1_quality(p, n, np.zeros(3)), exact)
+
+
+def _sphere_level(n: int = 60, seed: int = 3):
+    rng = np.random.default_rng(seed)
+    pts = rng.normal(size=(n, 3))
+    pts /= np.linalg.norm(pts, axis=1, keepdims=True)
+    return L1().for_level(pts, -pts, np.zeros(3)), rng
+
+
+def test_every_transferred_facet_part_is_a_valid_bound():
+    """Valid: >= Q, and <= 0 only where Q = 0 (not force-closed)."""
+    lvl, rng = _sphere_level()
+    anchor = np.array([0, 1, 2])
+    while lvl.evaluate(anchor[None])[0] == 0.0:
+        anchor = rng.choice(60, 3, replace=False)
+    rows = np.array([rng.choice(60, 3, replace=False) for _ in range(200)])
+    exact = lvl.evaluate(rows)
+    for part in ("all", "first", "rest"):
+        assert np.all(np.maximum(lvl.refine(rows, anchor, part=part), 0.0) >= exact - 1e-9), part
+    # the walk of all facets is the tightest, and stopping at `decide` never goes below it
+    full = lvl.refine(rows, anchor)
+    assert np.all(full <= np.minimum(lvl.refine(rows, anchor, part="first"), lvl.refine(rows, anchor, part="rest")))
+    stopped = lvl.refine(rows, anchor, decide=exact + 0.05)
+    assert np.all(stopped >= full - 1e-12) and np.all(np.maximum(stopped, 0.0) >= exact - 1e-9)
+
+
+def test_learned_facets_of_a_grasp_bound_it_exactly_and_others_validly():
+    lvl, rng = _sphere_level(seed=8)
+    rows = np.array([rng.choice(60, 3, replace=False) for _ in range(300)])
+    exact = lvl.evaluate(rows)
+    fc = rows[exact > 0]
+    anchor, learner = fc[0], fc[1]
+    q = exact[(rows == learner).all(axis=1)][0]
+    for order in ([0, 1, 2], [2, 0, 1]):  # whatever the slot order of the learned grasp
+        lvl.refine(rows[:1], fc[2])
+        lvl.refine(rows[:1], anchor)  # a new anchor: nothing learned yet
+        assert np.all(np.isinf(lvl.refine(rows, anchor, part="none")))
+        lvl.evaluate(learner[None])
+        assert lvl.learn(learner[order]) == lvl.learned_facets
+        # a hull's own binding facet, transferred to itself, is its exact Q
+        assert lvl.refine(learner[order][None], anchor, part="none")[0] == pytest.approx(q, abs=1e-9)
+    assert np.all(np.maximum(lvl.refine(rows, anchor, part="none"), 0.0) >= exact - 1e-9)
+
+
+def test_primitive_wrenches_match_one_cross_product_per_cone_edge():
+    rng = np.random.default_rng(2)
+    p, n = rng.normal(size=(7, 3)), rng.normal(size=(7, 3))
+    center, mu, k = np.array([0.1, -0.2, 0.3]), 0.7, 6
+    w = primitive_wrenches(p, n, center, mu, k)
+    a, b = tangents(n / np.linalg.norm(n, axis=1, keepdims=True))
+    for i in range(7):
+        unit = n[i] / np.linalg.norm(n[i])
+        for j in range(k):
+            t = 2 * np.pi * j / k
+            f = unit + mu * (np.cos(t) * a[i] + np.sin(t) * b[i])
+            assert np.allclose(w[i, j], np.concatenate([f, np.cross(p[i] - center, f)]), atol=1e-12)
