@@ -25,6 +25,8 @@ import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
 from graspkit import cache, multilevel
+from graspkit import mesh as meshmod
+from graspkit.hierarchy import Hierarchy
 from graspkit.initialize import Random
 from graspkit.neighborhood import Adaptive
 from graspkit.quality import FORCE_CLOSURE_TOL, L1, l1_quality, primitive_wrenches
@@ -39,17 +41,55 @@ def bunny() -> Path:
 
 
 def search_times(hierarchy, seeds: list[int], exhaustive: bool) -> tuple[list[float], list[list[int]]]:
-    """Seconds and final faces of one default multilevel run per seed."""
+    """Seconds and final faces of one default multilevel run per seed.
+
+    The per-level data (wrenches, matchers) is built once beforehand, as `graspkit run` does for
+    all its restarts; each run gets fresh look-up tables.
+    """
     strategies = multilevel.Strategies(L1(), Centroid(), Adaptive(), Random(), exhaustive=exhaustive)
+    problem = multilevel.Problem(hierarchy, strategies)
+    problem.warm()
     times, faces = [], []
     for seed in seeds:
-        problem = multilevel.Problem(hierarchy, strategies)
         start = multilevel.starts_for(problem, 3, seed)[0]
         t0 = time.perf_counter()
         run = multilevel.refine_multilevel(problem, start, seed)
         times.append(time.perf_counter() - t0)
         faces.append(run.faces.tolist())
     return times, faces
+
+
+def build_times(path: Path) -> tuple[float, float, Hierarchy]:
+    """Seconds to load, clean and coarsen the mesh and build every level's search data: from
+    scratch, then from the on-disk cache (Open3D and the compiled kernels are loaded beforehand,
+    see `process_start`)."""
+    strategies = multilevel.Strategies(L1(), Centroid(), Adaptive(), Random())
+    _load_libraries()
+    out = []
+    with tempfile.TemporaryDirectory() as tmp:
+        os.environ["GRASPKIT_CACHE"] = tmp
+        for _ in range(2):
+            t0 = time.perf_counter()
+            _, hierarchy, _ = cache.load_hierarchy(path, 4, 100)
+            multilevel.Problem(hierarchy, strategies).warm()
+            out.append(time.perf_counter() - t0)
+    return out[0], out[1], hierarchy
+
+
+def _load_libraries() -> None:
+    """Import Open3D and load the compiled kernels: what every graspkit process pays once."""
+    import open3d  # noqa: F401
+
+    L1().for_level(np.eye(3), np.eye(3), np.zeros(3)).warm_up()
+    meshmod.consistent_orientation(np.array([[0, 1, 2]]))
+
+
+def process_start() -> float:
+    """Seconds a fresh Python process takes to import graspkit and Open3D and load the kernels."""
+    code = "import sys; sys.path.insert(0, {!r}); import bench_search; bench_search._load_libraries()"
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", code.format(str(Path(__file__).parent))], check=True)
+    return time.perf_counter() - t0
 
 
 def hull_loop(wrench_sets: np.ndarray) -> np.ndarray:
@@ -64,15 +104,16 @@ def hull_loop(wrench_sets: np.ndarray) -> np.ndarray:
     return out
 
 
-def restart_times(hierarchy, n: int) -> tuple[float, float]:
+def restart_times(hierarchy: Hierarchy, n: int) -> tuple[float, float]:
+    """Seconds for n default runs on 1 and on 2 worker processes, from one warmed problem."""
     strategies = multilevel.Strategies(L1(), Centroid(), Adaptive(), Random())
     problem = multilevel.Problem(hierarchy, strategies)
+    problem.warm()
     tasks = [(multilevel.starts_for(problem, 3, s)[0], s) for s in range(100, 100 + n)]
-    multilevel.refine_multilevel(problem, *tasks[0])  # warm the per-level evaluators and the JIT
     out = []
     for workers in (1, 2):
         t0 = time.perf_counter()
-        multilevel.run_all(multilevel.Problem(hierarchy, strategies), tasks, workers)
+        multilevel.run_all(problem, tasks, workers)
         out.append(time.perf_counter() - t0)
     return out[0], out[1]
 
@@ -127,27 +168,22 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=3, help="grasps timed on each search path")
     ap.add_argument("--batch", type=int, default=10000, help="grasps in the l1_quality throughput batch")
-    ap.add_argument("--restarts", type=int, default=6, help="runs timed on 1 and 2 workers")
+    ap.add_argument("--restarts", type=int, default=32, help="runs timed on 1 and 2 workers")
     args = ap.parse_args()
     path = bunny()
     rows: list[tuple[str, str, str, str]] = []
 
-    with tempfile.TemporaryDirectory() as tmp:
-        os.environ["GRASPKIT_CACHE"] = tmp
-        t0 = time.perf_counter()
-        mesh, hierarchy, info = cache.load_hierarchy(path, 4, 100)
-        build = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        cache.load_hierarchy(path, 4, 100)
-        cached = time.perf_counter() - t0
+    build, cached, hierarchy = build_times(path)
     rows.append(
         (
-            "hierarchy build (load, clean, decimate, levels)",
+            "hierarchy build (load, clean, decimate, levels, per-level search data)",
             f"{build:.2f} s",
             f"cached: {cached:.2f} s",
             f"{build / cached:.1f}x",
         )
     )
+    start = process_start()
+    rows.append(("process start (imports incl. Open3D, compiled kernels)", f"{start:.2f} s", "once per process", ""))
     print(f"levels {hierarchy.faces_per_level}", file=sys.stderr)
 
     seeds = list(range(args.seeds))

@@ -182,9 +182,18 @@ def starts_for(problem: Problem, contacts: int, seed: int) -> np.ndarray:
 _WORKER: Problem | None = None
 
 
+def one_thread_per_worker() -> None:
+    """Limit a worker process's BLAS to one thread: with one process per core, BLAS threads on
+    top of them only fight over the cores (this machine lost up to a fifth of its speed-up)."""
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
+
+
 def _init_worker(problem: Problem) -> None:
     global _WORKER
     _WORKER = problem
+    one_thread_per_worker()
 
 
 def _run_task(task: tuple[np.ndarray, int]) -> Run:

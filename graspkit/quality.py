@@ -52,20 +52,19 @@ def primitive_wrenches(
 ) -> np.ndarray:
     """Cone-edge wrenches of contacts: (..., 3) points and normals -> (..., edges, 6).
 
-    Torques are linear in the force, so arm x f_ij = arm x n + mu (cos t_j arm x a + sin t_j arm x b):
-    three cross products per contact instead of one per cone edge.
+    Wrenches are linear in the force, so w_ij = (n, arm x n) + mu cos t_j (a, arm x a) +
+    mu sin t_j (b, arm x b): three cross products per contact and one matrix product for all.
     """
     p = np.asarray(points, dtype=np.float64)
     n = np.asarray(normals, dtype=np.float64)
     n = n / np.linalg.norm(n, axis=-1, keepdims=True)
     a, b = tangents(n)
-    t = 2.0 * np.pi * np.arange(edges) / edges
-    cos, sin = mu * np.cos(t)[:, None], mu * np.sin(t)[:, None]
     arm = p - np.asarray(center, dtype=np.float64)
-    out = np.empty(p.shape[:-1] + (edges, 6))
-    for part, (base, da, db) in enumerate([(n, a, b), (np.cross(arm, n), np.cross(arm, a), np.cross(arm, b))]):
-        out[..., 3 * part : 3 * part + 3] = base[..., None, :] + cos * da[..., None, :] + sin * db[..., None, :]
-    return out
+    basis = np.stack([np.concatenate([v, np.cross(arm, v)], axis=-1) for v in (n, a, b)])  # (3, ..., 6)
+    t = 2.0 * np.pi * np.arange(edges) / edges
+    coeff = np.stack([np.ones(edges), mu * np.cos(t), mu * np.sin(t)], axis=1)  # (edges, 3)
+    out = (coeff @ basis.reshape(3, -1)).reshape((edges,) + basis.shape[1:])  # (edges, ..., 6)
+    return np.ascontiguousarray(np.moveaxis(out, 0, -2))
 
 
 def hull_facets(wrenches: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:

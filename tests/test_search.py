@@ -153,3 +153,14 @@ def test_allowed_faces_restrict_the_search(bean_hierarchy):
     for rec in run.levels:
         visited = np.array(rec.path).reshape(-1)
         assert allowed[rec.level][visited].all()
+
+
+def test_two_workers_return_the_runs_of_one_in_order(small_hierarchy):
+    s = multilevel.Strategies(L1(), Centroid(), Adaptive(), Random())
+    p = multilevel.Problem(small_hierarchy, s)
+    tasks = [(multilevel.starts_for(p, 3, seed)[0], seed) for seed in range(4)]
+    one = multilevel.run_all(p, tasks, 1)
+    two = multilevel.run_all(p, tasks, 2)
+    assert [r.seed for r in two] == [0, 1, 2, 3]
+    assert [r.faces.tolist() for r in one] == [r.faces.tolist() for r in two]
+    assert [r.objective for r in one] == [r.objective for r in two]
