@@ -164,3 +164,23 @@ def test_two_workers_return_the_runs_of_one_in_order(small_hierarchy):
     assert [r.seed for r in two] == [0, 1, 2, 3]
     assert [r.faces.tolist() for r in one] == [r.faces.tolist() for r in two]
     assert [r.objective for r in one] == [r.objective for r in two]
+
+
+def test_pruned_best_is_the_exhaustive_best_on_a_scanned_mesh(shared_mesh):
+    """Scanned faces have noisy normals, so neighbours' hulls differ more than on a smooth bean."""
+    mesh = meshmod.load(shared_mesh("bunny.off"))
+    level = hier.make_level(mesh.vertices, mesh.faces)
+    center = mesh.center_of_mass
+    rng = np.random.default_rng(21)
+    fast_q, slow_q = level_quality(L1(), level, center), level_quality(L1(), level, center)
+    closed = 0
+    for _ in range(6):
+        anchor = rng.choice(level.n_faces, 3, replace=False)
+        fast = LevelObjective(level, fast_q, Centroid(), 0.5, 4.0)
+        slow = LevelObjective(level, slow_q, Centroid(), 0.5, 4.0, exhaustive=True)
+        theta, q, _ = fast.score(anchor)
+        closed += q > 0
+        rows = product([ring(level.adjacency, int(f), 1) for f in anchor])
+        assert fast.best(rows, anchor, theta) == slow.best(rows, anchor, theta)
+        assert fast.evaluations < slow.evaluations / 5
+    assert 0 < closed < 6  # both kinds of anchor were tried
