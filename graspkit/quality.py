@@ -217,12 +217,13 @@ class L1Level:
         return entry
 
     def _binding(self, key: tuple[int, ...], row: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
-        """Normals and spanning simplices of up to `count` facets of the hull of `key`, binding first.
+        """The `count` most binding facet normals of the hull of `key`, and the spanning simplices
+        of up to `count` most binding usable facets.
 
         Simplices are flat indices slot * k + edge in the slot order of `row` (the same faces as
         `key`). A real facet takes at most 3 wrenches of one contact (they lie in a 2D affine
         plane); more come only from Qhull's joggle and would span a singular system, so such
-        simplices are dropped.
+        simplices are dropped (their normals are still valid bound directions).
         """
         entry = self._hull(key)
         if entry is None:
