@@ -189,6 +189,7 @@ def main() -> None:
     seeds = list(range(args.seeds))
     search_times(hierarchy, [99], False)  # load the JIT cache outside the timings
     fast, fast_faces = search_times(hierarchy, seeds, False)
+    print("search seconds per seed: " + " ".join(f"{t:.2f}" for t in fast), file=sys.stderr)
     slow, slow_faces = search_times(hierarchy, seeds, True)
     same = fast_faces == slow_faces
     rows.append(
