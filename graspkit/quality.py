@@ -303,11 +303,11 @@ class L1Level:
     ) -> np.ndarray:
         """Tight upper bounds for grasps (B, m) whose slot s lies near anchor[s] (transferred facets).
 
-        The learned facets from `learned_from` on are walked first, then the anchor's: all of them
-        (`part` "all"), the `first_facets` most binding ("first", the cheap pass over a batch), the
-        others ("rest", for the candidates that pass left open) or none ("none": learned facets
-        only). A candidate's walk stops
-        once its bound falls below `decide` (default: never).
+        The facets walked, in this order: the learned ones from `learned_from` on (except for
+        `part` "rest"), then the anchor's own: all of them ("all"), the `first_facets` most
+        binding ("first", the pass over a whole batch), the others ("rest", for the candidates
+        that pass left open; the learned ones were walked by "first") or none ("none"). A
+        candidate's walk stops once its bound falls below `decide` (default: never).
         """
         rows = np.ascontiguousarray(rows, dtype=np.int64)
         self._set_anchor(anchor)
@@ -317,7 +317,8 @@ class L1Level:
             "rest": slice(self.first_facets, None),
             "none": slice(0),
         }[part]
-        first, then = self._learned[learned_from:], self._simplices[own]
+        first = self._learned[learned_from if part != "rest" else len(self._learned) :]
+        then = self._simplices[own]
         if not (len(first) or len(then)) or not len(rows):
             return np.full(len(rows), np.inf)
         if decide is None:

@@ -64,7 +64,8 @@ class LevelQuality(Protocol):
     cheap ones could not rule out (see `graspkit.quality.L1Level`). An evaluator that also has
     ``learn(row) -> int`` opts into staged refinement: ``refine(faces, anchor, decide, part=...,
     learned_from=...)`` with ``part`` one of "all", "first", "rest", "none" (which of its own
-    facets to walk after the learned ones from index ``learned_from``), and ``learn(row)`` called
+    facets to walk, and whether after the learned ones from index ``learned_from``; see
+    `graspkit.quality.L1Level.refine`), and ``learn(row)`` called
     after each exact evaluation, returning how many facets it has learned for this anchor. The
     search treats a bound <= FORCE_CLOSURE_TOL as proof that the value is exactly 0, so a metric
     with negative values must keep such bounds above that tolerance (``l1-signed`` does).

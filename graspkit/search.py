@@ -140,7 +140,7 @@ class LevelObjective:
                 # the most binding facets for the whole batch, the rest for the few they left open
                 decide = np.maximum(FORCE_CLOSURE_TOL, state.theta + pen[take] - BOUND_SLACK)
                 if staged:
-                    tight = refine(rows[take], anchor, decide, part=part, learned_from=0 if part == "first" else seen)
+                    tight = refine(rows[take], anchor, decide, part=part)
                 else:
                     tight = refine(rows[take], anchor, decide)
                 ub[take] = np.minimum(ub[take], tight)

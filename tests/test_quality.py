@@ -190,10 +190,14 @@ def test_learned_facets_of_a_grasp_bound_it_exactly_and_others_validly():
         lvl.refine(rows[:1], fc[2])
         lvl.refine(rows[:1], anchor)  # a new anchor: nothing learned yet
         assert np.all(np.isinf(lvl.refine(rows, anchor, part="none")))
+        rest_alone = lvl.refine(rows, anchor, part="rest")
         lvl.evaluate(learner[None])
         assert lvl.learn(learner[order]) == lvl.learned_facets
         # a hull's own binding facet, transferred to itself, is its exact Q
         assert lvl.refine(learner[order][None], anchor, part="none")[0] == pytest.approx(q, abs=1e-9)
+        # the pass over a batch walks learned facets first; the pass after it does not repeat them
+        assert lvl.refine(learner[order][None], anchor, part="first")[0] == pytest.approx(q, abs=1e-9)
+        assert np.array_equal(lvl.refine(rows, anchor, part="rest"), rest_alone)
     assert np.all(np.maximum(lvl.refine(rows, anchor, part="none"), 0.0) >= exact - 1e-9)
 
 
