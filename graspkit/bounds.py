@@ -7,8 +7,9 @@ not force-closed. The bounds differ only in where the directions come from.
 `transferred_facet_bounds` is the tight one. Each facet of an anchor grasp's hull is spanned by six
 wrenches, each named by (contact slot, cone edge). A candidate grasp that replaces the anchor's
 faces by neighbouring ones has wrenches with the same names; the hyperplane through the six
-same-named wrenches is, for a neighbour, nearly one of the candidate's own facets. The kernel
-walks the anchor's facets from the binding one outwards and stops as soon as the bound is low
+same-named wrenches is, for a neighbour, nearly one of the candidate's own facets. The facets
+may also come from another candidate near the same anchor (its slots carry the same names). The
+kernel walks the facets it is given, most binding first, and stops as soon as the bound is low
 enough to decide the candidate, so most candidates cost a handful of 6x6 solves.
 """
 
