@@ -98,11 +98,11 @@ def edge_ids(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return inverse, np.bincount(inverse)
 
 
-def is_closed(faces: np.ndarray) -> bool:
-    """True when every undirected edge is shared by exactly two faces."""
+def is_closed(faces: np.ndarray, edges: tuple[np.ndarray, np.ndarray] | None = None) -> bool:
+    """True when every undirected edge is shared by exactly two faces (`edges`: `edge_ids(faces)`)."""
     if not len(faces):
         return False
-    _, uses = edge_ids(faces)
+    _, uses = edges or edge_ids(faces)
     return bool(np.all(uses == 2))
 
 
@@ -249,11 +249,14 @@ def _orientation_flips(indptr: np.ndarray, neighbours: np.ndarray, opposed: np.n
     return flip, ok
 
 
-def consistent_orientation(faces: np.ndarray) -> tuple[np.ndarray, bool]:
+def consistent_orientation(
+    faces: np.ndarray, edges: tuple[np.ndarray, np.ndarray] | None = None
+) -> tuple[np.ndarray, bool]:
     """Faces re-wound so that the two faces of every manifold edge traverse it in opposite
-    directions, and whether that is possible. Edges of more than two faces are ignored."""
+    directions, and whether that is possible. Edges of more than two faces are ignored.
+    `edges` is `edge_ids(faces)` if already known (re-winding does not change it)."""
     directed = directed_edges(faces)
-    ids, uses = edge_ids(faces)
+    ids, uses = edges or edge_ids(faces)
     half = np.flatnonzero(uses[ids] == 2)
     half = half[np.argsort(ids[half], kind="stable")].reshape(-1, 2)  # the two uses of each edge
     forward = directed[:, 0] < directed[:, 1]
@@ -271,14 +274,16 @@ def consistent_orientation(faces: np.ndarray) -> tuple[np.ndarray, bool]:
     return out, True
 
 
-def orient_outward(vertices: np.ndarray, faces: np.ndarray, closed: bool) -> tuple[np.ndarray, list[str]]:
+def orient_outward(
+    vertices: np.ndarray, faces: np.ndarray, closed: bool, edges: tuple[np.ndarray, np.ndarray] | None = None
+) -> tuple[np.ndarray, list[str]]:
     """Orient faces consistently and outward by the sign of the enclosed volume.
 
     For an open mesh the volume is taken about the vertex centroid, a heuristic that holds for
     scans with holes; the note says so.
     """
     notes: list[str] = []
-    oriented, ok = consistent_orientation(faces)
+    oriented, ok = consistent_orientation(faces, edges)
     if ok:
         flips = int(np.any(oriented != faces, axis=1).sum())
         if flips:
@@ -309,8 +314,9 @@ def prepare(vertices: np.ndarray, faces: np.ndarray, source: str = "<arrays>") -
     vertices, faces, kept, notes = clean_indexed(np.asarray(vertices, float), np.asarray(faces, np.int64))
     if len(faces) == 0:
         raise GraspkitError(source, "has no triangles with non-zero area")
-    closed = is_closed(faces)
-    faces, orient_notes = orient_outward(vertices, faces, closed)
+    edges = edge_ids(faces)
+    closed = is_closed(faces, edges)
+    faces, orient_notes = orient_outward(vertices, faces, closed, edges)
     normalised, centroid, scale = normalise(vertices)
     return Mesh(normalised, faces, closed, centroid, scale, tuple(notes + orient_notes), kept)
 

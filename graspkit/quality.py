@@ -67,14 +67,21 @@ def primitive_wrenches(
     return np.ascontiguousarray(np.moveaxis(out, 0, -2))
 
 
+def convex_hull(wrenches: np.ndarray) -> ConvexHull | None:
+    """Qhull's hull of one wrench set (n, 6) with the project's options; None if flat or failed."""
+    try:
+        return ConvexHull(wrenches, qhull_options=QHULL_OPTIONS)
+    except (QhullError, ValueError):
+        return None
+
+
 def hull_facets(wrenches: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """Unit outward facet normals and offsets d (n . x <= d inside) of one wrench set, or None.
 
     None means the hull is flat or Qhull could not build it.
     """
-    try:
-        hull = ConvexHull(wrenches, qhull_options=QHULL_OPTIONS)
-    except (QhullError, ValueError):
+    hull = convex_hull(wrenches)
+    if hull is None:
         return None
     eq = hull.equations
     return eq[:, :-1], -eq[:, -1]
@@ -206,11 +213,8 @@ class L1Level:
         """
         if key in self._hulls:
             return self._hulls[key]
-        try:
-            hull = ConvexHull(self.wrenches[list(key)].reshape(-1, 6), qhull_options=QHULL_OPTIONS)
-            entry = (hull.equations, hull.simplices)
-        except (QhullError, ValueError):
-            entry = None
+        hull = convex_hull(self.wrenches[list(key)].reshape(-1, 6))
+        entry = None if hull is None else (hull.equations, hull.simplices)
         if len(self._hulls) >= self.kept_hulls:
             self._hulls.clear()
         self._hulls[key] = entry
