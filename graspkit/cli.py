@@ -91,6 +91,20 @@ def run(
     ),
     seed: int = typer.Option(0, "--seed", help="Seed of the first run; run i uses seed + i."),
     restarts: int = typer.Option(1, "--restarts", min=1, help="Independent starts; the best is reported first."),
+    objective_name: str = typer.Option(
+        "feasible",
+        "--objective",
+        help="'feasible': beam over the levels, level-0 repair, feasible grasps ranked first (default); "
+        "'paper': Alg. 1 and Eq. (2) exactly as published (Sec. V).",
+    ),
+    beam: int = typer.Option(
+        4, "--beam", min=1, help="'feasible' objective: grasps kept on the top level, halved per level."
+    ),
+    time_budget: float | None = typer.Option(
+        None,
+        "--time-budget",
+        help="Keep starting runs (seed, seed+1, ...) for this many seconds; overrides --restarts.",
+    ),
     workers: int = typer.Option(0, "--workers", min=0, help="Processes for the restarts (0: one per core)."),
     exhaustive: bool = typer.Option(
         False, "--exhaustive", help="Evaluate every candidate exactly (no bound pruning); same grasps, slower."
@@ -119,6 +133,7 @@ def run(
 
     path = str(mesh) if mesh is not None else str(DEFAULT_MESH)
     try:
+        check_search_options(objective_name, time_budget)
         check_output(json_out)
         check_report(report_dir, renderer)
         check_finger(finger_radius, finger_length)
@@ -131,6 +146,8 @@ def run(
             reach=reach,
             alpha=alpha,
             exhaustive=exhaustive,
+            objective=objective_name,
+            beam=beam,
         )
         model, hierarchy, loading = load_hierarchy(path, levels, top_faces, use_cache=not no_cache)
         t2 = time.perf_counter()
@@ -151,26 +168,36 @@ def run(
             allowed=None if feas is None else feas.allowed,
             grasp_filter=None if feas is None else feas.grasp_filter,
         )
-        tasks = []
-        for i in range(restarts):
-            for start in multilevel.starts_for(problem, contacts, seed + i):
-                tasks.append((start, seed + i))
+
+        def restart_tasks(i: int) -> list[tuple[Any, int]]:
+            return [(start, seed + i) for start in multilevel.starts_for(problem, contacts, seed + i)]
+
+        tasks = [] if time_budget is not None else [t for i in range(restarts) for t in restart_tasks(i)]
         log = (lambda msg: None) if quiet else (lambda msg: typer.echo(msg, err=True))
-        log(f"graspkit: {path}: {hierarchy.faces_per_level} faces per level; {len(tasks)} run(s)")
+        planned = f"runs for {time_budget:g} s" if time_budget is not None else f"{len(tasks)} run(s)"
+        log(f"graspkit: {path}: {hierarchy.faces_per_level} faces per level; {planned}")
         for note in model.notes + hierarchy.notes:
             log(f"graspkit: note: {note}")
         done = [0]
+        best: list[Any] = []
 
         def progress(r: multilevel.Run) -> None:
             done[0] += 1
-            if len(tasks) > 1:
+            best[:] = multilevel.ranked([r, *best], objective_name != "paper")[:1]
+            if len(tasks) > 1 or time_budget is not None:
+                of = f"/{len(tasks)}" if tasks else ""
                 log(
-                    f"  run {done[0]}/{len(tasks)} seed {r.seed}: objective {r.objective:.4f}, Q {r.quality:.4f}, R {r.reachability:.3f}"
+                    f"  run {done[0]}{of} seed {r.seed}: objective {r.objective:.4f}, Q {r.quality:.4f}, "
+                    f"R {r.reachability:.3f}{'' if r.feasible else ' (infeasible)'}; best Q {best[0].quality:.4f}"
                 )
 
-        n_workers = workers or multilevel.default_workers(len(tasks))
         try:
-            runs = multilevel.run_all(problem, tasks, n_workers, progress)
+            if time_budget is not None:
+                n_workers = workers or multilevel.default_workers(1 << 30)
+                runs = multilevel.run_budget(problem, restart_tasks, time_budget, n_workers, progress)
+            else:
+                n_workers = workers or multilevel.default_workers(len(tasks))
+                runs = multilevel.run_all(problem, tasks, n_workers, progress)
         except (GraspkitError, KeyboardInterrupt):
             raise
         except Exception as exc:  # a strategy (often a plugin) failed mid-search
@@ -200,7 +227,10 @@ def run(
         "init": init,
         "options": strategy_options,
         "seed": seed,
-        "restarts": restarts,
+        "restarts": restarts if time_budget is None else len(runs),
+        "objective": objective_name,
+        "beam": beam,
+        "time_budget": time_budget,
         "exhaustive": exhaustive,
         "version": __version__,
     }
@@ -223,6 +253,20 @@ def run(
             f"time load {timings['load_s']:.2f}s hierarchy {timings['hierarchy_s']:.2f}s search {timings['search_s']:.2f}s",
             file=out,
         )
+
+
+def check_search_options(objective: str, time_budget: float | None) -> None:
+    """Fail before any work on an unknown objective or a time budget that is not a positive number."""
+    import math
+
+    from graspkit import multilevel
+
+    if objective not in multilevel.OBJECTIVES:
+        raise GraspkitError(
+            "--objective", f"unknown objective {objective!r}; choose {' or '.join(multilevel.OBJECTIVES)}"
+        )
+    if time_budget is not None and not (math.isfinite(time_budget) and time_budget > 0):
+        raise GraspkitError("--time-budget", f"must be a positive number of seconds, got {time_budget}")
 
 
 def check_finger(radius: float | None, length: float) -> None:
@@ -523,7 +567,9 @@ def close(
 @app.command()
 def experiment(
     name: str = typer.Argument(
-        ..., help="levels, neighbors, complexity, neighborhood, sampling, heuristic or contacts."
+        ...,
+        help="levels, neighbors, complexity, neighborhood, sampling, heuristic, contacts (Sec. V); "
+        "feasibility, best-known, anytime (graspkit's default run).",
     ),
     meshes: list[Path] = typer.Argument(..., help="One or more meshes."),
     runs: int = typer.Option(
@@ -539,10 +585,12 @@ def experiment(
     top_faces: int = typer.Option(100, "--top-faces", min=4, help="Faces o wanted at the top level."),
     samples: int = typer.Option(50_000, "--samples", min=1, help="`sampling`: reachable grasps per batch."),
     contacts: str | None = typer.Option(None, "--contacts", help="`contacts`: comma list of m (default 3,4,5)."),
+    restarts: int = typer.Option(64, "--restarts", min=1, help="`best-known`: restarts of its many-restart method."),
     workers: int = typer.Option(0, "--workers", min=0, help="Processes (0: one per core)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
 ) -> None:
-    """Run (or resume from OUT/NAME.csv) one of the paper's experiments of Sec. V and plot it."""
+    """Run (or resume from OUT/NAME.csv) one of the paper's experiments of Sec. V, or one of graspkit's
+    own (feasibility, best-known, anytime; --runs: seeds per setting), and plot it."""
     from graspkit import experiments, multilevel
     from graspkit import mesh as meshmod
 
@@ -568,7 +616,7 @@ def experiment(
             raise GraspkitError(out, "output exists and is not a directory")
         for m in meshes:
             meshmod.load(str(m))  # fail before any work on a bad mesh
-        cfg = experiments.Config(runs=runs, seed=seed, levels=lv, top_faces=top_faces, samples=samples, contacts=ms,
+        cfg = experiments.Config(runs=runs, seed=seed, levels=lv, top_faces=top_faces, samples=samples, contacts=ms, restarts=restarts,
                                  workers=workers or multilevel.default_workers(2))  # fmt: skip
         summary = experiments.run_experiment(name, [str(m) for m in meshes], cfg, out, progress=not quiet)
     except GraspkitError as exc:

@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from graspkit import outcomes
 from graspkit.errors import GraspkitError
 
 COLUMNS = [
@@ -52,6 +53,7 @@ class Config:
     samples: int = 50_000
     contacts: list[int] | None = None  # `contacts`: the m compared (default 3, 4, 5)
     workers: int = 2
+    restarts: int = 64  # `best-known`: the large restart count
 
 
 @dataclass(frozen=True)
@@ -91,10 +93,14 @@ def settings(name: str, cfg: Config) -> list[tuple[str, str, dict[str, Any]]]:
         return [("kmeans", "heuristic", _ml(u, 0.33, "adaptive", init="kmeans"))]
     if name == "contacts":
         return [(f"m={m}", "multilevel", _ml(u, 0.33, "adaptive", m)) for m in (cfg.contacts or [3, 4, 5])]
+    if name in OUTCOMES:
+        return outcomes.settings(name, cfg.samples, u, cfg.restarts)
     raise GraspkitError(name, f"unknown experiment; choose one of {', '.join(EXPERIMENTS)}")
 
 
-EXPERIMENTS = ("levels", "neighbors", "complexity", "neighborhood", "sampling", "heuristic", "contacts")
+#: experiments of graspkit's default run rather than the paper's (graspkit.outcomes)
+OUTCOMES = ("feasibility", "best-known", "anytime")
+EXPERIMENTS = ("levels", "neighbors", "complexity", "neighborhood", "sampling", "heuristic", "contacts", *OUTCOMES)
 
 
 def tasks_for(name: str, meshes: list[str], cfg: Config) -> list[Task]:
@@ -109,6 +115,8 @@ def tasks_for(name: str, meshes: list[str], cfg: Config) -> list[Task]:
                 n = 1
             elif kind == "heuristic":
                 n = cfg.runs * math.comb(6, params["contacts"])  # 20 kmeans starts per seed for m = 3
+            elif name in OUTCOMES:
+                n = outcomes.task_count(kind, cfg.runs)
             else:
                 n = cfg.runs
             for run in range(n):
@@ -158,7 +166,9 @@ def _make_problem(p: dict[str, Any], path: str) -> Any:
     h = _hierarchy(path, p["levels"], p["top_faces"])
     nb = Adaptive() if p["neighborhood"] == "adaptive" else Ring(int(p["neighborhood"]))
     init = KMeans() if p["init"] == "kmeans" else Random()
-    strategies = multilevel.Strategies(L1(1.0, 8), Centroid(), nb, init, reach=p["reach"], alpha=4.0)
+    strategies = multilevel.Strategies(
+        L1(1.0, 8), Centroid(), nb, init, reach=p["reach"], alpha=4.0, objective="paper", beam=1
+    )
     return multilevel.Problem(h, strategies)
 
 
@@ -184,6 +194,8 @@ def execute(task: Task) -> list[dict[str, Any]]:
     from graspkit import multilevel
 
     p = task.params
+    if task.kind in ("feasibility", "best-known", "anytime"):
+        return outcomes.execute(task.kind, task.mesh, p, task.run, _cached)
     if task.kind == "neighbors":
         h = _hierarchy(task.mesh, p["levels"], p["top_faces"])
         rows = []
@@ -443,6 +455,13 @@ def summarize(name: str, rows: list[dict[str, str]], cfg: Config) -> dict[str, A
         summary["groups"].append(entry)
     if name == "levels":
         summary["steps"] = {m: steps_table(g) for (m,), g in _group(rows, "mesh").items()}
+    if name == "best-known":
+        summary["best_known"] = outcomes.best_known_table(rows)
+    if name == "feasibility":
+        summary["feasible_share"] = {
+            f"{m}/{s}": float(np.mean([r["force_closed"] == "1" and r["reachable"] == "1" for r in g]))
+            for (m, s), g in _group(rows, "mesh", "setting").items()
+        }
     if name in ("heuristic", "sampling"):
         pairs = {}
         for (mesh,), g in _group(rows, "mesh").items():
@@ -461,6 +480,33 @@ def summarize(name: str, rows: list[dict[str, str]], cfg: Config) -> dict[str, A
 
 
 # --- plots ------------------------------------------------------------------------------------
+
+
+def _anytime_figure(rows: list[dict[str, str]], meshes: list[str]) -> Any:
+    """Best feasible Q against wall time, graspkit and sampling: median line and quartile band per mesh and r."""
+    import matplotlib.pyplot as plt
+
+    budgets = np.linspace(0.25, outcomes.BUDGET, 64)
+    curves = outcomes.anytime_curves(rows, budgets)
+    settings_ = sorted({r["setting"] for r in rows})
+    fig, grid = plt.subplots(
+        len(settings_), len(meshes), figsize=(3.6 * len(meshes), 3.0 * len(settings_)), squeeze=False
+    )
+    for i, setting in enumerate(settings_):
+        for j, mesh in enumerate(meshes):
+            ax = grid[i, j]
+            for method, colour in (("graspkit", "tab:blue"), ("sampling", "tab:orange")):
+                c = curves.get((mesh, setting, method))
+                if c is None:
+                    continue
+                q1, med, q3 = np.percentile(c, [25, 50, 75], axis=0)
+                ax.plot(budgets, med, color=colour, label=f"{method} (median of {len(c)})")
+                ax.fill_between(budgets, q1, q3, color=colour, alpha=0.25)
+            ax.axvline(0.5, color="grey", lw=0.6, ls=":")
+            ax.set(title=f"{mesh}, {setting}", xlabel="wall time (s)", ylabel="best feasible Q")
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7, loc="lower right")
+    return fig
 
 
 def _save(fig: Any, path: str) -> str:
@@ -511,6 +557,11 @@ def plot(name: str, rows: list[dict[str, str]], out: str, order: list[str] | Non
         files.append(os.path.basename(_save(fig, os.path.join(out, f"{name}-{suffix}.png"))))
 
     by_mesh = _group(rows, "mesh")
+    if name == "anytime":
+        save(_anytime_figure(rows, meshes), "anytime")
+        return files
+    if name in OUTCOMES:
+        return files
     if name == "neighbors":
         fig, axes = _axes(len(meshes))
         for ax, mesh in zip(axes, meshes, strict=True):

@@ -3,6 +3,16 @@
 Coarsening (Alg. 1's first loop) is `hierarchy.build`, done once per mesh and shared by every
 start; `refine_multilevel` is the rest of Alg. 1: initialise at the top, refine, then repeatedly
 extend one level down and refine again, down to the original mesh.
+
+Two objectives (`Strategies.objective`):
+
+- ``"paper"``: Alg. 1 exactly as published: one descent per start, the soft penalty of Eq. (2) on
+  every level, runs ranked by theta. Sec. V's experiments use it.
+- ``"feasible"`` (default): a run keeps the `beam` best distinct grasps per level (the start plus
+  the best grasps through random top-level faces), halving the beam on each level down; on level 0
+  a grasp that is not force-closed and reachable gets a repair climb under the hard objective
+  (only force-closed grasps, every reachable one above every unreachable one), and the run returns
+  the best feasible grasp it met on level 0. Runs are ranked feasible first, then by theta.
 """
 
 from __future__ import annotations
@@ -18,7 +28,13 @@ import numpy as np
 
 from graspkit.hierarchy import Hierarchy
 from graspkit.matching import FaceMatcher
-from graspkit.search import Climb, LevelObjective, hill_climb, level_quality
+from graspkit.quality import FORCE_CLOSURE_TOL
+from graspkit.search import Climb, LevelObjective, hill_climb, level_quality, product
+
+#: the objectives a run can optimise (see the module docstring)
+OBJECTIVES = ("feasible", "paper")
+#: most grasps a beam start is chosen from (grasps through one top-level face and faces near it)
+BEAM_START_ROWS = 1000
 
 
 @dataclass
@@ -32,6 +48,8 @@ class Strategies:
     reach: float = 0.5
     alpha: float = 4.0
     exhaustive: bool = False
+    objective: str = "feasible"  # or "paper": Alg. 1 and Eq. (2) as published (module docstring)
+    beam: int = 4  # grasps kept on the top level by the "feasible" objective, halved per level down
 
 
 @dataclass
@@ -63,10 +81,20 @@ class Run:
     quality: float
     reachability: float
     levels: list[LevelRecord] = field(default_factory=list)
+    feasible: bool = False  # force-closed and reachable (R <= r) on level 0
+    repaired: bool = False  # the grasp came from the repair climb or the best feasible grasp met
 
     @property
     def evaluations(self) -> int:
         return sum(lv.evaluations for lv in self.levels)
+
+
+def ranked(runs: list[Run], feasible_first: bool = True) -> list[Run]:
+    """Runs best first: feasible (force-closed, reachable) before infeasible, then by theta; with
+    `feasible_first` False by theta alone (the paper's order). Ties keep the run order."""
+    if feasible_first:
+        return sorted(runs, key=lambda r: (not r.feasible, -r.objective))
+    return sorted(runs, key=lambda r: -r.objective)
 
 
 class Problem:
@@ -92,8 +120,12 @@ class Problem:
     def top(self) -> int:
         return len(self.hierarchy.levels) - 1
 
-    def objective(self, lv: int) -> LevelObjective:
-        """A fresh objective (own look-up table) for level `lv`."""
+    def feasible(self, quality: float, reach: float) -> bool:
+        """Force-closed and within the reach bound."""
+        return quality > FORCE_CLOSURE_TOL and reach <= self.strategies.reach
+
+    def objective(self, lv: int, hard: bool = False) -> LevelObjective:
+        """A fresh objective (own look-up table) for level `lv`; `hard`: the feasible-only theta."""
         if lv not in self._quality:
             self._quality[lv] = level_quality(self.strategies.quality, self.hierarchy.levels[lv], self.hierarchy.center)
         s = self.strategies
@@ -107,6 +139,7 @@ class Problem:
             s.exhaustive,
             allowed=None if self.allowed is None else self.allowed[lv],
             grasp_filter=None if gf is None else (lambda rows: gf(lv, rows)),
+            hard=hard,
         )
 
     def extend(self, grasp: np.ndarray, lv: int) -> np.ndarray:
@@ -148,26 +181,194 @@ def refine_multilevel(problem: Problem, start: np.ndarray, seed: int = 0) -> Run
         if lv < problem.top:
             grasp = problem.extend(grasp, lv)
         climb, objective = problem.refine(grasp, lv)
-        run.levels.append(
-            LevelRecord(
-                level=lv,
-                faces=problem.hierarchy.levels[lv].n_faces,
-                start_faces=grasp.tolist(),
-                end_faces=climb.faces.tolist(),
-                steps=climb.steps,
-                evaluations=objective.evaluations,
-                candidates=objective.candidates,
-                objective=climb.theta,
-                quality=climb.quality,
-                reachability=climb.reach,
-                path=climb.path,
-                seconds=time.perf_counter() - t0,
-            )
-        )
+        run.levels.append(_record(problem, lv, grasp, climb, objective.evaluations, objective.candidates, t0))
         grasp = climb.faces
-    last = run.levels[-1]
+    return _finish(problem, run, run.levels[-1], grasp)
+
+
+def _record(
+    problem: Problem, lv: int, start: np.ndarray, climb: Climb, evaluations: int, candidates: int, t0: float
+) -> LevelRecord:
+    return LevelRecord(
+        level=lv,
+        faces=problem.hierarchy.levels[lv].n_faces,
+        start_faces=np.asarray(start).tolist(),
+        end_faces=climb.faces.tolist(),
+        steps=climb.steps,
+        evaluations=evaluations,
+        candidates=candidates,
+        objective=climb.theta,
+        quality=climb.quality,
+        reachability=climb.reach,
+        path=climb.path,
+        seconds=time.perf_counter() - t0,
+    )
+
+
+def _finish(problem: Problem, run: Run, last: LevelRecord, grasp: np.ndarray) -> Run:
     run.faces, run.objective, run.quality, run.reachability = grasp, last.objective, last.quality, last.reachability
+    run.feasible = problem.feasible(run.quality, run.reachability)
     return run
+
+
+@dataclass
+class _Strand:
+    """One grasp of a run's beam and the levels it came through."""
+
+    start: np.ndarray
+    faces: np.ndarray
+    climb: Climb | None = None
+    levels: list[LevelRecord] = field(default_factory=list)
+
+
+def beam_starts(problem: Problem, contacts: int, rng: np.random.Generator, count: int) -> np.ndarray:
+    """Up to `count` top-level starts (S, m): for each of `count` random allowed faces f, the grasp
+    through f with the highest theta (exact, by the pruned search) among grasps of f and faces
+    near it (all faces while the product stays below BEAM_START_ROWS grasps)."""
+    if count <= 0:
+        return np.zeros((0, contacts), dtype=np.int64)
+    level = problem.hierarchy.levels[problem.top]
+    objective = problem.objective(problem.top)
+    ids = np.arange(level.n_faces) if objective.allowed is None else np.flatnonzero(objective.allowed)
+    if len(ids) < contacts:
+        return np.zeros((0, contacts), dtype=np.int64)
+    near = len(ids) - 1
+    while near > contacts - 1 and _combinations(near, contacts - 1) > BEAM_START_ROWS:
+        near -= 1
+    out = []
+    for f in rng.choice(ids, size=min(count, len(ids)), replace=False).tolist():
+        d = np.linalg.norm(level.midpoints[ids] - level.midpoints[f], axis=1)
+        others = ids[np.argsort(d, kind="stable")]
+        others = others[others != f][:near]
+        rows = product([np.array([f])] + [others] * (contacts - 1))
+        if objective.grasp_filter is not None:
+            rows = rows[objective.grasp_filter(rows)]
+        if not len(rows):
+            continue
+        i, _ = objective.best(rows, rows[0])
+        if i >= 0:
+            out.append(rows[i])
+    return np.asarray(out, dtype=np.int64).reshape(-1, contacts)
+
+
+def _combinations(n: int, k: int) -> int:
+    import math
+
+    return math.comb(n, k)
+
+
+def beam_widths(beam: int, levels: int) -> list[int]:
+    """Grasps kept per level, top first: `beam` on the top level, halved on each level down, at least 1."""
+    return [max(1, beam >> i) for i in range(levels)]
+
+
+def refine_beam(problem: Problem, start: np.ndarray, seed: int = 0) -> Run:
+    """graspkit's default run: Alg. 1 over a beam of grasps, then the level-0 repair (module docstring).
+
+    The beam holds `start` and the best grasps through `beam - 1` random top-level faces (drawn
+    from `seed`); every level refines each kept grasp, and the best distinct ones (feasible first,
+    then theta) go down. With beam 1 this is Alg. 1 from `start` plus the repair.
+    """
+    s = problem.strategies
+    grasp = np.asarray(start, dtype=np.int64)
+    contacts = len(grasp)
+    rng = np.random.default_rng([seed, 1])  # independent of the initialiser's draws from `seed`
+    extra = beam_starts(problem, contacts, rng, max(0, s.beam - 1))
+    strands = [_Strand(grasp, grasp)] + [_Strand(g, g) for g in extra]
+    widths = beam_widths(s.beam, problem.top + 1)
+    for lv in range(problem.top, -1, -1):
+        objective = problem.objective(lv)  # one look-up table for the whole beam on this level
+        for strand in strands:
+            t0 = time.perf_counter()
+            ev, cand = objective.evaluations, objective.candidates
+            begin = strand.faces if lv == problem.top else problem.extend(strand.faces, lv)
+            strand.climb = hill_climb(objective, s.neighborhood, begin)
+            strand.faces = strand.climb.faces
+            strand.levels.append(
+                _record(problem, lv, begin, strand.climb, objective.evaluations - ev, objective.candidates - cand, t0)
+            )
+        strands = _keep(problem, strands, widths[problem.top - lv] if lv else 1)
+        if lv == 0:
+            best = strands[0]
+            # `start` stays the initialiser's; levels[0].start_faces shows where the kept grasp began
+            run = Run(seed, grasp.tolist(), best.faces, 0.0, 0.0, 0.0, levels=best.levels)
+            _finish(problem, run, best.levels[-1], best.faces)
+            return repair(problem, run, objective)
+    raise AssertionError("unreachable")
+
+
+def _keep(problem: Problem, strands: list[_Strand], width: int) -> list[_Strand]:
+    """The `width` best strands with distinct grasps: feasible first, then theta; ties keep order."""
+    seen: set[tuple[int, ...]] = set()
+    distinct = []
+    for strand in strands:
+        key = tuple(sorted(strand.faces.tolist()))
+        if key not in seen:
+            seen.add(key)
+            distinct.append(strand)
+    distinct.sort(key=lambda t: (not problem.feasible(t.climb.quality, t.climb.reach), -t.climb.theta))
+    return distinct[:width]
+
+
+def repair(problem: Problem, run: Run, objective: LevelObjective | None = None) -> Run:
+    """Make an infeasible level-0 result feasible where the search allows it.
+
+    A run that ends not force-closed or beyond the reach bound climbs once more on level 0 under
+    the hard objective (force closure kept, every reachable grasp above every unreachable one).
+    Then the best feasible grasp met on level 0 (the look-up table of `objective`, the level-0
+    objective the run used) replaces the result if it is better. A feasible run is never made worse.
+    """
+    if objective is None:
+        objective = problem.objective(0)
+    best = run
+    if not run.feasible:
+        hard = problem.objective(0, hard=True)
+        hard.table = objective.table  # exact Q values carry over
+        climb = hill_climb(hard, problem.strategies.neighborhood, run.faces)
+        objective.evaluations += hard.evaluations
+        q, reach = climb.quality, climb.reach
+        if problem.feasible(q, reach):
+            best = _replace(problem, run, climb.faces, objective)
+    met = _best_feasible_met(problem, objective)
+    if met is not None and (not best.feasible or met[1] > best.quality + 1e-12):
+        best = _replace(problem, run, met[0], objective)
+    return best
+
+
+def _replace(problem: Problem, run: Run, faces: np.ndarray, objective: LevelObjective) -> Run:
+    theta, q, reach = objective.score(np.asarray(faces))
+    out = Run(run.seed, run.start, np.asarray(faces, dtype=np.int64), theta, q, reach, levels=run.levels, repaired=True)
+    out.feasible = problem.feasible(q, reach)
+    return out
+
+
+def _best_feasible_met(problem: Problem, objective: LevelObjective) -> tuple[np.ndarray, float] | None:
+    """The feasible grasp with the highest Q in a level's look-up table (None if there is none)."""
+    if not objective.table:
+        return None
+    keys = np.array(list(objective.table.keys()), dtype=np.int64)
+    q = np.array(list(objective.table.values()))
+    ok = q > FORCE_CLOSURE_TOL
+    if not ok.any():
+        return None
+    keys, q = keys[ok], q[ok]
+    reach, _ = objective.penalties(keys)
+    ok = reach <= problem.strategies.reach
+    if objective.allowed is not None:
+        ok &= objective.allowed[keys].all(axis=1)
+    if objective.grasp_filter is not None and ok.any():
+        ok[ok] = objective.grasp_filter(keys[ok])
+    if not ok.any():
+        return None
+    i = int(np.flatnonzero(ok)[np.argmax(q[ok])])
+    return keys[i], float(q[i])
+
+
+def run_one(problem: Problem, start: np.ndarray, seed: int = 0) -> Run:
+    """One run under the strategies' objective: `refine_beam` ("feasible") or Alg. 1 ("paper")."""
+    if problem.strategies.objective == "paper":
+        return refine_multilevel(problem, start, seed)
+    return refine_beam(problem, start, seed)
 
 
 def starts_for(problem: Problem, contacts: int, seed: int) -> np.ndarray:
@@ -198,7 +399,7 @@ def _init_worker(problem: Problem) -> None:
 
 def _run_task(task: tuple[np.ndarray, int]) -> Run:
     assert _WORKER is not None
-    return refine_multilevel(_WORKER, task[0], task[1])
+    return run_one(_WORKER, task[0], task[1])
 
 
 def run_all(
@@ -212,7 +413,7 @@ def run_all(
     if workers == 1:
         runs = []
         for task in tasks:
-            runs.append(refine_multilevel(problem, *task))
+            runs.append(run_one(problem, *task))
             if progress:
                 progress(runs[-1])
         return runs
@@ -227,6 +428,70 @@ def run_all(
             if progress:
                 progress(run)
     return out
+
+
+def run_budget(
+    problem: Problem,
+    task: Callable[[int], list[tuple[np.ndarray, int]]],
+    budget: float,
+    workers: int = 1,
+    progress: Callable[[Run], None] | None = None,
+    clock: Callable[[], float] = time.monotonic,
+) -> list[Run]:
+    """Anytime search: the tasks of restart 0, 1, 2, ... (`task(i)`, (start, seed) pairs), started
+    while `budget` seconds last.
+
+    A task starts only while the time spent plus the mean time of the finished tasks fits the
+    budget, so the call ends near the budget rather than a whole run after it; the first task
+    always runs. Runs come back in the order they were started.
+    """
+    t0 = clock()
+    queue: list[tuple[np.ndarray, int]] = []
+    spent: list[float] = []
+    restart = 0
+
+    def take() -> tuple[np.ndarray, int]:
+        nonlocal restart
+        while not queue:
+            queue.extend(task(restart))
+            restart += 1
+        return queue.pop(0)
+
+    def fits() -> bool:
+        return clock() - t0 + (float(np.mean(spent)) if spent else 0.0) <= budget
+
+    runs: list[Run] = []
+    if workers <= 1:
+        while not runs or fits():
+            t = clock()
+            runs.append(run_one(problem, *take()))
+            spent.append(clock() - t)
+            if progress:
+                progress(runs[-1])
+        return runs
+    import multiprocessing as mp
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    problem.warm()
+    ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else None)
+    done: list[tuple[int, Run]] = []
+    with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=(problem,)) as pool:
+        running: dict[Any, tuple[int, float]] = {}
+        started = 0
+        while True:
+            while len(running) < workers and (started == 0 or fits()):
+                running[pool.submit(_run_task, take())] = (started, clock())
+                started += 1
+            if not running:
+                break
+            finished, _ = wait(list(running), return_when=FIRST_COMPLETED)
+            for fut in finished:
+                idx, began = running.pop(fut)
+                spent.append(clock() - began)
+                done.append((idx, fut.result()))
+                if progress:
+                    progress(done[-1][1])
+    return [r for _, r in sorted(done, key=lambda x: x[0])]
 
 
 def default_workers(n_tasks: int) -> int:

@@ -13,7 +13,7 @@ import numpy as np
 
 from graspkit.hierarchy import Hierarchy
 from graspkit.mesh import Mesh
-from graspkit.multilevel import Run
+from graspkit.multilevel import Run, ranked
 from graspkit.quality import FORCE_CLOSURE_TOL
 
 SCHEMA = "graspkit.result/1"
@@ -57,6 +57,8 @@ def run_dict(
     return {
         "seed": run.seed,
         "start_faces": run.start,
+        "feasible": bool(run.feasible),
+        "repaired": bool(run.repaired),
         "grasp": grasp_dict(mesh, hierarchy, run, reach_bound, annotate),
         "evaluations": run.evaluations,
         "levels": [
@@ -79,11 +81,6 @@ def run_dict(
     }
 
 
-def ranked(runs: list[Run]) -> list[Run]:
-    """Best objective first; ties keep the run order."""
-    return sorted(runs, key=lambda r: -r.objective)
-
-
 def build(
     path: str,
     mesh: Mesh,
@@ -95,7 +92,7 @@ def build(
     annotate: Annotate | None = None,
 ) -> dict[str, Any]:
     """The whole result document, runs best first; `collision` describes the fingertip checks."""
-    order = ranked(runs)
+    order = ranked(runs, feasible_first=params.get("objective", "feasible") != "paper")
     reach = float(params["reach"])
     return {
         "schema": SCHEMA,

@@ -29,6 +29,9 @@ from graspkit.reachability import penalty
 BOUND_SLACK = 1e-9
 #: smallest rise of theta that counts as an improvement
 IMPROVEMENT = 1e-12
+#: the hard objective's penalty of an unreachable grasp: HARD_OFFSET + HARD_SLOPE (R - r), so every
+#: reachable force-closed grasp (theta = Q >= 0) beats every unreachable one
+HARD_OFFSET, HARD_SLOPE = 10.0, 10.0
 
 
 class GenericLevelQuality:
@@ -64,15 +67,24 @@ class LevelObjective:
     alpha: float
     exhaustive: bool = False
     allowed: np.ndarray | None = None  # (F,) bool: faces a contact may occupy (None: all)
+    hard: bool = False  # feasible-only theta: non-force-closed = -inf, unreachable below every reachable
     grasp_filter: Callable[[np.ndarray], np.ndarray] | None = None  # rows (P, m) -> (P,) bool feasible
     table: dict[tuple[int, ...], float] = field(default_factory=dict)
     evaluations: int = 0
     candidates: int = 0
 
     def penalties(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Reachability R and its penalty for grasps (B, m)."""
+        """Reachability R and its penalty for grasps (B, m): Eq. (2), or the hard one."""
         reach = self.reach(self.level.midpoints[rows])
+        if self.hard:
+            return reach, np.where(reach > self.bound, HARD_OFFSET + HARD_SLOPE * (reach - self.bound), 0.0)
         return reach, penalty(reach, self.bound, self.alpha)
+
+    def theta(self, q: np.ndarray, pen: np.ndarray) -> np.ndarray:
+        """theta from exact Q and the penalty; in hard mode a grasp that is not force-closed is -inf."""
+        if self.hard:
+            return np.where(q > FORCE_CLOSURE_TOL, q - pen, -np.inf)
+        return q - pen
 
     def exact(self, keys: np.ndarray) -> np.ndarray:
         """Exact Q for canonical (sorted) grasps, through the look-up table."""
@@ -96,9 +108,9 @@ class LevelObjective:
     def score(self, grasp: np.ndarray) -> tuple[float, float, float]:
         """(theta, Q, R) of one grasp."""
         key = np.sort(np.asarray(grasp))[None]
-        q = float(self.exact(key)[0])
+        q = self.exact(key)
         reach, pen = self.penalties(np.asarray(grasp)[None])
-        return q - float(pen[0]), q, float(reach[0])
+        return float(self.theta(q, pen)[0]), float(q[0]), float(reach[0])
 
     def best(self, rows: np.ndarray, anchor: np.ndarray, anchor_theta: float | None = None) -> tuple[int, float]:
         """Index and theta of the best candidate grasp in `rows` (P, m), slot s near anchor[s].
@@ -112,7 +124,7 @@ class LevelObjective:
         self.candidates += len(rows)
         _, pen = self.penalties(rows)
         if self.exhaustive:
-            theta = self.exact(keys) - pen
+            theta = self.theta(self.exact(keys), pen)
             i = int(np.argmax(theta))
             return i, float(theta[i])
         state = _Best()
@@ -121,7 +133,7 @@ class LevelObjective:
             state.offer(at, np.full(len(at), anchor_theta))
         ub = np.asarray(self.quality.bound(rows, anchor), dtype=np.float64)
         certain = ub <= FORCE_CLOSURE_TOL  # proven not force-closed: theta = -penalty exactly
-        state.offer(np.flatnonzero(certain), -pen[certain])
+        self._offer_unclosed(state, np.flatnonzero(certain), pen)
         open_ = np.flatnonzero(~certain)
         order = open_[np.argsort(pen[open_] - ub[open_], kind="stable")]  # ties keep index order
         refine = getattr(self.quality, "refine", None)
@@ -144,8 +156,7 @@ class LevelObjective:
                 else:
                     tight = refine(rows[take], anchor, decide)
                 ub[take] = np.minimum(ub[take], tight)
-                done = take[ub[take] <= FORCE_CLOSURE_TOL]
-                state.offer(done, -pen[done])
+                self._offer_unclosed(state, take[ub[take] <= FORCE_CLOSURE_TOL], pen)
                 take = take[(ub[take] > FORCE_CLOSURE_TOL) & (ub[take] - pen[take] >= state.theta - BOUND_SLACK)]
             take = take[np.argsort(pen[take] - ub[take], kind="stable")]
             for i in take.tolist():
@@ -156,15 +167,20 @@ class LevelObjective:
                     extra = refine(rows[i : i + 1], anchor, decide, part="none", learned_from=seen)
                     ub[i] = min(ub[i], float(extra[0]))
                     if ub[i] <= FORCE_CLOSURE_TOL:
-                        state.offer(np.array([i]), np.array([-pen[i]]))
+                        self._offer_unclosed(state, np.array([i]), pen)
                         continue
                     if ub[i] - pen[i] < state.theta - BOUND_SLACK:
                         continue
-                theta = float(self.exact(keys[i : i + 1])[0] - pen[i])
-                state.offer(np.array([i]), np.array([theta]))
+                theta = self.theta(self.exact(keys[i : i + 1]), pen[i : i + 1])
+                state.offer(np.array([i]), theta)
                 if staged:
                     learned = self.quality.learn(rows[i])
         return state.index, state.theta
+
+    def _offer_unclosed(self, state: _Best, idx: np.ndarray, pen: np.ndarray) -> None:
+        """Candidates proven not force-closed: theta = -penalty, or -inf in hard mode."""
+        if not self.hard:
+            state.offer(idx, -pen[idx])
 
 
 @dataclass
