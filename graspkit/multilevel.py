@@ -34,7 +34,9 @@ from graspkit.search import Climb, LevelObjective, hill_climb, level_quality, pr
 #: the objectives a run can optimise (see the module docstring)
 OBJECTIVES = ("feasible", "paper")
 #: most grasps a beam start is chosen from (grasps through one top-level face and faces near it)
-BEAM_START_ROWS = 1000
+BEAM_START_ROWS = 500
+#: faces within 2r a face needs (median) on the level where the beam starts
+ENTRY_NEIGHBOURS = 12
 
 
 @dataclass
@@ -49,7 +51,7 @@ class Strategies:
     alpha: float = 4.0
     exhaustive: bool = False
     objective: str = "feasible"  # or "paper": Alg. 1 and Eq. (2) as published (module docstring)
-    beam: int = 4  # grasps kept on the top level by the "feasible" objective, halved per level down
+    beam: int = 3  # grasps kept on the beam's first level by the "feasible" objective, halved per level down
 
 
 @dataclass
@@ -115,6 +117,7 @@ class Problem:
         self.allowed, self.grasp_filter = allowed, grasp_filter
         self._quality: dict[int, Any] = {}
         self._matchers: dict[int, tuple[FaceMatcher, np.ndarray]] = {}
+        self._entry: int | None = None
 
     @property
     def top(self) -> int:
@@ -123,6 +126,28 @@ class Problem:
     def feasible(self, quality: float, reach: float) -> bool:
         """Force-closed and within the reach bound."""
         return quality > FORCE_CLOSURE_TOL and reach <= self.strategies.reach
+
+    def entry_level(self) -> int:
+        """The level the beam starts on: the coarsest whose faces have, at the median, at least
+        ENTRY_NEIGHBOURS allowed faces within 2r (so grasps within the reach bound can be told
+        apart there); the top level when r is large, a finer one for tight bounds."""
+        if self._entry is None:
+            from scipy.spatial import cKDTree
+
+            self._entry = 0
+            r = 2.0 * self.strategies.reach
+            for lv in range(self.top, -1, -1):
+                level = self.hierarchy.levels[lv]
+                ids = np.arange(level.n_faces) if self.allowed is None else np.flatnonzero(self.allowed[lv])
+                if not len(ids):
+                    continue
+                tree = cKDTree(level.midpoints[ids])
+                probe = ids[np.linspace(0, len(ids) - 1, min(len(ids), 200)).astype(np.int64)]
+                counts = tree.query_ball_point(level.midpoints[probe], r, return_length=True)
+                if np.median(counts) >= ENTRY_NEIGHBOURS:
+                    self._entry = lv
+                    break
+        return self._entry
 
     def objective(self, lv: int, hard: bool = False) -> LevelObjective:
         """A fresh objective (own look-up table) for level `lv`; `hard`: the feasible-only theta."""
@@ -221,14 +246,14 @@ class _Strand:
     levels: list[LevelRecord] = field(default_factory=list)
 
 
-def beam_starts(problem: Problem, contacts: int, rng: np.random.Generator, count: int) -> np.ndarray:
-    """Up to `count` top-level starts (S, m): for each of `count` random allowed faces f, the grasp
-    through f with the highest theta (exact, by the pruned search) among grasps of f and faces
-    near it (all faces while the product stays below BEAM_START_ROWS grasps)."""
+def beam_starts(problem: Problem, contacts: int, rng: np.random.Generator, count: int, lv: int) -> np.ndarray:
+    """Up to `count` starts (S, m) on level `lv`: for each of `count` random allowed faces f, the
+    grasp through f with the highest theta (exact, by the pruned search) among grasps of f and the
+    faces nearest to it (as many as keep the product below BEAM_START_ROWS grasps)."""
     if count <= 0:
         return np.zeros((0, contacts), dtype=np.int64)
-    level = problem.hierarchy.levels[problem.top]
-    objective = problem.objective(problem.top)
+    level = problem.hierarchy.levels[lv]
+    objective = problem.objective(lv)
     ids = np.arange(level.n_faces) if objective.allowed is None else np.flatnonzero(objective.allowed)
     if len(ids) < contacts:
         return np.zeros((0, contacts), dtype=np.int64)
@@ -258,8 +283,12 @@ def _combinations(n: int, k: int) -> int:
 
 
 def beam_widths(beam: int, levels: int) -> list[int]:
-    """Grasps kept per level, top first: `beam` on the top level, halved on each level down, at least 1."""
-    return [max(1, beam >> i) for i in range(levels)]
+    """Grasps kept per level from the beam's first level down: `beam`, then halved (rounding up)
+    on each level down to 1 (3: 3, 2, 1, ...; 4: 4, 2, 1, ...)."""
+    out = [max(1, beam)]
+    while len(out) < levels:
+        out.append(max(1, (out[-1] + 1) // 2) if out[-1] > 1 else 1)
+    return out
 
 
 def refine_beam(problem: Problem, start: np.ndarray, seed: int = 0) -> Run:
@@ -273,15 +302,20 @@ def refine_beam(problem: Problem, start: np.ndarray, seed: int = 0) -> Run:
     grasp = np.asarray(start, dtype=np.int64)
     contacts = len(grasp)
     rng = np.random.default_rng([seed, 1])  # independent of the initialiser's draws from `seed`
-    extra = beam_starts(problem, contacts, rng, max(0, s.beam - 1))
-    strands = [_Strand(grasp, grasp)] + [_Strand(g, g) for g in extra]
-    widths = beam_widths(s.beam, problem.top + 1)
+    entry = problem.entry_level()
+    strands = [_Strand(grasp, grasp)]
+    widths = [1] * (problem.top - entry) + beam_widths(s.beam, entry + 1)
     for lv in range(problem.top, -1, -1):
         objective = problem.objective(lv)  # one look-up table for the whole beam on this level
         for strand in strands:
+            if lv < problem.top and strand.climb is not None:
+                strand.faces = problem.extend(strand.faces, lv)
+        if lv == entry:
+            strands += [_Strand(g, g) for g in beam_starts(problem, contacts, rng, s.beam - 1, lv)]
+        for strand in strands:
             t0 = time.perf_counter()
             ev, cand = objective.evaluations, objective.candidates
-            begin = strand.faces if lv == problem.top else problem.extend(strand.faces, lv)
+            begin = strand.faces
             strand.climb = hill_climb(objective, s.neighborhood, begin)
             strand.faces = strand.climb.faces
             strand.levels.append(

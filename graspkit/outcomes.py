@@ -70,7 +70,7 @@ def make_problem(
     built, _ = cli.build_strategies("l1", "centroid", neighborhood, "random", [], 1.0, 8)
     strategies = multilevel.Strategies(
         built["quality"], built["reachability"], built["neighborhood"], built["initializer"],
-        reach=reach, alpha=4.0, objective=objective, beam=4 if objective == "feasible" else 1,
+        reach=reach, alpha=4.0, objective=objective, beam=3 if objective == "feasible" else 1,
     )  # fmt: skip
     model, hierarchy, _ = load_hierarchy(path, levels, top_faces)
     feas = cli.fingertip_feasibility(path, model, hierarchy, None, 0.0, 3) if collision else None

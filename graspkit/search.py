@@ -126,7 +126,7 @@ class LevelObjective:
         if self.exhaustive:
             theta = self.theta(self.exact(keys), pen)
             i = int(np.argmax(theta))
-            return i, float(theta[i])
+            return (-1, -np.inf) if theta[i] == -np.inf else (i, float(theta[i]))
         state = _Best()
         if anchor_theta is not None:
             at = np.flatnonzero(np.all(rows == np.asarray(anchor), axis=1))

@@ -1,0 +1,261 @@
+"""graspkit's default run (issue 11): hard objective, repair, beam, feasible-first ranking, budgets."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from graspkit import hierarchy as hier
+from graspkit import mesh as meshmod
+from graspkit import multilevel, result
+from graspkit.initialize import Random
+from graspkit.neighborhood import Adaptive, ring
+from graspkit.quality import FORCE_CLOSURE_TOL, L1, l1_quality
+from graspkit.reachability import Centroid, centroid_reach
+from graspkit.search import HARD_OFFSET, LevelObjective, level_quality, product
+from graspkit.shapes import bean, write_off
+
+
+def graspkit(*args: str, cwd=None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "graspkit", *args], capture_output=True, text=True, cwd=cwd)
+
+
+@pytest.fixture(scope="module")
+def bean_hierarchy():
+    return hier.build(meshmod.prepare(*bean(3)), steps=2, top_faces=100)
+
+
+def problem_for(h, reach=0.5, objective="feasible", beam=3):
+    s = multilevel.Strategies(L1(), Centroid(), Adaptive(), Random(), reach=reach, objective=objective, beam=beam)
+    return multilevel.Problem(h, s)
+
+
+def recomputed(h, faces):
+    """(Q, R) of level-0 faces by the public functions, independent of the search's tables."""
+    lv0 = h.levels[0]
+    q = float(l1_quality(lv0.midpoints[faces][None], lv0.normals[faces][None], h.center)[0])
+    return (q if q > FORCE_CLOSURE_TOL else 0.0), float(centroid_reach(lv0.midpoints[faces][None])[0])
+
+
+def test_hard_objective_orders_feasible_above_everything(bean_hierarchy):
+    level = bean_hierarchy.levels[0]
+    evaluator = level_quality(L1(), level, bean_hierarchy.center)
+    hard = LevelObjective(level, evaluator, Centroid(), 0.6, 4.0, hard=True)
+    rng = np.random.default_rng(3)
+    rows = np.array([rng.choice(level.n_faces, 3, replace=False) for _ in range(400)])
+    q = hard.exact(np.sort(rows, axis=1))
+    reach, pen = hard.penalties(rows)
+    theta = hard.theta(q, pen)
+    fc = q > FORCE_CLOSURE_TOL
+    assert np.all(np.isneginf(theta[~fc]))  # not force-closed: never chosen
+    ok = fc & (reach <= 0.6)
+    far = fc & (reach > 0.6)
+    assert ok.any() and far.any()
+    assert theta[ok].min() > theta[far].max()  # every reachable force-closed grasp first
+    assert np.allclose(theta[ok], q[ok])  # and among those, Q itself
+    assert np.allclose(theta[far], q[far] - HARD_OFFSET - 10.0 * (reach[far] - 0.6))
+
+
+def test_pruned_hard_best_is_the_exhaustive_hard_best(bean_hierarchy):
+    level = bean_hierarchy.levels[0]
+    center = bean_hierarchy.center
+    rng = np.random.default_rng(8)
+    for _ in range(5):
+        anchor = rng.choice(level.n_faces, 3, replace=False)
+        rows = product([ring(level.adjacency, int(f), 1) for f in anchor])
+        fast = LevelObjective(level, level_quality(L1(), level, center), Centroid(), 0.45, 4.0, hard=True)
+        slow = LevelObjective(level, level_quality(L1(), level, center), Centroid(), 0.45, 4.0, True, hard=True)
+        assert fast.best(rows, anchor) == slow.best(rows, anchor)
+
+
+def test_repair_makes_an_unreachable_grasp_reachable_and_keeps_force_closure(bean_hierarchy):
+    """Set the bound just below a force-closed grasp's R: the repair must reach it, closed."""
+    p0 = problem_for(bean_hierarchy, reach=0.5, objective="paper")
+    repaired = 0
+    for seed in range(6):
+        run = multilevel.refine_multilevel(p0, multilevel.starts_for(p0, 3, seed)[0], seed)
+        if not run.quality > FORCE_CLOSURE_TOL:
+            continue
+        bound = run.reachability - 0.01
+        p = problem_for(bean_hierarchy, reach=bound)
+        run.feasible = p.feasible(run.quality, run.reachability)
+        assert not run.feasible
+        out = multilevel.repair(p, run)
+        q, r = recomputed(bean_hierarchy, out.faces)
+        assert q > FORCE_CLOSURE_TOL  # force closure kept
+        assert out.quality == pytest.approx(q, abs=1e-9) and out.reachability == pytest.approx(r)
+        if out.feasible:
+            repaired += 1
+            assert r <= bound and out.repaired
+    assert repaired >= 3
+
+
+def test_repair_never_worsens_a_feasible_grasp(bean_hierarchy):
+    p = problem_for(bean_hierarchy, reach=0.5)
+    checked = 0
+    for seed in range(6):
+        objective = p.objective(0)
+        run = multilevel.refine_multilevel(p, multilevel.starts_for(p, 3, seed)[0], seed)
+        if not run.feasible:
+            continue
+        checked += 1
+        out = multilevel.repair(p, run, objective)
+        assert out.feasible and out.quality >= run.quality
+    assert checked >= 3
+
+
+def test_default_run_returns_the_best_feasible_grasp_it_met(bean_hierarchy):
+    """Whatever level-0 grasp the run's look-up table holds that is feasible, the result is at least as good."""
+    for reach in (0.5, 0.33):
+        p = problem_for(bean_hierarchy, reach=reach)
+        for seed in range(3):
+            tables = []
+            orig = p.objective
+
+            def spy(lv, hard=False, orig=orig, tables=tables):
+                obj = orig(lv, hard)
+                if lv == 0 and not hard:
+                    tables.append(obj)
+                return obj
+
+            p.objective = spy
+            run = multilevel.run_one(p, multilevel.starts_for(p, 3, seed)[0], seed)
+            p.objective = orig
+            met = [
+                q
+                for obj in tables
+                for key, q in obj.table.items()
+                if q > FORCE_CLOSURE_TOL and recomputed(bean_hierarchy, list(key))[1] <= reach
+            ]
+            if met:
+                assert run.feasible and run.quality >= max(met) - 1e-12
+            q, r = recomputed(bean_hierarchy, run.faces)
+            assert run.quality == pytest.approx(q, abs=1e-9) and run.reachability == pytest.approx(r)
+
+
+def test_beam_widths_halve_down_to_one():
+    assert multilevel.beam_widths(3, 5) == [3, 2, 1, 1, 1]
+    assert multilevel.beam_widths(4, 3) == [4, 2, 1]
+    assert multilevel.beam_widths(1, 2) == [1, 1]
+
+
+def test_beam_of_one_is_alg1_plus_repair(bean_hierarchy):
+    paper = problem_for(bean_hierarchy, objective="paper")
+    one = problem_for(bean_hierarchy, beam=1)
+    for seed in range(4):
+        start = multilevel.starts_for(paper, 3, seed)[0]
+        a = multilevel.refine_multilevel(paper, start, seed)
+        b = multilevel.run_one(one, start, seed)
+        if a.feasible and not b.repaired:
+            assert a.faces.tolist() == b.faces.tolist()
+        assert b.quality >= (a.quality if a.feasible else 0.0) - 1e-12
+
+
+def test_beam_run_is_reproducible_and_starts_on_the_entry_level(bean_hierarchy):
+    p = problem_for(bean_hierarchy, reach=0.5)
+    start = multilevel.starts_for(p, 3, 5)[0]
+    a, b = multilevel.run_one(p, start, 5), multilevel.run_one(p, start, 5)
+    assert a.faces.tolist() == b.faces.tolist() and a.objective == b.objective
+    assert a.start == start.tolist()
+    tight = problem_for(bean_hierarchy, reach=0.05)
+    assert tight.entry_level() < p.entry_level() == p.top  # a tight bound starts the beam lower
+
+
+def run_(seed, feasible, objective):
+    return multilevel.Run(seed, [0, 1, 2], np.array([0, 1, 2]), objective, max(objective, 0.0), 0.4, feasible=feasible)
+
+
+def test_feasible_first_ranking_on_hand_made_runs():
+    runs = [run_(0, False, 0.30), run_(1, True, 0.10), run_(2, True, 0.20), run_(3, False, 0.25), run_(4, True, 0.20)]
+    assert [r.seed for r in multilevel.ranked(runs)] == [2, 4, 1, 0, 3]
+    assert [r.seed for r in multilevel.ranked(runs, feasible_first=False)] == [0, 3, 2, 4, 1]
+
+
+def test_result_document_ranks_by_its_objective(bean_hierarchy):
+    m = meshmod.prepare(*bean(3))
+    runs = [run_(0, False, 0.30), run_(1, True, 0.10)]
+    base = {"reach": 0.5}
+    doc = result.build("x.off", m, bean_hierarchy, runs, {**base, "objective": "feasible"}, {})
+    assert [r["seed"] for r in doc["runs"]] == [1, 0] and doc["runs"][0]["feasible"]
+    doc = result.build("x.off", m, bean_hierarchy, runs, {**base, "objective": "paper"}, {})
+    assert [r["seed"] for r in doc["runs"]] == [0, 1]
+
+
+def test_time_budget_runs_what_fits_on_a_counting_clock(bean_hierarchy):
+    """A clock that advances 1 per reading: each run 'takes' 1, and the budget of 10 fits 4 runs
+    (start after 0, 3, 6, 9 readings; a fifth would end at 13)."""
+    p = problem_for(bean_hierarchy, beam=1)
+    ticks = iter(range(10_000))
+    runs = multilevel.run_budget(
+        p, lambda i: [(multilevel.starts_for(p, 3, 7 + i)[0], 7 + i)], 10.0, clock=lambda: float(next(ticks))
+    )
+    assert [r.seed for r in runs] == [7, 8, 9, 10]
+    late = iter([0.0] + [100.0] * 10)  # the first run already overran the budget: no second
+    assert (
+        len(multilevel.run_budget(p, lambda i: [(multilevel.starts_for(p, 3, i)[0], i)], 0.5, clock=lambda: next(late)))
+        == 1
+    )
+
+
+def test_time_budget_on_two_workers_keeps_start_order(bean_hierarchy):
+    p = problem_for(bean_hierarchy, beam=1)
+    runs = multilevel.run_budget(p, lambda i: [(multilevel.starts_for(p, 3, i)[0], i)], 2.0, workers=2)
+    assert [r.seed for r in runs] == list(range(len(runs))) and len(runs) >= 2
+
+
+@pytest.fixture(scope="module")
+def small_mesh(tmp_path_factory):
+    path = tmp_path_factory.mktemp("m") / "bean2.off"
+    v, f = bean(2)
+    write_off(str(path), v * 30.0, f)
+    return path
+
+
+def test_cli_objective_and_budget_options(small_mesh, tmp_path):
+    out = tmp_path / "g.json"
+    p = graspkit("run", str(small_mesh), "--levels", "1", "--time-budget", "1.5", "--json", str(out), "-q")
+    assert p.returncode == 0, p.stderr
+    doc = json.loads(out.read_text())
+    assert doc["params"]["objective"] == "feasible" and doc["params"]["time_budget"] == 1.5
+    assert doc["params"]["restarts"] == len(doc["runs"]) >= 1
+    assert [r["feasible"] for r in doc["runs"]] == sorted((r["feasible"] for r in doc["runs"]), reverse=True)
+    for bad, flag in ((["--time-budget", "0"], "--time-budget"), (["--objective", "best"], "--objective")):
+        p = graspkit("run", str(small_mesh), *bad, "--json", str(tmp_path / "no.json"))
+        assert p.returncode == 2 and flag in p.stderr and len(p.stderr.strip().splitlines()) == 1
+        assert not (tmp_path / "no.json").exists()
+    p = graspkit("run", str(small_mesh), "--levels", "1", "--objective", "paper", "--json", str(out), "-q")
+    assert p.returncode == 0 and json.loads(out.read_text())["params"]["objective"] == "paper"
+
+
+def test_best_known_experiment_on_a_small_mesh(small_mesh, tmp_path):
+    args = ["--levels", "1", "--top-faces", "60", "--runs", "2", "--restarts", "2", "--samples", "300"]
+    p = graspkit("experiment", "best-known", str(small_mesh), *args, "--out", str(tmp_path), "-q", "--workers", "1")
+    assert p.returncode == 0, p.stderr
+    with open(tmp_path / "best-known.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 3 * (5 + 2)  # per r: 3 sample batches, restarts, restarts ring 3, 2 default runs
+    table = json.loads((tmp_path / "best-known.json").read_text())["best_known"]
+    assert {t["setting"] for t in table} == {"r=0.133", "r=0.33", "r=0.5"}
+    m = meshmod.load(str(small_mesh))
+    level = hier.make_level(m.vertices, m.faces)
+    for t in table:
+        mine = [r for r in rows if r["setting"] == t["setting"]]
+        feasible = [float(r["objective"]) for r in mine if r["force_closed"] == "1" and r["reachable"] == "1"]
+        assert t["best_known"] == pytest.approx(max(feasible, default=0.0))
+        defaults = [
+            float(r["objective"]) if r["force_closed"] == "1" and r["reachable"] == "1" else 0.0
+            for r in mine
+            if r["method"] == "default"
+        ]
+        assert t["default_median"] == pytest.approx(float(np.median(defaults)))
+        for r in mine:  # every reported grasp's Q and R, recomputed from its faces
+            faces = [int(x) for x in r["faces"].split(";")]
+            q = float(l1_quality(level.midpoints[faces][None], level.normals[faces][None], m.center_of_mass)[0])
+            assert float(r["quality"]) == pytest.approx(q if q > FORCE_CLOSURE_TOL else 0.0, abs=1e-9)
+            reach = float(centroid_reach(level.midpoints[faces][None])[0])
+            assert float(r["reachability"]) == pytest.approx(reach, abs=1e-12)
