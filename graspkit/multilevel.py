@@ -291,27 +291,29 @@ def beam_widths(beam: int, levels: int) -> list[int]:
     return out
 
 
-def refine_beam(problem: Problem, start: np.ndarray, seed: int = 0) -> Run:
+def refine_beam(problem: Problem, start: np.ndarray, seed: int = 0, beam: int | None = None) -> Run:
     """graspkit's default run: Alg. 1 over a beam of grasps, then the level-0 repair (module docstring).
 
-    The beam holds `start` and the best grasps through `beam - 1` random top-level faces (drawn
-    from `seed`); every level refines each kept grasp, and the best distinct ones (feasible first,
-    then theta) go down. With beam 1 this is Alg. 1 from `start` plus the repair.
+    The beam holds `start` and the best grasps through `beam - 1` random faces of the entry level
+    (drawn from `seed`); every level refines each kept grasp, and the best distinct ones (feasible
+    first, then theta) go down. `beam` defaults to the strategies'; with 1 this is Alg. 1 from
+    `start` plus the repair.
     """
     s = problem.strategies
+    width = s.beam if beam is None else beam
     grasp = np.asarray(start, dtype=np.int64)
     contacts = len(grasp)
     rng = np.random.default_rng([seed, 1])  # independent of the initialiser's draws from `seed`
     entry = problem.entry_level()
     strands = [_Strand(grasp, grasp)]
-    widths = [1] * (problem.top - entry) + beam_widths(s.beam, entry + 1)
+    widths = [1] * (problem.top - entry) + beam_widths(width, entry + 1)
     for lv in range(problem.top, -1, -1):
         objective = problem.objective(lv)  # one look-up table for the whole beam on this level
         for strand in strands:
             if lv < problem.top and strand.climb is not None:
                 strand.faces = problem.extend(strand.faces, lv)
         if lv == entry:
-            strands += [_Strand(g, g) for g in beam_starts(problem, contacts, rng, s.beam - 1, lv)]
+            strands += [_Strand(g, g) for g in beam_starts(problem, contacts, rng, width - 1, lv)]
         for strand in strands:
             t0 = time.perf_counter()
             ev, cand = objective.evaluations, objective.candidates
@@ -398,11 +400,12 @@ def _best_feasible_met(problem: Problem, objective: LevelObjective) -> tuple[np.
     return keys[i], float(q[i])
 
 
-def run_one(problem: Problem, start: np.ndarray, seed: int = 0) -> Run:
-    """One run under the strategies' objective: `refine_beam` ("feasible") or Alg. 1 ("paper")."""
+def run_one(problem: Problem, start: np.ndarray, seed: int = 0, beam: int | None = None) -> Run:
+    """One run under the strategies' objective: `refine_beam` ("feasible", `beam` overriding the
+    strategies' width) or Alg. 1 ("paper")."""
     if problem.strategies.objective == "paper":
         return refine_multilevel(problem, start, seed)
-    return refine_beam(problem, start, seed)
+    return refine_beam(problem, start, seed, beam)
 
 
 def starts_for(problem: Problem, contacts: int, seed: int) -> np.ndarray:
@@ -431,9 +434,9 @@ def _init_worker(problem: Problem) -> None:
     one_thread_per_worker()
 
 
-def _run_task(task: tuple[np.ndarray, int]) -> Run:
+def _run_task(task: tuple[Any, ...]) -> Run:
     assert _WORKER is not None
-    return run_one(_WORKER, task[0], task[1])
+    return run_one(_WORKER, *task)
 
 
 def run_all(
@@ -471,25 +474,30 @@ def run_budget(
     workers: int = 1,
     progress: Callable[[Run], None] | None = None,
     clock: Callable[[], float] = time.monotonic,
+    quick_first: bool = True,
 ) -> list[Run]:
     """Anytime search: the tasks of restart 0, 1, 2, ... (`task(i)`, (start, seed) pairs), started
     while `budget` seconds last.
 
     A task starts only while the time spent plus the mean time of the finished tasks fits the
     budget, so the call ends near the budget rather than a whole run after it; the first task
-    always runs. Runs come back in the order they were started.
+    always runs. With `quick_first` the first task is a single descent (beam 1), so that a
+    feasible answer exists early; the others use the strategies' beam. Runs come back in the
+    order they were started.
     """
     t0 = clock()
     queue: list[tuple[np.ndarray, int]] = []
     spent: list[float] = []
-    restart = 0
+    restart, taken = 0, 0
 
-    def take() -> tuple[np.ndarray, int]:
-        nonlocal restart
+    def take() -> tuple[Any, ...]:
+        nonlocal restart, taken
         while not queue:
             queue.extend(task(restart))
             restart += 1
-        return queue.pop(0)
+        taken += 1
+        start, seed = queue.pop(0)
+        return (start, seed, 1) if quick_first and taken == 1 else (start, seed)
 
     def fits() -> bool:
         return clock() - t0 + (float(np.mean(spent)) if spent else 0.0) <= budget

@@ -7,8 +7,8 @@
   3 batches of the best of 50,000 random reachable grasps, the best of 64 default runs, the best of
   8 default runs with a fixed 3-ring, and the default runs themselves (seeds 0..19); no fingertip
   model, as the sampling baseline has none. The table gives the median default run over the best.
-- ``anytime``: per mesh and seed, the best feasible Q against wall time for graspkit (one default
-  run after another, seeds seed, seed+1, ...) and for random sampling (chunks of reachable grasps,
+- ``anytime``: per mesh and seed, the best feasible Q against wall time for graspkit (the runs of
+  `graspkit run --time-budget`: a quick first descent, then default runs) and for random sampling (chunks of reachable grasps,
   each chunk's best found exactly), both from the same prepared problem, for `BUDGET` seconds.
 
 Tasks produce rows of `experiments.COLUMNS`; `experiments` runs, resumes, summarises and plots them.
@@ -155,6 +155,7 @@ def _best_known(
 
 def _anytime(path: str, params: dict[str, Any], seed: int, cached: Any, shape: dict[str, int]) -> list[dict[str, Any]]:
     """Best feasible Q over time for graspkit's runs and for random sampling, BUDGET seconds each."""
+    from graspkit import multilevel
     from graspkit.baselines import best_exact, draw_reachable
 
     reach = float(params["reach"])
@@ -162,24 +163,29 @@ def _anytime(path: str, params: dict[str, Any], seed: int, cached: Any, shape: d
         ("outcomes", path, reach, "feasible", False, 0, *shape.values()), lambda: make_problem(path, reach, **shape)
     )
     rows: list[dict[str, Any]] = []
-    t0, best, i = time.perf_counter(), 0.0, 0
-    while time.perf_counter() - t0 < BUDGET:
-        r = _run(problem, seed * 1000 + i)
-        i += 1
+    best = [0.0]
+
+    def record(r: Any) -> None:
         if r.feasible:
-            best = max(best, r.quality)
-        rows.append({"method": "graspkit", "seed": seed, "reach": reach, "quality": best,
-                     "seconds": time.perf_counter() - t0, "evaluations": i})  # fmt: skip
+            best[0] = max(best[0], r.quality)
+        rows.append({"method": "graspkit", "seed": seed, "reach": reach, "quality": best[0],
+                     "seconds": time.perf_counter() - t0, "evaluations": len(rows) + 1})  # fmt: skip
+
+    def tasks(i: int) -> list[tuple[Any, int]]:
+        return [(start, seed * 1000 + i) for start in multilevel.starts_for(problem, 3, seed * 1000 + i)]
+
+    t0 = time.perf_counter()  # as `graspkit run --time-budget`: the same runner, on a warmed problem
+    multilevel.run_budget(problem, tasks, BUDGET, 1, record, time.perf_counter)
     level0 = problem.hierarchy.levels[0]
     evaluator = problem.objective(0).quality
     rng = np.random.default_rng(seed)
-    t0, best, drawn = time.perf_counter(), 0.0, 0
+    t0, top, drawn = time.perf_counter(), 0.0, 0
     while time.perf_counter() - t0 < BUDGET:
         chunk, _ = draw_reachable(level0, 3, reach, int(params["samples"]), rng)
         _, q, _ = best_exact(evaluator, chunk)
         drawn += len(chunk)
-        best = max(best, q)
-        rows.append({"method": "sampling", "seed": seed, "reach": reach, "quality": best,
+        top = max(top, q)
+        rows.append({"method": "sampling", "seed": seed, "reach": reach, "quality": top,
                      "seconds": time.perf_counter() - t0, "evaluations": drawn})  # fmt: skip
     return rows
 

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
 # Regenerate every experiment of docs/results.md (CSV, JSON summary and PNGs in docs/images/results/).
+# ONLY=default runs just the three experiments of graspkit's default run (feasibility, best-known, anytime).
 #
 #   GRASPKIT_SHARED=/path/to/shared bash scripts/reproduce.sh          # the modest setting used in the docs
 #   GRASPKIT_SHARED=/path/to/shared FULL=1 bash scripts/reproduce.sh   # the paper's setting (100 runs each)
@@ -9,7 +10,7 @@
 set -euo pipefail
 : "${GRASPKIT_SHARED:?set GRASPKIT_SHARED to the directory holding meshes/}"
 here="$(cd "$(dirname "$0")/.." && pwd)"
-G="${GRASPKIT:-$here/../venv/bin/graspkit}"
+G="${GRASPKIT:-$here/.venv/bin/graspkit}"
 [ -x "$G" ] || G="$(command -v graspkit)"
 M="$GRASPKIT_SHARED/meshes"
 MESHES=("$M/bunny.off" "$M/dinopet.off" "$M/octopus.off" "$M/stanford-bunny.obj")
@@ -22,6 +23,13 @@ else
   RL=20; RC=20; RN=3; RS=6; RM=8; RH=1; CONTACTS=3,4
 fi
 mkdir -p "$OUT"
+# graspkit's default run (issue 11): feasibility on every shared mesh, seeds 0-49; best known; anytime
+ALL=("$M/bunny.off" "$M/stanford-bunny.obj" "$M/dinopet.off" "$M/octopus.off" "$M/cow.off" "$M/teapot.off"
+     "$M/genustwo.off" "$M/holyplate.off" "$M/torus30x30.off")
+"$G" experiment feasibility "${ALL[@]}" --runs 50 --out "$OUT" "$@"
+"$G" experiment best-known "${ALL[@]:0:6}" --runs 20 --out "$OUT" "$@"
+"$G" experiment anytime "$M/bunny.off" "$M/stanford-bunny.obj" "$M/octopus.off" --runs 4 --out "$OUT" "$@"
+[ "${ONLY:-}" = default ] && exit 0
 "$G" experiment neighbors "${MESHES[@]}" --out "$OUT" "$@"
 "$G" experiment complexity "${MESHES[@]}" --runs "$RC" --out "$OUT" "$@"
 "$G" experiment levels "${MESHES[@]}" --runs "$RL" --out "$OUT" "$@"
