@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -54,15 +55,39 @@ def build_strategies(
     return registry.build(selected, opts, base)
 
 
-def check_output(target: str | None) -> None:
-    """Fail before any work if the JSON target cannot be written."""
+def check_output(target: str | None, inputs: tuple[str | None, ...] = ()) -> None:
+    """Fail before any work if the JSON target cannot be written, or writing it would destroy
+    something: only a new or regular file is replaced, never an input (the mesh) or a directory."""
+    import stat
+
     if target in (None, "-"):
         return
+    if target == "":
+        raise GraspkitError("--json", "empty path")
+    if len(os.path.basename(target)) > 255 or len(os.path.abspath(target)) > 4000:
+        raise GraspkitError(target, "file name too long")
     directory = os.path.dirname(os.path.abspath(target)) or "."
     if not os.path.isdir(directory):
         raise GraspkitError(target, "output directory does not exist")
     if not os.access(directory, os.W_OK):
         raise GraspkitError(target, "output directory is not writable")
+    try:
+        st: os.stat_result | None = os.stat(target)
+    except FileNotFoundError:
+        st = None
+    except OSError as exc:
+        raise GraspkitError(target, f"cannot use as output: {exc.strerror}") from None
+    if st is not None and not stat.S_ISREG(st.st_mode):
+        raise GraspkitError(target, "exists and is not a regular file; graspkit replaces only regular files")
+    for other in inputs:
+        if st is not None and other is not None and os.path.exists(other) and os.path.samefile(target, other):
+            raise GraspkitError(target, f"is the input {other}; refusing to overwrite it")
+    try:  # the atomic write creates a temporary file beside the target: prove that works now
+        fd, probe = tempfile.mkstemp(prefix=".graspkit-probe-", dir=directory)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise GraspkitError(target, f"cannot write in {directory}: {exc.strerror}") from None
 
 
 @app.command()
@@ -70,11 +95,11 @@ def run(
     mesh: Path | None = typer.Argument(None, help="OFF, PLY, OBJ or STL mesh (default: the shipped meshes/bean.off)."),
     contacts: int = typer.Option(3, "--contacts", "-m", min=2, help="Number of point contacts m."),
     mu: float = typer.Option(1.0, "--mu", min=0.0, help="Coulomb friction coefficient."),
-    cone_edges: int = typer.Option(8, "--cone-edges", min=3, help="Edges k of the linearised friction cone."),
+    cone_edges: int = typer.Option(8, "--cone-edges", min=3, max=64, help="Edges k of the linearised friction cone."),
     reach: float = typer.Option(
         0.5, "--reach", "-r", min=0.0, help="Reachability bound r of Eq. (2), normalised units."
     ),
-    alpha: float = typer.Option(4.0, "--alpha", min=0.0, help="Penalty factor alpha of Eq. (2)."),
+    alpha: float = typer.Option(4.0, "--alpha", min=0.0, max=100.0, help="Penalty factor alpha of Eq. (2)."),
     levels: int = typer.Option(4, "--levels", min=0, help="Coarsening steps u of Eq. (3)."),
     top_faces: int = typer.Option(100, "--top-faces", min=4, help="Faces o wanted at the top level (Eq. 3)."),
     neighborhood: str = typer.Option(
@@ -89,7 +114,7 @@ def run(
         metavar="KEY=VALUE",
         help="Strategy option key=value or group.key=value, repeatable (see `graspkit plugins -v`).",
     ),
-    seed: int = typer.Option(0, "--seed", help="Seed of the first run; run i uses seed + i."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Seed of the first run; run i uses seed + i."),
     restarts: int = typer.Option(1, "--restarts", min=1, help="Independent starts; the best is reported first."),
     objective_name: str = typer.Option(
         "feasible",
@@ -133,9 +158,16 @@ def run(
 
     path = str(mesh) if mesh is not None else str(DEFAULT_MESH)
     try:
+        check_numbers(mu=mu, reach=reach, alpha=alpha, time_budget=time_budget)
         check_search_options(objective_name, time_budget)
-        check_output(json_out)
+        check_output(json_out, (path,))
         check_report(report_dir, renderer)
+        if (
+            json_out not in (None, "-")
+            and report_dir is not None
+            and os.path.abspath(json_out) == os.path.abspath(report_dir)
+        ):
+            raise GraspkitError(json_out, "--json and --report name the same path")
         check_finger(finger_radius, finger_length)
         built, strategy_options = build_strategies(quality, reachability, neighborhood, init, opt, mu, cone_edges)
         strategies = multilevel.Strategies(
@@ -155,6 +187,7 @@ def run(
             raise GraspkitError(
                 path, f"top level has {hierarchy.levels[-1].n_faces} faces, fewer than {contacts} contacts"
             )
+        check_work(path, hierarchy, contacts, neighborhood, lambda msg: typer.echo(msg, err=True))
         feas = (
             None
             if no_collision
@@ -211,7 +244,8 @@ def run(
             ) from None
         t3 = time.perf_counter()
     except GraspkitError as exc:
-        fail(str(exc))
+        fail(fault_message(exc, path, {"quality": quality, "reachability": reachability,
+                                       "neighborhood": "ring" if neighborhood.isdigit() else neighborhood, "initializer": init}))  # fmt: skip
         return
     params = {
         "contacts": contacts,
@@ -240,7 +274,7 @@ def run(
         timings["collision_s"] = float(sum(feas.seconds))
     doc = result.build(path, model, hierarchy, runs, params, timings, **collision_result(feas, hierarchy, model))
     if json_out is not None:
-        result.write_json(doc, json_out)
+        write_result(doc, json_out)
     if report_dir is not None:
         write_report(doc, hierarchy, report_dir, renderer, width, height, quiet)
     if not quiet:
@@ -253,6 +287,68 @@ def run(
             f"time load {timings['load_s']:.2f}s hierarchy {timings['hierarchy_s']:.2f}s search {timings['search_s']:.2f}s",
             file=out,
         )
+
+
+def write_result(doc: dict[str, Any], target: str) -> None:
+    """Write the JSON atomically; a failure (disk full, vanished directory) is the one-line error."""
+    from graspkit import result
+
+    try:
+        result.write_json(doc, target)
+    except OSError as exc:
+        fail(f"{target}: cannot write: {exc.strerror or exc}")
+
+
+def fault_message(exc: GraspkitError, path: str, selected: dict[str, str]) -> str:
+    """The one-line error; a strategy's fault names the strategy, its package and the mesh."""
+    from graspkit.contracts import StrategyFault
+
+    if not isinstance(exc, StrategyFault) or exc.group not in selected:
+        return str(exc)
+    name = selected[exc.group]
+    try:
+        source = registry.get(exc.group, name).source
+    except GraspkitError:
+        source = "?"
+    return f"{path}: {exc.group} {name!r} from {source}: {exc.fault}"
+
+
+def check_numbers(**values: float) -> None:
+    """Fail before any work on an option that is not a finite number (inf and nan pass typer's ranges)."""
+    import math
+
+    for name, value in values.items():
+        if value is not None and not math.isfinite(value):
+            raise GraspkitError(f"--{name.replace('_', '-')}", f"must be a finite number, got {value}")
+
+
+#: grasps one hill-climbing step may compare (a product of m neighbourhoods): above the first a
+#: warning (minutes, gigabytes), above the second a refusal with the estimate
+WARN_CANDIDATES, MAX_CANDIDATES = 20_000_000, 200_000_000
+
+
+def check_work(path: str, hierarchy: Any, contacts: int, neighborhood: str, log: Any = None) -> None:
+    """Warn about, or refuse, with the estimate, a contact count whose neighbourhood products are huge.
+
+    Estimate: the median size of a face's widest ring (eta 2 for adaptive, the given order for a
+    ring) on the top level, to the power m, is the number of grasps one step compares.
+    """
+    import numpy as np
+
+    from graspkit.neighborhood import ring
+
+    eta = int(neighborhood) if neighborhood.isdigit() else 2
+    top = hierarchy.levels[-1]
+    probe = np.linspace(0, top.n_faces - 1, min(top.n_faces, 20)).astype(int)
+    size = float(np.median([len(ring(top.adjacency, int(f), eta)) for f in probe]))
+    estimate = size**contacts
+    what = (
+        f"{contacts} contacts with {eta}-rings of about {size:.0f} faces compare about {estimate:.1e} grasps per step"
+    )
+    if estimate > MAX_CANDIDATES:
+        raise GraspkitError(path, f"{what} (limit {MAX_CANDIDATES:.0e}): use fewer contacts or --neighborhood 1")
+    if estimate > WARN_CANDIDATES and log is not None:
+        log(f"graspkit: warning: {what}: expect minutes and gigabytes per step")
 
 
 def check_search_options(objective: str, time_budget: float | None) -> None:
@@ -287,6 +383,12 @@ def fingertip_feasibility(
 
     check_finger(radius, length)
     r = collision.DEFAULT_RADIUS if radius is None else radius / model.scale
+    if r > 1.0 or length / model.scale > 10.0:
+        raise GraspkitError(
+            "--finger-radius" if r > 1.0 else "--finger-length",
+            f"a fingertip of radius {r * model.scale:.4g} and length {length:.4g} is larger than the object "
+            f"(radius {model.scale:.4g}; limits: radius 1x, length 10x the object's radius)",
+        )
     feas = collision.level_masks(hierarchy, collision.Fingertip(r, length / model.scale))
     for lv, ok in enumerate(feas.allowed):
         if not ok.any() or (lv == 0 and ok.sum() < contacts):
@@ -399,14 +501,14 @@ def sample(
     mesh: Path | None = typer.Argument(None, help="OFF, PLY, OBJ or STL mesh (default: the shipped meshes/bean.off)."),
     contacts: int = typer.Option(3, "--contacts", "-m", min=2, help="Number of point contacts m."),
     mu: float = typer.Option(1.0, "--mu", min=0.0, help="Coulomb friction coefficient."),
-    cone_edges: int = typer.Option(8, "--cone-edges", min=3, help="Edges k of the linearised friction cone."),
+    cone_edges: int = typer.Option(8, "--cone-edges", min=3, max=64, help="Edges k of the linearised friction cone."),
     reach: float = typer.Option(
         0.5, "--reach", "-r", min=0.0, help="Reachability bound r: only grasps with R <= r are kept."
     ),
     alpha: float = typer.Option(4.0, "--alpha", min=0.0, help="Penalty factor alpha of Eq. (2) (reported objective)."),
     samples: int = typer.Option(50_000, "--samples", "-n", min=1, help="Reachable grasps per batch N."),
     batches: int = typer.Option(1, "--batches", min=1, help="Independent batches; batch i uses seed + i."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the first batch."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Seed of the first batch."),
     exhaustive: bool = typer.Option(
         False, "--exhaustive", help="Compute every hull (no bound pruning); same grasps, slower."
     ),
@@ -423,7 +525,7 @@ def sample(
     path = str(mesh) if mesh is not None else str(DEFAULT_MESH)
     log = (lambda msg: None) if quiet else (lambda msg: typer.echo(msg, err=True))
     try:
-        check_output(json_out)
+        check_output(json_out, (path,))
         t0 = time.perf_counter()
         model = meshmod.load(path)
         hierarchy = hier.build(model, 0)
@@ -468,7 +570,7 @@ def sample(
         r["sampling"] = by_seed[r["seed"]]
     doc["draws"] = int(sum(e["draws"] for e in extra))
     if json_out is not None:
-        result.write_json(doc, json_out)
+        write_result(doc, json_out)
     if not quiet:
         g = doc["grasp"]
         print(f"best sampled grasp: Q {g['quality']:.4f}  R {g['reachability']:.3f} (bound {reach})  "
@@ -481,9 +583,9 @@ def close(
     mesh: Path | None = typer.Argument(None, help="OFF, PLY, OBJ or STL mesh (default: the shipped meshes/bean.off)."),
     contacts: int = typer.Option(3, "--contacts", "-m", min=2, help="Number of point contacts m."),
     mu: float = typer.Option(1.0, "--mu", min=0.0, help="Coulomb friction coefficient."),
-    cone_edges: int = typer.Option(8, "--cone-edges", min=3, help="Edges k of the linearised friction cone."),
+    cone_edges: int = typer.Option(8, "--cone-edges", min=3, max=64, help="Edges k of the linearised friction cone."),
     reach: float = typer.Option(0.5, "--reach", "-r", min=0.0, help="Reachability bound r (reported objective)."),
-    alpha: float = typer.Option(4.0, "--alpha", min=0.0, help="Penalty factor alpha of Eq. (2)."),
+    alpha: float = typer.Option(4.0, "--alpha", min=0.0, max=100.0, help="Penalty factor alpha of Eq. (2)."),
     levels: int = typer.Option(
         4, "--levels", min=0, help="Coarsening steps u (the starts are top-level faces, as in `run`)."
     ),
@@ -495,7 +597,9 @@ def close(
         "--approach",
         help="Approach line: 'normal' (start face's inward normal) or 'center' (towards the centre of mass).",
     ),
-    seed: int = typer.Option(0, "--seed", help="Seed of the first start set; run i uses seed + i (as in `run`)."),
+    seed: int = typer.Option(
+        0, "--seed", min=0, help="Seed of the first start set; run i uses seed + i (as in `run`)."
+    ),
     restarts: int = typer.Option(1, "--restarts", min=1, help="Start sets, as `run --restarts`."),
     json_out: str | None = typer.Option(None, "--json", help="Write the result as JSON to PATH ('-' for stdout)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress or summary."),
@@ -511,7 +615,7 @@ def close(
 
     path = str(mesh) if mesh is not None else str(DEFAULT_MESH)
     try:
-        check_output(json_out)
+        check_output(json_out, (path,))
         if approach not in ("normal", "center"):
             raise GraspkitError("--approach", f"must be 'normal' or 'center', got {approach!r}")
         built, strategy_options = build_strategies("l1", "centroid", "adaptive", init, opt, mu, cone_edges)
@@ -556,7 +660,7 @@ def close(
                         "travel": c.travel.tolist(), "notes": c.notes}  # fmt: skip
     doc["grasp"] = doc["runs"][0]["grasp"]
     if json_out is not None:
-        result.write_json(doc, json_out)
+        write_result(doc, json_out)
     if not quiet:
         g = doc["grasp"]
         print(f"best closed grasp of {len(runs)}: Q {g['quality']:.4f}  R {g['reachability']:.3f} (bound {reach})  "
@@ -576,7 +680,7 @@ def experiment(
         100, "--runs", min=1, help="Runs per mesh and setting (heuristic: kmeans start sets of 20)."
     ),
     out: str = typer.Option("experiments", "--out", "-o", help="Directory for NAME.csv, NAME.json and the PNGs."),
-    seed: int = typer.Option(0, "--seed", help="Seed of run 0; run i uses seed + i."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Seed of run 0; run i uses seed + i."),
     levels: str | None = typer.Option(
         None,
         "--levels",
@@ -628,14 +732,87 @@ def experiment(
 
 
 @app.command()
+def view(
+    target: Path | None = typer.Argument(
+        None, help="A mesh (OFF, PLY, OBJ, STL; searched at once) or a result JSON (default: meshes/bean.off)."
+    ),
+    contacts: int | None = typer.Option(
+        None, "--contacts", "-m", min=2, help="Contacts m (default: the result's, or 3)."
+    ),
+    mu: float | None = typer.Option(
+        None, "--mu", min=0.0, help="Friction coefficient (default: the result's, or 1.0)."
+    ),
+    reach: float | None = typer.Option(
+        None, "--reach", "-r", min=0.0, help="Reachability bound r (default: the result's, or 0.5)."
+    ),
+    seed: int | None = typer.Option(None, "--seed", help="Seed of the panel's search (default: the result's, or 0)."),
+    restarts: int | None = typer.Option(None, "--restarts", min=1, help="Restarts of the panel's search."),
+    collision: bool | None = typer.Option(
+        None, "--collision/--no-collision", help="Fingertip collision check (default: the result's, or on)."
+    ),
+    levels: int | None = typer.Option(None, "--levels", min=0, help="Coarsening steps for a mesh (default 4)."),
+    top_faces: int | None = typer.Option(
+        None, "--top-faces", min=4, help="Faces wanted at the top, for a mesh (default 100)."
+    ),
+    screenshot: str | None = typer.Option(
+        None, "--screenshot", help="Render the window once into this PNG and exit (for docs and tests)."
+    ),
+    width: int = typer.Option(1280, "--width", min=320, max=8192, help="Window width in pixels."),
+    height: int = typer.Option(800, "--height", min=240, max=8192, help="Window height in pixels."),
+) -> None:
+    """Interactive Open3D window: the grasp, its runs, levels and search path; move contacts, climb, search."""
+    from graspkit import viewer
+
+    given = {"contacts": contacts, "mu": mu, "reach": reach, "seed": seed, "restarts": restarts, "fingertip": collision}
+    try:
+        viewer.main(
+            str(target) if target is not None else str(DEFAULT_MESH),
+            overrides={k: v for k, v in given.items() if v is not None},
+            levels=levels,
+            top_faces=top_faces,
+            screenshot=screenshot,
+            width=width,
+            height=height,
+        )
+    except GraspkitError as exc:
+        fail(str(exc))
+
+
+@app.command()
 def version() -> None:
     """Print graspkit's version."""
     typer.echo(__version__)
 
 
-def main() -> None:
+def _click_exceptions() -> tuple[tuple[type[Exception], ...], tuple[type[BaseException], ...]]:
+    """Usage-error and abort classes of the click typer runs on (typer >= 0.24 vendors its own)."""
+    import click
+
+    usage: list[type[Exception]] = [click.exceptions.UsageError]
+    abort: list[type[BaseException]] = [click.exceptions.Abort]
     try:
-        app()
-    except KeyboardInterrupt:
+        from typer._click import exceptions as vendored
+
+        usage.append(vendored.UsageError)
+        abort.append(typer.Abort)
+    except ImportError:
+        pass
+    return tuple(usage), tuple(abort)
+
+
+def main() -> None:
+    """Entry point: every usage error is one line on stderr and exit code 2 (not click's usage box)."""
+    usage, abort = _click_exceptions()
+    try:
+        code = app(standalone_mode=False)
+    except usage as exc:
+        if type(exc).__name__ == "NoArgsIsHelpError":  # bare `graspkit`: the help was wanted
+            typer.echo(exc.ctx.get_help() if exc.ctx is not None else "", err=True)
+            sys.exit(2)
+        where = f" (see '{exc.ctx.command_path} --help')" if exc.ctx is not None else ""
+        typer.echo(f"graspkit: error: {' '.join(exc.format_message().split())}{where}", err=True)
+        sys.exit(2)
+    except (KeyboardInterrupt, *abort):
         typer.echo("graspkit: interrupted", err=True)
         sys.exit(130)
+    sys.exit(code if isinstance(code, int) else 0)

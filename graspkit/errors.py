@@ -10,3 +10,7 @@ class GraspkitError(Exception):
         super().__init__(f"{source}: {problem}")
         self.source = source
         self.problem = problem
+
+    def __reduce__(self) -> tuple[type, tuple[str, str]]:
+        """Picklable with both fields, so an error raised in a worker process arrives whole."""
+        return type(self), (self.source, self.problem)

@@ -363,10 +363,10 @@ def run_experiment(name: str, meshes: list[str], cfg: Config, out: str, progress
         else:
             import multiprocessing as mp
 
-            from graspkit.multilevel import one_thread_per_worker
+            from graspkit.multilevel import prepare_worker
 
             ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else None)
-            with ProcessPoolExecutor(workers, mp_context=ctx, initializer=one_thread_per_worker) as pool:
+            with ProcessPoolExecutor(workers, mp_context=ctx, initializer=prepare_worker) as pool:
                 pending = {pool.submit(_execute_keyed, t) for t in todo}
                 while pending:
                     finished, pending = wait(pending, return_when=FIRST_COMPLETED)

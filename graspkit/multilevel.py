@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from graspkit import contracts
 from graspkit.hierarchy import Hierarchy
 from graspkit.matching import FaceMatcher
 from graspkit.quality import FORCE_CLOSURE_TOL
@@ -411,27 +412,40 @@ def run_one(problem: Problem, start: np.ndarray, seed: int = 0, beam: int | None
 def starts_for(problem: Problem, contacts: int, seed: int) -> np.ndarray:
     """The initialiser's top-level starts (S, m) for one seed."""
     rng = np.random.default_rng(seed)
-    starts = problem.strategies.initializer(
-        problem.hierarchy.levels[problem.top], contacts, rng, problem.objective(problem.top)
-    )
-    return np.atleast_2d(np.asarray(starts, dtype=np.int64))
+    top = problem.hierarchy.levels[problem.top]
+    starts = problem.strategies.initializer(top, contacts, rng, problem.objective(problem.top))
+    allowed = None if problem.allowed is None else problem.allowed[problem.top]
+    return contracts.starts(starts, contacts, top.n_faces, allowed)
 
 
 _WORKER: Problem | None = None
 
 
-def one_thread_per_worker() -> None:
-    """Limit a worker process's BLAS to one thread: with one process per core, BLAS threads on
-    top of them only fight over the cores (this machine lost up to a fifth of its speed-up)."""
+def prepare_worker() -> None:
+    """Set up a worker process: BLAS limited to one thread (with one process per core, BLAS
+    threads on top only fight over the cores; this machine lost up to a fifth of its speed-up),
+    and, on Linux, a SIGTERM when the parent dies, so a killed `graspkit` leaves no workers
+    behind holding its pipes."""
+    import signal
+    import sys
+
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(1)
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
 
 
 def _init_worker(problem: Problem) -> None:
     global _WORKER
     _WORKER = problem
-    one_thread_per_worker()
+    prepare_worker()
 
 
 def _run_task(task: tuple[Any, ...]) -> Run:

@@ -150,6 +150,11 @@ def contact_batch(points: np.ndarray, normals: np.ndarray) -> tuple[np.ndarray, 
 FIXED_DIRECTIONS = fixed_directions()
 
 
+#: most friction-cone edges accepted: past this the linearisation error is below 0.1% while every
+#: hull's size (m k points in 6D) keeps growing
+MAX_CONE_EDGES = 64
+
+
 class L1:
     """The paper's Q_mu as a strategy, with a per-level fast path for the search."""
 
@@ -160,6 +165,15 @@ class L1:
     )
 
     def __init__(self, mu: float = 1.0, edges: int = 8) -> None:
+        import math
+
+        if not (math.isfinite(float(mu)) and mu >= 0):
+            raise ValueError(f"mu must be a finite number >= 0, got {mu}")
+        if not 3 <= int(edges) <= MAX_CONE_EDGES:
+            raise ValueError(
+                f"edges must be 3..{MAX_CONE_EDGES}, got {edges} (beyond {MAX_CONE_EDGES} the linearised "
+                "cone differs from the true one by under 0.1% and every hull grows)"
+            )
         self.mu, self.edges = float(mu), int(edges)
 
     def __call__(self, points: np.ndarray, normals: np.ndarray, center: np.ndarray) -> np.ndarray:

@@ -182,6 +182,10 @@ def describe(factory: Any) -> str:
 # --------------------------------------------------------------------------- entries
 
 
+#: graspkit's own distribution: its strategy names cannot be taken over by plugins
+OWN = "graspkit"
+
+
 @dataclass
 class Entry:
     """One registered strategy: where it comes from, and (once loaded) its factory or problem."""
@@ -202,8 +206,19 @@ class Entry:
     def source(self) -> str:
         return f"{self.distribution} {self.version}"
 
+    @property
+    def clash(self) -> bool:
+        """Registered by two distributions, neither of them graspkit: ambiguous, never chosen."""
+        return bool(self.shadows) and self.distribution != OWN
+
     def load(self) -> Any:
         """The factory; raises GraspkitError naming the plugin and package if it is broken."""
+        if self.clash:
+            raise GraspkitError(
+                f"--{flag(self.group)}",
+                f"{self.group} {self.name!r} is registered by {self.source} and by {', '.join(self.shadows)}; "
+                "uninstall one of them",
+            )
         self._check()
         if self._problem:
             raise GraspkitError(
@@ -277,18 +292,29 @@ def flag(group: str) -> str:
 
 
 def entries(group: str) -> dict[str, Entry]:
-    """All registered strategies of a group, by name (first distribution wins on a clash)."""
+    """All registered strategies of a group, by name.
+
+    graspkit's own names cannot be taken over: another distribution registering one is ignored
+    (and listed as such). Two other distributions registering the same name are a clash: the
+    entry remembers both, and selecting it is an error naming them.
+    """
     if group not in GROUPS:
         raise KeyError(group)
     found: dict[str, Entry] = {}
     for ep in metadata.entry_points(group=f"graspkit.{group}"):
         dist = getattr(ep, "dist", None)
         name, version = (dist.name, dist.version) if dist else ("?", "?")
-        if ep.name in found:
-            if found[ep.name].distribution != name:
-                found[ep.name].shadows.append(f"{name} {version}")
+        entry = Entry(group, ep.name, ep.value, name, version, ep)
+        old = found.get(ep.name)
+        if old is None:
+            found[ep.name] = entry
+        elif old.distribution == name:
             continue
-        found[ep.name] = Entry(group, ep.name, ep.value, name, version, ep)
+        elif old.distribution == OWN or name != OWN:
+            old.shadows.append(entry.source)
+        else:  # graspkit's own arrives after a plugin's: it wins
+            entry.shadows = [old.source, *old.shadows]
+            found[ep.name] = entry
     return found
 
 
@@ -415,8 +441,10 @@ def listing(verbose: bool = False, groups: Sequence[str] = GROUPS) -> list[str]:
                 lines.append(f"  {name:<14} {e.source:<24} BROKEN: {e.problem}")
                 continue
             lines.append(f"  {name:<14} {e.source:<24} {e.description}")
-            if e.shadows:
-                lines.append(f"  {'':<14} also registered by {', '.join(e.shadows)} (ignored)")
+            if e.clash:
+                lines.append(f"  {'':<14} CLASH: also registered by {', '.join(e.shadows)}; selecting it is an error")
+            elif e.shadows:
+                lines.append(f"  {'':<14} also registered by {', '.join(e.shadows)} (ignored: graspkit's own name)")
             if verbose:
                 lines.append(f"  {'':<14} {e.value}")
                 for o in e.options:

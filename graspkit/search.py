@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from graspkit import contracts
 from graspkit.hierarchy import Level
 from graspkit.quality import FORCE_CLOSURE_TOL
 from graspkit.reachability import penalty
@@ -41,9 +42,7 @@ class GenericLevelQuality:
         self.quality, self.level, self.center = quality, level, center
 
     def evaluate(self, faces: np.ndarray) -> np.ndarray:
-        return np.asarray(
-            self.quality(self.level.midpoints[faces], self.level.normals[faces], self.center), dtype=np.float64
-        )
+        return self.quality(self.level.midpoints[faces], self.level.normals[faces], self.center)
 
     def bound(self, faces: np.ndarray, anchor: np.ndarray) -> np.ndarray:
         return np.full(len(faces), np.inf)
@@ -75,7 +74,7 @@ class LevelObjective:
 
     def penalties(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Reachability R and its penalty for grasps (B, m): Eq. (2), or the hard one."""
-        reach = self.reach(self.level.midpoints[rows])
+        reach = contracts.values("reachability", self.reach(self.level.midpoints[rows]), len(rows), "R", low=0.0)
         if self.hard:
             return reach, np.where(reach > self.bound, HARD_OFFSET + HARD_SLOPE * (reach - self.bound), 0.0)
         return reach, penalty(reach, self.bound, self.alpha)
@@ -97,7 +96,7 @@ class LevelObjective:
             else:
                 out[i] = q
         if missing:
-            q = self.quality.evaluate(keys[missing])
+            q = contracts.values("quality", self.quality.evaluate(keys[missing]), len(missing), "Q")
             q = np.where(q > FORCE_CLOSURE_TOL, q, np.minimum(q, 0.0))
             self.evaluations += len(missing)
             for i, value in zip(missing, q.tolist(), strict=False):
@@ -131,7 +130,7 @@ class LevelObjective:
         if anchor_theta is not None:
             at = np.flatnonzero(np.all(rows == np.asarray(anchor), axis=1))
             state.offer(at, np.full(len(at), anchor_theta))
-        ub = np.asarray(self.quality.bound(rows, anchor), dtype=np.float64)
+        ub = contracts.values("quality", self.quality.bound(rows, anchor), len(rows), "the bound", allow_inf=True)
         certain = ub <= FORCE_CLOSURE_TOL  # proven not force-closed: theta = -penalty exactly
         self._offer_unclosed(state, np.flatnonzero(certain), pen)
         open_ = np.flatnonzero(~certain)
@@ -155,6 +154,7 @@ class LevelObjective:
                     tight = refine(rows[take], anchor, decide, part=part)
                 else:
                     tight = refine(rows[take], anchor, decide)
+                tight = contracts.values("quality", tight, len(take), "the refined bound", allow_inf=True)
                 ub[take] = np.minimum(ub[take], tight)
                 self._offer_unclosed(state, take[ub[take] <= FORCE_CLOSURE_TOL], pen)
                 take = take[(ub[take] > FORCE_CLOSURE_TOL) & (ub[take] - pen[take] >= state.theta - BOUND_SLACK)]
@@ -245,7 +245,9 @@ def hill_climb(objective: LevelObjective, neighborhood: Callable[..., list[np.nd
     path = [current.tolist()]
     steps = 0
     while True:
-        sets = neighborhood(objective.level.adjacency, current, q > 0)
+        sets = contracts.neighbourhoods(
+            neighborhood(objective.level.adjacency, current, q > 0), current, objective.level.n_faces
+        )
         if objective.allowed is not None:
             sets = [s[objective.allowed[s]] for s in sets]
         rows = product(sets)
