@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import stat
 import tempfile
 import time
 from pathlib import Path
@@ -22,7 +23,7 @@ from graspkit import hierarchy as hier
 from graspkit import mesh as meshmod
 
 #: bump when mesh cleaning, normalisation or coarsening changes what they produce
-FORMAT = 2
+FORMAT = 3
 
 
 def cache_dir() -> Path:
@@ -34,7 +35,9 @@ def cache_dir() -> Path:
 
 
 def key(path: str | os.PathLike, steps: int, top_faces: int) -> str:
-    """Cache key of a mesh file and the hierarchy parameters."""
+    """Cache key of a mesh file and the hierarchy parameters; OSError unless a regular file."""
+    if not stat.S_ISREG(os.stat(path).st_mode):  # never open a FIFO or a device to hash it
+        raise OSError(f"{path}: not a regular file")
     h = hashlib.sha256()
     with open(path, "rb") as fh:
         for block in iter(lambda: fh.read(1 << 20), b""):
@@ -43,7 +46,21 @@ def key(path: str | os.PathLike, steps: int, top_faces: int) -> str:
     return h.hexdigest()[:32]
 
 
-def _save(target: Path, mesh: meshmod.Mesh, hierarchy: hier.Hierarchy) -> None:
+def checksum(arrays: dict[str, np.ndarray]) -> str:
+    """SHA-256 over every array's name, dtype, shape and bytes, in name order."""
+    h = hashlib.sha256()
+    for name in sorted(arrays):
+        a = np.ascontiguousarray(arrays[name])
+        h.update(f"{name}|{a.dtype.str}|{a.shape}|".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+class InvalidEntry(Exception):
+    """A cache entry that does not prove it is the entry for this key."""
+
+
+def _save(target: Path, entry_key: str, mesh: meshmod.Mesh, hierarchy: hier.Hierarchy) -> None:
     arrays: dict[str, np.ndarray] = {
         "vertices": mesh.vertices,
         "faces": mesh.faces,
@@ -60,6 +77,8 @@ def _save(target: Path, mesh: meshmod.Mesh, hierarchy: hier.Hierarchy) -> None:
         "notes": list(mesh.notes),
         "hierarchy_notes": list(hierarchy.notes),
         "levels": len(hierarchy.levels),
+        "key": entry_key,
+        "checksum": checksum(arrays),
     }
     arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
     target.parent.mkdir(parents=True, exist_ok=True)
@@ -74,9 +93,19 @@ def _save(target: Path, mesh: meshmod.Mesh, hierarchy: hier.Hierarchy) -> None:
         raise
 
 
-def _load(target: Path) -> tuple[meshmod.Mesh, hier.Hierarchy]:
-    with np.load(target) as z:
+def _load(target: Path, entry_key: str) -> tuple[meshmod.Mesh, hier.Hierarchy]:
+    """The entry's mesh and hierarchy; InvalidEntry unless it records `entry_key`, its payload
+    matches its checksum and its indices are in range."""
+    if not stat.S_ISREG(os.stat(target).st_mode):
+        raise InvalidEntry("not a regular file")
+    with np.load(target, allow_pickle=False) as z:
         meta = json.loads(z["meta"].tobytes().decode())
+        if meta.get("key") != entry_key:
+            raise InvalidEntry("it records another key (another mesh or parameters)")
+        payload = {name: z[name] for name in z.files if name != "meta"}
+        if meta.get("checksum") != checksum(payload):
+            raise InvalidEntry("its payload does not match its checksum")
+        _check_indices(payload, int(meta["levels"]))
         mesh = meshmod.Mesh(
             z["vertices"],
             z["faces"],
@@ -95,36 +124,57 @@ def _load(target: Path) -> tuple[meshmod.Mesh, hier.Hierarchy]:
         return mesh, hier.Hierarchy(tuple(levels), z["center"], tuple(meta["hierarchy_notes"]))
 
 
+def _check_indices(z: dict[str, np.ndarray], levels: int) -> None:
+    """Face indices within their vertices, one source face per face, levels complete."""
+    if z["faces"].max(initial=-1) >= len(z["vertices"]) or z["faces"].min(initial=0) < 0:
+        raise InvalidEntry("face indices outside the vertices")
+    if len(z["source_faces"]) != len(z["faces"]):
+        raise InvalidEntry("source faces do not match the faces")
+    for i in range(levels):
+        for part in ("v", "f", "ip", "ix"):
+            if f"{part}{i}" not in z:
+                raise InvalidEntry(f"level {i} is incomplete")
+        if z[f"f{i}"].max(initial=-1) >= len(z[f"v{i}"]) or z[f"f{i}"].min(initial=0) < 0:
+            raise InvalidEntry(f"face indices of level {i} outside its vertices")
+
+
 def load_hierarchy(
     path: str | os.PathLike, steps: int, top_faces: int, use_cache: bool = True
 ) -> tuple[meshmod.Mesh, hier.Hierarchy, dict[str, float | str]]:
     """Mesh and hierarchy for a file, from the cache when possible.
 
-    Also returns {"load_s", "hierarchy_s", "cache"}, the cache status being hit, miss, off or
-    unwritable (built but not stored).
+    Also returns {"load_s", "hierarchy_s", "cache"}, the cache status being hit, miss, off,
+    unwritable (built but not stored) or rebuilt (an entry that did not prove itself was replaced;
+    "cache_note" says why).
     """
     t0 = time.perf_counter()
-    target = None
+    target, note = None, None
     if use_cache:
         try:
-            target = cache_dir() / f"{key(path, steps, top_faces)}.npz"
+            entry_key = key(path, steps, top_faces)
+            target = cache_dir() / f"{entry_key}.npz"
         except OSError:  # missing, a directory, unreadable: load() below raises the one-line error
             target = None
-        if target is not None and target.exists():
+        if target is not None and os.path.lexists(target):
             try:
-                mesh, hierarchy = _load(target)
+                mesh, hierarchy = _load(target, entry_key)
                 t1 = time.perf_counter()
                 return mesh, hierarchy, {"load_s": t1 - t0, "hierarchy_s": 0.0, "cache": "hit"}
-            except Exception:  # a damaged entry is rebuilt
-                pass
+            except InvalidEntry as exc:
+                note = f"cache entry {target} rebuilt: {exc}"
+            except Exception as exc:  # unreadable or damaged: rebuilt, never trusted
+                note = f"cache entry {target} rebuilt: unreadable ({type(exc).__name__})"
     model = meshmod.load(path)
     t1 = time.perf_counter()
     hierarchy = hier.build(model, steps, top_faces)
     t2 = time.perf_counter()
-    status = "off" if not use_cache else "miss"
+    status = "off" if not use_cache else ("rebuilt" if note else "miss")
     if target is not None:
         try:
-            _save(target, model, hierarchy)
+            _save(target, entry_key, model, hierarchy)
         except OSError:
             status = "unwritable"
-    return model, hierarchy, {"load_s": t1 - t0, "hierarchy_s": t2 - t1, "cache": status}
+    info: dict[str, float | str] = {"load_s": t1 - t0, "hierarchy_s": t2 - t1, "cache": status}
+    if note:
+        info["cache_note"] = note
+    return model, hierarchy, info

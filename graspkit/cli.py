@@ -209,7 +209,7 @@ def run(
         log = (lambda msg: None) if quiet else (lambda msg: typer.echo(msg, err=True))
         planned = f"runs for {time_budget:g} s" if time_budget is not None else f"{len(tasks)} run(s)"
         log(f"graspkit: {path}: {hierarchy.faces_per_level} faces per level; {planned}")
-        for note in model.notes + hierarchy.notes:
+        for note in model.notes + hierarchy.notes + ((loading["cache_note"],) if "cache_note" in loading else ()):
             log(f"graspkit: note: {note}")
         done = [0]
         best: list[Any] = []

@@ -35,5 +35,48 @@ def test_damaged_entry_is_rebuilt_and_cache_can_be_off(tmp_path, monkeypatch):
     entry = next((tmp_path / "c").glob("*.npz"))
     entry.write_bytes(b"garbage")
     m, h, status = cache.load_hierarchy(path, 1, 100)
-    assert status["cache"] == "miss" and len(h.levels) == 2
+    assert status["cache"] == "rebuilt" and "unreadable" in status["cache_note"] and len(h.levels) == 2
     assert cache.load_hierarchy(path, 1, 100, use_cache=False)[2]["cache"] == "off"
+
+
+def test_an_entry_must_prove_its_key_and_payload(tmp_path, monkeypatch):
+    """Another mesh's entry under this key, or an altered one, is rebuilt with a note, never used."""
+    monkeypatch.setenv("GRASPKIT_CACHE", str(tmp_path / "c"))
+    a, b = tmp_path / "a.off", tmp_path / "b.off"
+    write_off(str(a), *bean(3))
+    write_off(str(b), *bean(2))
+    cache.load_hierarchy(a, 1, 100)
+    cache.load_hierarchy(b, 1, 100)
+    entry_a = tmp_path / "c" / f"{cache.key(a, 1, 100)}.npz"
+    entry_b = tmp_path / "c" / f"{cache.key(b, 1, 100)}.npz"
+    entry_a.write_bytes(entry_b.read_bytes())  # b's entry copied under a's key
+    m, h, status = cache.load_hierarchy(a, 1, 100)
+    assert status["cache"] == "rebuilt" and "another key" in status["cache_note"]
+    assert len(m.faces) == len(bean(3)[1])  # a's own mesh, not b's
+    assert cache.load_hierarchy(a, 1, 100)[2]["cache"] == "hit"  # and the rebuilt entry proves itself
+
+    with np.load(entry_a) as z:  # alter the payload (face winding) but keep the recorded key
+        arrays = {n: z[n] for n in z.files}
+    arrays["f0"] = arrays["f0"][:, ::-1].copy()
+    with open(entry_a, "wb") as fh:
+        np.savez(fh, **arrays)
+    status = cache.load_hierarchy(a, 1, 100)[2]
+    assert status["cache"] == "rebuilt" and "checksum" in status["cache_note"]
+
+
+def test_a_fifo_is_neither_hashed_nor_read_from_the_cache(tmp_path, monkeypatch):
+    import os
+
+    import pytest
+
+    monkeypatch.setenv("GRASPKIT_CACHE", str(tmp_path / "c"))
+    fifo = tmp_path / "mesh.off"
+    os.mkfifo(fifo)
+    with pytest.raises(OSError, match="not a regular file"):
+        cache.key(fifo, 1, 100)
+    path = tmp_path / "b.off"
+    write_off(str(path), *bean(2))
+    (tmp_path / "c").mkdir()
+    os.mkfifo(tmp_path / "c" / f"{cache.key(path, 1, 100)}.npz")
+    status = cache.load_hierarchy(path, 1, 100)[2]
+    assert status["cache"] == "rebuilt" and "not a regular file" in status["cache_note"]
