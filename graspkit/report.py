@@ -463,16 +463,43 @@ def check_out_dir(out_dir: str) -> None:
 
 
 def publish(tmp: str, out_dir: str, files: list[str]) -> None:
-    """Move finished files into place (a new directory is renamed into place whole)."""
+    """Put the finished report in place whole: a new directory is renamed into place; an existing
+    one is swapped with it in one atomic exchange (Linux renameat2; else two renames), then the
+    files of the old directory that are not part of the report are moved back and the rest goes.
+    A kill at any moment leaves either the old report or the new one at `out_dir`, never a mix."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it private; a report directory is not
     if not os.path.exists(out_dir):
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it private; a report directory is not
         os.replace(tmp, out_dir)
         os.makedirs(tmp, exist_ok=True)  # so the caller's cleanup has something to remove
         return
-    for name in files:
-        os.replace(os.path.join(tmp, name), os.path.join(out_dir, name))
+    if not _exchange(tmp, out_dir):
+        aside = tempfile.mkdtemp(prefix=".graspkit-old-", dir=os.path.dirname(os.path.abspath(out_dir)))
+        os.rmdir(aside)
+        os.rename(out_dir, aside)
+        os.rename(tmp, out_dir)
+        os.rename(aside, tmp)
+    ours = set(files)
+    for name in os.listdir(tmp):  # `tmp` now holds the old directory: keep what is not the report's
+        if name not in ours and not os.path.exists(os.path.join(out_dir, name)):
+            os.replace(os.path.join(tmp, name), os.path.join(out_dir, name))
+
+
+def _exchange(a: str, b: str) -> bool:
+    """Atomically swap two paths (renameat2 with RENAME_EXCHANGE); False where unsupported."""
+    import ctypes
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        renameat2 = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    at_fdcwd, rename_exchange = -100, 2
+    return renameat2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0
 
 
 Job = tuple[rd.Scene, rd.Camera, list[str], list[tuple[float, float, str, tuple[float, float, float]]], Any]
