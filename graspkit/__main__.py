@@ -1,3 +1,3 @@
-from graspkit.cli import main
+from graspkit._entry import main
 
 main()

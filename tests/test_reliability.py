@@ -251,3 +251,17 @@ def _state(pid: int) -> str:
             return fh.read().split(")")[-1].split()[0]
     except OSError:
         return "Z"
+
+
+def test_ctrl_c_while_starting_is_one_line(mesh_file):
+    """SIGINT at several moments of start-up (imports, mesh loading): never a traceback."""
+    for delay in (0.2, 0.6, 1.2):
+        proc = subprocess.Popen([*GRASPKIT, "run", str(mesh_file), "--no-collision", "-q"],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+        time.sleep(delay)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+        assert "Traceback" not in err, err
+        if proc.returncode != 0:  # 0 only if the run finished before the signal
+            assert proc.returncode in (130, -signal.SIGINT), (proc.returncode, err)
+            assert len(err.strip().splitlines()) <= 1
