@@ -100,7 +100,7 @@ def run(
         0.5, "--reach", "-r", min=0.0, help="Reachability bound r of Eq. (2), normalised units."
     ),
     alpha: float = typer.Option(4.0, "--alpha", min=0.0, max=100.0, help="Penalty factor alpha of Eq. (2)."),
-    levels: int = typer.Option(4, "--levels", min=0, help="Coarsening steps u of Eq. (3)."),
+    levels: int = typer.Option(4, "--levels", min=0, max=20, help="Coarsening steps u of Eq. (3)."),
     top_faces: int = typer.Option(100, "--top-faces", min=4, help="Faces o wanted at the top level (Eq. 3)."),
     neighborhood: str = typer.Option(
         "adaptive", "--neighborhood", help="'adaptive' (eta 1, 2 while not force-closed) or a fixed ring order 1..4."
@@ -115,7 +115,9 @@ def run(
         help="Strategy option key=value or group.key=value, repeatable (see `graspkit plugins -v`).",
     ),
     seed: int = typer.Option(0, "--seed", min=0, help="Seed of the first run; run i uses seed + i."),
-    restarts: int = typer.Option(1, "--restarts", min=1, help="Independent starts; the best is reported first."),
+    restarts: int = typer.Option(
+        1, "--restarts", min=1, max=100_000, help="Independent starts; the best is reported first."
+    ),
     objective_name: str = typer.Option(
         "feasible",
         "--objective",
@@ -123,7 +125,11 @@ def run(
         "'paper': Alg. 1 and Eq. (2) exactly as published (Sec. V).",
     ),
     beam: int = typer.Option(
-        4, "--beam", min=1, help="'feasible' objective: grasps kept on the top level, halved per level."
+        3,
+        "--beam",
+        min=1,
+        max=64,
+        help="'feasible' objective: grasps kept on the beam's first level, halved per level down.",
     ),
     time_budget: float | None = typer.Option(
         None,

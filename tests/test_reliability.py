@@ -12,6 +12,8 @@ import time
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from graspkit import contracts, registry
 from graspkit.errors import GraspkitError
@@ -265,3 +267,52 @@ def test_ctrl_c_while_starting_is_one_line(mesh_file):
         if proc.returncode != 0:  # 0 only if the run finished before the signal
             assert proc.returncode in (130, -signal.SIGINT), (proc.returncode, err)
             assert len(err.strip().splitlines()) <= 1
+
+
+OPTIONS = ["--contacts", "--mu", "--cone-edges", "--reach", "--alpha", "--levels", "--top-faces", "--neighborhood",
+           "--quality", "--init", "--seed", "--beam", "--objective", "--opt", "--finger-radius", "--finger-length"]  # fmt: skip
+
+
+def _number_text() -> st.SearchStrategy[str]:
+    return st.one_of(
+        st.floats(allow_nan=True, allow_infinity=True).map(repr),
+        st.integers(-(10**15), 10**15).map(str),
+        st.sampled_from(["", " ", "1e309", "-0", "0x10", "nan", "inf", "3,5", "mu=1", "edges=2", "eta=9", "1.5e-300"]),
+        st.text(max_size=8),
+    )
+
+
+@pytest.fixture(scope="module")
+def tiny_mesh(tmp_path_factory):
+    from graspkit.shapes import icosphere
+
+    path = tmp_path_factory.mktemp("tiny") / "ico.off"
+    write_off(str(path), *icosphere(1))
+    return path
+
+
+@settings(max_examples=200, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+@given(option=st.sampled_from(OPTIONS), value=_number_text())
+def test_fuzzed_option_values_give_a_result_or_one_line(tiny_mesh, option, value):
+    """In process (no start-up per case): any value of any option ends in exit 0 or one error line."""
+    import contextlib
+    import io
+
+    from graspkit import cli
+
+    argv = ["graspkit", "run", str(tiny_mesh), "--levels", "0", "--no-collision", "-q", "--beam", "1", option, value]
+    err = io.StringIO()
+    old = sys.argv
+    sys.argv = argv
+    try:
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            with pytest.raises(SystemExit) as stop:
+                cli.main()
+    finally:
+        sys.argv = old
+    text = err.getvalue().strip()
+    assert "Traceback" not in text, (argv, text)
+    assert stop.value.code in (0, 2), (argv, stop.value.code, text)
+    if stop.value.code == 2:
+        lines = [line for line in text.splitlines() if not line.startswith("graspkit: warning:")]
+        assert len(lines) == 1 and lines[0].startswith("graspkit: error:"), (argv, text)
