@@ -191,7 +191,8 @@ def _anytime(path: str, params: dict[str, Any], seed: int, cached: Any, shape: d
 
 
 def best_known_table(rows: list[dict[str, str]]) -> list[dict[str, Any]]:
-    """Per mesh and r: the best objective of each method, the best known, and the median default run."""
+    """Per mesh and r: the best objective of each method, the best known, the median default run,
+    and whether that median beats the best of one batch of random samples (the median batch)."""
     out = []
     groups: dict[tuple[str, str], list[dict[str, str]]] = {}
     for r in rows:
@@ -207,10 +208,12 @@ def best_known_table(rows: list[dict[str, str]]) -> list[dict[str, Any]]:
             if r["method"] == "default"
         ]
         known = max(best.values()) if best else 0.0
+        batches = [float(r["objective"]) for r in g if r["method"] == "sample"]
+        batch = float(np.median(batches)) if batches else float("nan")
         median = float(np.median(defaults)) if defaults else float("nan")
         out.append({"mesh": mesh, "setting": setting, "best_known": known, "best": best, "default_median": median,
                     "default_runs": len(defaults), "ratio": median / known if known > 0 else float("nan"),
-                    "beats_sampling": median > best.get("sample", 0.0)})  # fmt: skip
+                    "sample_batch_median": batch, "beats_sampling": median > batch})  # fmt: skip
     return out
 
 
