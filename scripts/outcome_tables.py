@@ -45,14 +45,15 @@ def best_known(folder: Path) -> None:
     methods = ["sample", "restarts", "restarts8-ring3", "default"]
     print(
         "| mesh | r | best of 3 x 50k samples | best of 64 restarts | best of 8, ring 3 | best default run "
-        "| best known | median default run | median / best known | beats sampling |"
+        "| best known | median default run | median / best known | best of one 50k batch (median) | median run beats it |"
     )
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for t in table:
         cells = [f"{t['best'].get(m, float('nan')):.4f}" for m in methods]
         print(
             f"| {t['mesh']} | {t['setting'][2:]} | " + " | ".join(cells) + f" | {t['best_known']:.4f} | "
-            f"{t['default_median']:.4f} | {t['ratio']:.2f} | {'yes' if t['beats_sampling'] else 'no'} |"
+            f"{t['default_median']:.4f} | {t['ratio']:.2f} | {t['sample_batch_median']:.4f} | "
+            f"{'yes' if t['beats_sampling'] else 'no'} |"
         )
     print()
 
