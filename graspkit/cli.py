@@ -458,6 +458,9 @@ def write_report(
     except GraspkitError as exc:
         fail(str(exc))
         return
+    except OSError as exc:  # disk full, directory removed meanwhile: nothing was published
+        fail(f"{out}: cannot write the report: {exc.strerror or exc}")
+        return
     if rep.missing and quiet:
         typer.echo(f"graspkit: report: {rep.missing}", err=True)
     log(f"graspkit: report: wrote {len(rep.files)} files to {out} (open {os.path.join(out, 'index.html')})")

@@ -460,6 +460,12 @@ def check_out_dir(out_dir: str) -> None:
     target = out_dir if os.path.isdir(out_dir) else parent
     if not os.access(target, os.W_OK):
         raise GraspkitError(out_dir, "directory is not writable")
+    if not out_dir or len(os.path.basename(os.path.abspath(out_dir))) > 200:
+        raise GraspkitError(out_dir or "--report", "empty or too long a directory name")
+    try:  # the report is built in a temporary directory beside it: prove that works now
+        os.rmdir(tempfile.mkdtemp(prefix=".graspkit-probe-", dir=parent))
+    except OSError as exc:
+        raise GraspkitError(out_dir, f"cannot write beside it in {parent}: {exc.strerror}") from None
 
 
 def publish(tmp: str, out_dir: str, files: list[str]) -> None:
