@@ -1,21 +1,19 @@
 """Reading, validating, cleaning and normalising triangle meshes.
 
-The core works on plain arrays; Open3D is used only to read files. A `Mesh` is always in the
-paper's normalised frame: centroid at the origin and the farthest vertex at distance 1 (Sec. V),
-with the transform kept for reporting.
+The core works on plain arrays; files are read by graspkit's own checking readers
+(`graspkit.readers`). A `Mesh` is always in the paper's normalised frame: centroid at the origin
+and the farthest vertex at distance 1 (Sec. V), with the transform kept for reporting.
 """
 
 from __future__ import annotations
 
-import contextlib
 import os
-import re
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
 
+from graspkit import readers
 from graspkit.errors import GraspkitError
 
 SUPPORTED_SUFFIXES = (".off", ".ply", ".obj", ".stl")
@@ -118,69 +116,20 @@ def center_of_mass(vertices: np.ndarray, faces: np.ndarray, closed: bool) -> np.
 
 
 def read_arrays(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
-    """Read (vertices, faces) with Open3D and validate them; raise GraspkitError on bad input."""
-    import open3d as o3d
+    """Read (vertices, faces) with graspkit's own checking readers; raise GraspkitError on bad input.
 
+    `graspkit.readers` checks every count, record, arity and index against the file, so a damaged
+    or hostile file gives one error line instead of a crash, a hang, a huge allocation or a
+    partial mesh. Vertices are float64 in file order; polygons are fan-triangulated.
+    """
     src = str(path)
-    if not os.path.exists(src):
-        raise GraspkitError(src, "no such file")
-    if os.path.isdir(src):
-        raise GraspkitError(src, "is a directory, not a mesh file")
-    suffix = os.path.splitext(src)[1].lower()
-    if suffix not in SUPPORTED_SUFFIXES:
-        raise GraspkitError(src, f"unsupported format {suffix or '(none)'}; use one of {', '.join(SUPPORTED_SUFFIXES)}")
-    if os.path.getsize(src) == 0:
-        raise GraspkitError(src, "file is empty")
-    try:
-        with open(src, "rb"):
-            pass
-    except OSError as exc:
-        raise GraspkitError(src, f"cannot be read ({exc.strerror})") from None
-    o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
-    with _quiet_stderr():  # Open3D's readers print their own complaints; we report one line
-        mesh = o3d.io.read_triangle_mesh(src, enable_post_processing=False, print_progress=False)
-    vertices = np.asarray(mesh.vertices, dtype=np.float64).copy()
-    faces = np.asarray(mesh.triangles, dtype=np.int64).copy()
+    vertices, faces = readers.read_mesh(src)
     if len(faces) == 0:
-        if _mentions_non_finite(src):
-            raise GraspkitError(src, "coordinates contain NaN or infinite values")
         if len(vertices) == 0:
+            suffix = os.path.splitext(src)[1]
             raise GraspkitError(src, f"has no triangles (empty or not a valid {suffix[1:].upper()} mesh)")
         raise GraspkitError(src, "has no triangles")
-    if not np.all(np.isfinite(vertices)):
-        raise GraspkitError(src, "coordinates contain NaN or infinite values")
-    if faces.min() < 0 or faces.max() >= len(vertices):
-        raise GraspkitError(
-            src, f"face indices out of range (valid 0..{len(vertices) - 1}, found {faces.min()}..{faces.max()})"
-        )
     return vertices, faces
-
-
-@contextlib.contextmanager
-def _quiet_stderr() -> Iterator[None]:
-    """Silence the C-level stderr (file descriptor 2) for the duration of the block."""
-    try:
-        saved = os.dup(2)
-    except OSError:
-        yield
-        return
-    try:
-        with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), 2)
-            yield
-    finally:
-        os.dup2(saved, 2)
-        os.close(saved)
-
-
-def _mentions_non_finite(path: str) -> bool:
-    """Open3D silently drops text meshes with NaN; look for such tokens to name the problem."""
-    try:
-        with open(path, "rb") as fh:
-            head = fh.read(1 << 22).decode("latin-1").lower()
-    except OSError:
-        return False
-    return re.search(r"(?<![a-z])(nan|[+-]?inf(inity)?)(?![a-z])", head) is not None
 
 
 def clean_arrays(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, list[str]]:
@@ -310,14 +259,25 @@ def normalise(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
 
 
 def prepare(vertices: np.ndarray, faces: np.ndarray, source: str = "<arrays>") -> Mesh:
-    """Clean, orient and normalise raw arrays into a Mesh."""
-    vertices, faces, kept, notes = clean_indexed(np.asarray(vertices, float), np.asarray(faces, np.int64))
+    """Clean, orient and normalise raw arrays into a Mesh.
+
+    Coordinates far from 1 in magnitude (beyond 1e100 or below 1e-100) are first scaled by a
+    power of two, which is exact, so that areas and volumes neither overflow nor underflow; the
+    factor goes into the reported scale and centroid.
+    """
+    v = np.asarray(vertices, float)
+    if not np.isfinite(v).all():
+        raise GraspkitError(source, "has non-finite (NaN or infinite) vertex coordinates")
+    peak = float(np.abs(v).max()) if v.size else 0.0
+    shift = -int(np.frexp(peak)[1]) if peak > 1e100 or 0 < peak < 1e-100 else 0
+    vertices, faces, kept, notes = clean_indexed(np.ldexp(v, shift), np.asarray(faces, np.int64))
     if len(faces) == 0:
         raise GraspkitError(source, "has no triangles with non-zero area")
     edges = edge_ids(faces)
     closed = is_closed(faces, edges)
     faces, orient_notes = orient_outward(vertices, faces, closed, edges)
     normalised, centroid, scale = normalise(vertices)
+    centroid, scale = np.ldexp(centroid, -shift), float(np.ldexp(scale, -shift))
     return Mesh(normalised, faces, closed, centroid, scale, tuple(notes + orient_notes), kept)
 
 

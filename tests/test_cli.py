@@ -84,7 +84,7 @@ def test_default_mesh_is_the_shipped_one():
         ("empty.off", "", "empty"),
         ("nan.off", "OFF\n3 1 0\n0 0 nan\n1 0 0\n0 1 0\n3 0 1 2\n", "NaN"),
         ("idx.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 9\n", "out of range"),
-        ("garbage.ply", "not a ply\n", "no triangles"),
+        ("garbage.ply", "not a ply\n", "not a valid PLY"),
     ],
 )
 def test_bad_input_is_one_line_exit_2_and_no_output_file(tmp_path, name, content, problem):

@@ -215,6 +215,8 @@ def test_outputs_never_destroy(mesh_file, tmp_path):
     one_line_error(cli("run", str(copy), "--json", str(same), "--report", str(same), *FAST), "same path")
     assert not same.exists()
     one_line_error(cli("run", str(copy), "--json", "/proc/version", *FAST))
+    for target in ("/proc/x", "", str(tmp_path / ("r" * 300))):
+        one_line_error(cli("run", str(copy), "--report", target, *FAST))
     one_line_error(cli("run", str(copy), "--json", str(tmp_path / ("n" * 300)), *FAST), "too long")
 
 
@@ -316,3 +318,26 @@ def test_fuzzed_option_values_give_a_result_or_one_line(tiny_mesh, option, value
     if stop.value.code == 2:
         lines = [line for line in text.splitlines() if not line.startswith("graspkit: warning:")]
         assert len(lines) == 1 and lines[0].startswith("graspkit: error:"), (argv, text)
+
+
+def test_huge_and_tiny_coordinates_give_the_same_mesh(tmp_path):
+    """1e300 and 1e-300 times a mesh: areas neither overflow nor vanish; the normalised mesh is the
+    plain one's (to rounding of the decimal file) and `run` finds a force-closed grasp on it."""
+    from graspkit import mesh as meshmod
+
+    v, f = bean(2)
+    loaded = {}
+    for name, factor in (("plain", 1.0), ("huge", 1e300), ("tiny", 1e-300)):
+        path = tmp_path / f"{name}.off"
+        write_off(str(path), v * factor, f)
+        loaded[name] = meshmod.load(path)
+        if name != "plain":
+            p = cli("run", str(path), *FAST, "--json", "-")
+            assert p.returncode == 0, p.stderr
+            assert json.loads(p.stdout)["grasp"]["force_closed"]
+    plain = loaded["plain"]
+    for name, factor in (("huge", 1e300), ("tiny", 1e-300)):
+        m = loaded[name]
+        assert np.array_equal(m.faces, plain.faces) and m.closed == plain.closed
+        assert np.allclose(m.vertices, plain.vertices, atol=1e-12)
+        assert m.scale == pytest.approx(plain.scale * factor, rel=1e-12)
