@@ -422,7 +422,8 @@ def write(
             "--renderer", f"unknown renderer {renderer!r}; available: auto, {', '.join(rd.available())}"
         )
     parent = os.path.dirname(os.path.abspath(out_dir))
-    tmp = tempfile.mkdtemp(prefix=".graspkit-report-", dir=parent)
+    remove_stale(parent)
+    tmp = tempfile.mkdtemp(prefix=f".graspkit-report-{os.getpid()}-", dir=parent)
     try:
         report = Report(out_dir)
         jobs = build_jobs(doc, hierarchy, width, height, report)
@@ -448,6 +449,28 @@ def write(
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return report
+
+
+def remove_stale(parent: str) -> None:
+    """Delete the temporary report directories in `parent` left by graspkit processes that died
+    (killed while building a report); their names carry the process id."""
+    import re
+
+    try:
+        names = os.listdir(parent)
+    except OSError:
+        return
+    for name in names:
+        match = re.fullmatch(r"\.graspkit-report-(\d+)-.+", name)
+        if match is None:
+            continue
+        try:
+            os.kill(int(match.group(1)), 0)
+            continue  # still running: not ours to remove
+        except ProcessLookupError:
+            shutil.rmtree(os.path.join(parent, name), ignore_errors=True)
+        except (PermissionError, OverflowError):
+            continue
 
 
 def check_out_dir(out_dir: str) -> None:

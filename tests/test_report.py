@@ -234,3 +234,19 @@ def test_publish_swaps_an_existing_report_whole_and_keeps_other_files(tmp_path):
     assert (out / "notes.txt").read_text() == "the user's own file"
     assert sorted(p.name for p in new.iterdir()) == ["grasp_1.png", "index.html"]  # the old report, for cleanup
     assert (new / "grasp_1.png").read_text() == "old image"
+
+
+def test_stale_report_folders_of_dead_processes_are_removed(tmp_path):
+    import subprocess
+
+    from graspkit.report import remove_stale
+
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    stale = tmp_path / f".graspkit-report-{dead.pid}-abc"
+    alive = tmp_path / f".graspkit-report-{os.getpid()}-def"
+    other = tmp_path / ".graspkit-report-notapid"
+    for d in (stale, alive, other):
+        d.mkdir()
+    remove_stale(str(tmp_path))
+    assert not stale.exists() and alive.exists() and other.exists()
