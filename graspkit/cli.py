@@ -242,6 +242,8 @@ def run(
         except Exception as exc:  # a strategy (often a plugin) failed mid-search
             if os.environ.get("GRASPKIT_DEBUG"):
                 raise
+            if interrupted(exc):  # Ctrl-C inside a C extension's import surfaces as ImportError
+                raise KeyboardInterrupt from None
             raise GraspkitError(
                 path,
                 f"search failed in a strategy (quality {quality}, reachability {reachability}, "
@@ -293,6 +295,29 @@ def run(
             f"time load {timings['load_s']:.2f}s hierarchy {timings['hierarchy_s']:.2f}s search {timings['search_s']:.2f}s",
             file=out,
         )
+
+
+_SIGINT_SEEN = [False]
+
+
+def _on_sigint(signum: int, frame: Any) -> None:
+    """Ctrl-C: remember it (a C extension may turn the KeyboardInterrupt into another error), raise."""
+    _SIGINT_SEEN[0] = True
+    raise KeyboardInterrupt
+
+
+def interrupted(exc: BaseException) -> bool:
+    """Whether a Ctrl-C is behind `exc`: one arrived, or a KeyboardInterrupt is in its chain."""
+    if _SIGINT_SEEN[0]:
+        return True
+    seen: set[int] = set()
+    cur: BaseException | None = exc
+    while cur is not None and id(cur) not in seen:
+        if isinstance(cur, KeyboardInterrupt):
+            return True
+        seen.add(id(cur))
+        cur = cur.__cause__ or cur.__context__
+    return False
 
 
 def write_result(doc: dict[str, Any], target: str) -> None:
@@ -811,6 +836,9 @@ def _click_exceptions() -> tuple[tuple[type[Exception], ...], tuple[type[BaseExc
 
 def main() -> None:
     """Entry point: every usage error is one line on stderr and exit code 2 (not click's usage box)."""
+    import signal
+
+    signal.signal(signal.SIGINT, _on_sigint)
     usage, abort = _click_exceptions()
     try:
         code = app(standalone_mode=False)
