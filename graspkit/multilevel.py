@@ -292,13 +292,16 @@ def beam_widths(beam: int, levels: int) -> list[int]:
     return out
 
 
-def refine_beam(problem: Problem, start: np.ndarray, seed: int = 0, beam: int | None = None) -> Run:
+def refine_beam(
+    problem: Problem, start: np.ndarray, seed: int = 0, beam: int | None = None, quick: bool = False
+) -> Run:
     """graspkit's default run: Alg. 1 over a beam of grasps, then the level-0 repair (module docstring).
 
     The beam holds `start` and the best grasps through `beam - 1` random faces of the entry level
     (drawn from `seed`); every level refines each kept grasp, and the best distinct ones (feasible
     first, then theta) go down. `beam` defaults to the strategies'; with 1 this is Alg. 1 from
-    `start` plus the repair.
+    `start` plus the repair. `quick` (the first run of a time budget): a single strand, the best
+    grasp through one random face of the entry level, so no climb starts far from force closure.
     """
     s = problem.strategies
     width = s.beam if beam is None else beam
@@ -306,9 +309,13 @@ def refine_beam(problem: Problem, start: np.ndarray, seed: int = 0, beam: int | 
     contacts = len(grasp)
     rng = np.random.default_rng([seed, 1])  # independent of the initialiser's draws from `seed`
     entry = problem.entry_level()
-    strands = [_Strand(grasp, grasp)]
+    strands, begin_level = [_Strand(grasp, grasp)], problem.top
+    if quick:
+        first = beam_starts(problem, contacts, rng, 1, entry)
+        if len(first):
+            strands, width, begin_level = [_Strand(first[0], first[0])], 1, entry
     widths = [1] * (problem.top - entry) + beam_widths(width, entry + 1)
-    for lv in range(problem.top, -1, -1):
+    for lv in range(begin_level, -1, -1):
         objective = problem.objective(lv)  # one look-up table for the whole beam on this level
         for strand in strands:
             if lv < problem.top and strand.climb is not None:
@@ -401,12 +408,12 @@ def _best_feasible_met(problem: Problem, objective: LevelObjective) -> tuple[np.
     return keys[i], float(q[i])
 
 
-def run_one(problem: Problem, start: np.ndarray, seed: int = 0, beam: int | None = None) -> Run:
-    """One run under the strategies' objective: `refine_beam` ("feasible", `beam` overriding the
-    strategies' width) or Alg. 1 ("paper")."""
+def run_one(problem: Problem, start: np.ndarray, seed: int = 0, beam: int | None = None, quick: bool = False) -> Run:
+    """One run under the strategies' objective: `refine_beam` ("feasible"; `beam` overrides the
+    strategies' width, `quick` is a time budget's first run) or Alg. 1 ("paper")."""
     if problem.strategies.objective == "paper":
         return refine_multilevel(problem, start, seed)
-    return refine_beam(problem, start, seed, beam)
+    return refine_beam(problem, start, seed, beam, quick)
 
 
 def starts_for(problem: Problem, contacts: int, seed: int) -> np.ndarray:
@@ -495,8 +502,9 @@ def run_budget(
 
     A task starts only while the time spent plus the mean time of the finished tasks fits the
     budget, so the call ends near the budget rather than a whole run after it; the first task
-    always runs. With `quick_first` the first task is a single descent (beam 1), so that a
-    feasible answer exists early; the others use the strategies' beam. Runs come back in the
+    always runs. With `quick_first` the first task is a quick run (one strand from the best grasp
+    through a random face of the entry level, see `refine_beam`), so that a feasible answer exists
+    early; the others use the strategies' beam. Runs come back in the
     order they were started.
     """
     t0 = clock()
@@ -511,7 +519,7 @@ def run_budget(
             restart += 1
         taken += 1
         start, seed = queue.pop(0)
-        return (start, seed, 1) if quick_first and taken == 1 else (start, seed)
+        return (start, seed, 1, True) if quick_first and taken == 1 else (start, seed)
 
     def fits() -> bool:
         return clock() - t0 + (float(np.mean(spent)) if spent else 0.0) <= budget

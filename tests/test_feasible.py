@@ -259,3 +259,15 @@ def test_best_known_experiment_on_a_small_mesh(small_mesh, tmp_path):
             assert float(r["quality"]) == pytest.approx(q if q > FORCE_CLOSURE_TOL else 0.0, abs=1e-9)
             reach = float(centroid_reach(level.midpoints[faces][None])[0])
             assert float(r["reachability"]) == pytest.approx(reach, abs=1e-12)
+
+
+def test_quick_run_starts_on_the_entry_level_from_a_face_anchored_grasp(bean_hierarchy):
+    p = problem_for(bean_hierarchy, reach=0.2)
+    entry = p.entry_level()
+    start = multilevel.starts_for(p, 3, 4)[0]
+    run = multilevel.run_one(p, start, 4, 1, True)
+    assert [lv.level for lv in run.levels] == list(range(entry, -1, -1))
+    anchored = multilevel.beam_starts(p, 3, np.random.default_rng([4, 1]), 1, entry)[0]
+    assert run.levels[0].start_faces == anchored.tolist()
+    q, r = recomputed(bean_hierarchy, run.faces)
+    assert run.quality == pytest.approx(q, abs=1e-9) and run.reachability == pytest.approx(r)
