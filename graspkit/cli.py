@@ -779,12 +779,14 @@ def view(
     reach: float | None = typer.Option(
         None, "--reach", "-r", min=0.0, help="Reachability bound r (default: the result's, or 0.5)."
     ),
-    seed: int | None = typer.Option(None, "--seed", help="Seed of the panel's search (default: the result's, or 0)."),
+    seed: int | None = typer.Option(
+        None, "--seed", min=0, help="Seed of the panel's search (default: the result's, or 0)."
+    ),
     restarts: int | None = typer.Option(None, "--restarts", min=1, help="Restarts of the panel's search."),
     collision: bool | None = typer.Option(
         None, "--collision/--no-collision", help="Fingertip collision check (default: the result's, or on)."
     ),
-    levels: int | None = typer.Option(None, "--levels", min=0, help="Coarsening steps for a mesh (default 4)."),
+    levels: int | None = typer.Option(None, "--levels", min=0, max=20, help="Coarsening steps for a mesh (default 4)."),
     top_faces: int | None = typer.Option(
         None, "--top-faces", min=4, help="Faces wanted at the top, for a mesh (default 100)."
     ),
@@ -792,7 +794,7 @@ def view(
         None, "--screenshot", help="Render the window once into this PNG and exit (for docs and tests)."
     ),
     width: int = typer.Option(1280, "--width", min=320, max=8192, help="Window width in pixels."),
-    height: int = typer.Option(800, "--height", min=240, max=8192, help="Window height in pixels."),
+    height: int = typer.Option(860, "--height", min=240, max=8192, help="Window height in pixels."),
 ) -> None:
     """Interactive Open3D window: the grasp, its runs, levels and search path; move contacts, climb, search."""
     from graspkit import viewer
