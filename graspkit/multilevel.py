@@ -17,6 +17,7 @@ Two objectives (`Strategies.objective`):
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from collections.abc import Callable
@@ -259,7 +260,7 @@ def beam_starts(problem: Problem, contacts: int, rng: np.random.Generator, count
     if len(ids) < contacts:
         return np.zeros((0, contacts), dtype=np.int64)
     near = len(ids) - 1
-    while near > contacts - 1 and _combinations(near, contacts - 1) > BEAM_START_ROWS:
+    while near > contacts - 1 and math.comb(near, contacts - 1) > BEAM_START_ROWS:
         near -= 1
     out = []
     for f in rng.choice(ids, size=min(count, len(ids)), replace=False).tolist():
@@ -275,12 +276,6 @@ def beam_starts(problem: Problem, contacts: int, rng: np.random.Generator, count
         if i >= 0:
             out.append(rows[i])
     return np.asarray(out, dtype=np.int64).reshape(-1, contacts)
-
-
-def _combinations(n: int, k: int) -> int:
-    import math
-
-    return math.comb(n, k)
 
 
 def beam_widths(beam: int, levels: int) -> list[int]:

@@ -11,6 +11,12 @@ The climber moves to the best grasp of the Cartesian product of the contacts' ne
   <= the force-closure tolerance prove Q = 0 outright.
 
 Ties are broken by the candidate's position in the product, identically on both paths.
+
+theta is Eq. (2) (soft penalty), or, with `LevelObjective.hard`, the feasible-only objective of
+the default run's repair: a grasp that is not force-closed is -inf and every reachable grasp
+scores above every unreachable one (Q - HARD_OFFSET - HARD_SLOPE (R - r) beyond the bound). Both
+go through the same pruned search. Every strategy output is checked where it enters
+(`graspkit.contracts`).
 """
 
 from __future__ import annotations
