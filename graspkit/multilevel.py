@@ -9,7 +9,8 @@ Two objectives (`Strategies.objective`):
 - ``"paper"``: Alg. 1 exactly as published: one descent per start, the soft penalty of Eq. (2) on
   every level, runs ranked by theta. Sec. V's experiments use it.
 - ``"feasible"`` (default): a run keeps the `beam` best distinct grasps per level (the start plus
-  the best grasps through random top-level faces), halving the beam on each level down; on level 0
+  the best grasps through random faces of a level fine enough for the reach bound), halving the
+  beam on each level down; on level 0
   a grasp that is not force-closed and reachable gets a repair climb under the hard objective
   (only force-closed grasps, every reachable one above every unreachable one), and the run returns
   the best feasible grasp it met on level 0. Runs are ranked feasible first, then by theta.
@@ -242,20 +243,27 @@ def _finish(problem: Problem, run: Run, last: LevelRecord, grasp: np.ndarray) ->
 class _Strand:
     """One grasp of a run's beam and the levels it came through."""
 
-    start: np.ndarray
     faces: np.ndarray
     climb: Climb | None = None
     levels: list[LevelRecord] = field(default_factory=list)
 
 
-def beam_starts(problem: Problem, contacts: int, rng: np.random.Generator, count: int, lv: int) -> np.ndarray:
+def beam_starts(
+    problem: Problem,
+    contacts: int,
+    rng: np.random.Generator,
+    count: int,
+    lv: int,
+    objective: LevelObjective | None = None,
+) -> np.ndarray:
     """Up to `count` starts (S, m) on level `lv`: for each of `count` random allowed faces f, the
     grasp through f with the highest theta (exact, by the pruned search) among grasps of f and the
-    faces nearest to it (as many as keep the product below BEAM_START_ROWS grasps)."""
+    faces nearest to it (as many as keep the product below BEAM_START_ROWS grasps). `objective`:
+    the level's objective whose look-up table the climbs from these starts will use."""
     if count <= 0:
         return np.zeros((0, contacts), dtype=np.int64)
     level = problem.hierarchy.levels[lv]
-    objective = problem.objective(lv)
+    objective = objective or problem.objective(lv)
     ids = np.arange(level.n_faces) if objective.allowed is None else np.flatnonzero(objective.allowed)
     if len(ids) < contacts:
         return np.zeros((0, contacts), dtype=np.int64)
@@ -304,19 +312,21 @@ def refine_beam(
     contacts = len(grasp)
     rng = np.random.default_rng([seed, 1])  # independent of the initialiser's draws from `seed`
     entry = problem.entry_level()
-    strands, begin_level = [_Strand(grasp, grasp)], problem.top
+    strands, begin_level = [_Strand(grasp)], problem.top
+    objectives = {entry: problem.objective(entry)}
     if quick:
-        first = beam_starts(problem, contacts, rng, 1, entry)
+        first = beam_starts(problem, contacts, rng, 1, entry, objectives[entry])
         if len(first):
-            strands, width, begin_level = [_Strand(first[0], first[0])], 1, entry
+            strands, width, begin_level = [_Strand(first[0])], 1, entry
     widths = [1] * (problem.top - entry) + beam_widths(width, entry + 1)
     for lv in range(begin_level, -1, -1):
-        objective = problem.objective(lv)  # one look-up table for the whole beam on this level
+        # one look-up table for the whole beam on this level (on the entry level shared with its starts)
+        objective = objectives.get(lv) or problem.objective(lv)
         for strand in strands:
             if lv < problem.top and strand.climb is not None:
                 strand.faces = problem.extend(strand.faces, lv)
         if lv == entry:
-            strands += [_Strand(g, g) for g in beam_starts(problem, contacts, rng, width - 1, lv)]
+            strands += [_Strand(g) for g in beam_starts(problem, contacts, rng, width - 1, lv, objective)]
         for strand in strands:
             t0 = time.perf_counter()
             ev, cand = objective.evaluations, objective.candidates
@@ -499,8 +509,7 @@ def run_budget(
     budget, so the call ends near the budget rather than a whole run after it; the first task
     always runs. With `quick_first` the first task is a quick run (one strand from the best grasp
     through a random face of the entry level, see `refine_beam`), so that a feasible answer exists
-    early; the others use the strategies' beam. Runs come back in the
-    order they were started.
+    early; the others use the strategies' beam. Runs come back in the order they were started.
     """
     t0 = clock()
     queue: list[tuple[np.ndarray, int]] = []

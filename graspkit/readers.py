@@ -319,14 +319,9 @@ def _ranges(starts: np.ndarray, lengths: np.ndarray, step: int = 1) -> np.ndarra
 
 def _weld(points: np.ndarray) -> Arrays:
     """Merge identical corners (0.0 == -0.0) of a triangle soup into shared vertices, in order of first use."""
-    key = points + 0.0  # -0.0 becomes 0.0
-    order = np.lexsort(key.T[::-1])
-    s = key[order]
-    new = np.ones(len(s), dtype=bool)
-    new[1:] = np.any(s[1:] != s[:-1], axis=1)
-    group = np.empty(len(s), dtype=np.int64)
-    group[order] = np.cumsum(new) - 1
-    first = order[new]  # lexsort is stable: each group's first sorted member is its first use
+    from graspkit.mesh import unique_rows  # mesh imports this module at load time
+
+    _, first, group = unique_rows(points)  # first: each distinct corner's first index
     rank = np.argsort(first, kind="stable")
     renumber = np.empty(len(first), dtype=np.int64)
     renumber[rank] = np.arange(len(first))
