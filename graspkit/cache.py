@@ -12,7 +12,6 @@ import hashlib
 import json
 import os
 import stat
-import tempfile
 import time
 from pathlib import Path
 
@@ -21,6 +20,7 @@ import scipy.sparse as sp
 
 from graspkit import hierarchy as hier
 from graspkit import mesh as meshmod
+from graspkit.files import atomic_write
 
 #: bump when mesh cleaning, normalisation or coarsening changes what they produce
 FORMAT = 3
@@ -82,15 +82,7 @@ def _save(target: Path, entry_key: str, mesh: meshmod.Mesh, hierarchy: hier.Hier
     }
     arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".npz", dir=target.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays)
-        os.replace(tmp, target)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic_write(target, lambda fh: np.savez(fh, **arrays), "wb", private=True)
 
 
 def _load(target: Path, entry_key: str) -> tuple[meshmod.Mesh, hier.Hierarchy]:

@@ -19,7 +19,6 @@ import json
 import math
 import os
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -31,6 +30,7 @@ import numpy as np
 
 from graspkit import outcomes
 from graspkit.errors import GraspkitError
+from graspkit.files import atomic_write
 
 COLUMNS = [
     "experiment", "mesh", "setting", "run", "task_rows", "method", "seed", "start", "levels", "top_faces",
@@ -157,19 +157,14 @@ def _problem(p: dict[str, Any], path: str) -> Any:
 
 
 def _make_problem(p: dict[str, Any], path: str) -> Any:
-    from graspkit import multilevel
-    from graspkit.initialize import KMeans, Random
-    from graspkit.neighborhood import Adaptive, Ring
-    from graspkit.quality import L1
-    from graspkit.reachability import Centroid
+    """Sec. V's setting `p` as the facade wires it: Alg. 1 (paper objective), L1, Eq. (1), no fingertip."""
+    from graspkit import api
+    from graspkit.settings import Settings
 
-    h = _hierarchy(path, p["levels"], p["top_faces"])
-    nb = Adaptive() if p["neighborhood"] == "adaptive" else Ring(int(p["neighborhood"]))
-    init = KMeans() if p["init"] == "kmeans" else Random()
-    strategies = multilevel.Strategies(
-        L1(1.0, 8), Centroid(), nb, init, reach=p["reach"], alpha=4.0, objective="paper", beam=1
-    )
-    return multilevel.Problem(h, strategies)
+    settings = Settings(reach=p["reach"], neighborhood=str(p["neighborhood"]), init=p["init"], objective="paper",
+                        beam=1, levels=p["levels"], top_faces=p["top_faces"], fingertip=False)  # fmt: skip
+    strategies, _ = api.strategies(settings)
+    return api.problem(_hierarchy(path, p["levels"], p["top_faces"]), strategies)
 
 
 def _fmt(values: Iterable[Any]) -> str:
@@ -287,23 +282,6 @@ def read_rows(path: str, name: str) -> list[dict[str, str]]:
     return [r for g in groups.values() if all(len(g) == int(x["task_rows"] or -1) for x in g) for r in g]
 
 
-def write_atomic(path: str, write: Callable[[Any], None], mode: str = "w") -> None:
-    """Write through a temporary file in the same directory, renamed into place."""
-    directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".graspkit-", suffix=Path(path).suffix, dir=directory)
-    try:
-        with os.fdopen(fd, mode) as fh:
-            write(fh)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; outputs are ordinary files
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 class Progress:
     """A one-line progress bar on stderr."""
 
@@ -342,7 +320,7 @@ def run_experiment(name: str, meshes: list[str], cfg: Config, out: str, progress
     tasks = tasks_for(name, meshes, cfg)
     kept = read_rows(csv_path, name)
     # rewrite the CSV with only complete tasks (drops a cut-off line), then append
-    write_atomic(csv_path, lambda fh: _write_rows(fh, kept, header=True), "w")
+    atomic_write(csv_path, lambda fh: _write_rows(fh, kept, header=True), "w")
     done = {(r["mesh"], r["setting"], int(r["run"])) for r in kept}
     todo = [t for t in tasks if t.key not in done]
     bar = Progress(name, len(tasks), len(tasks) - len(todo), progress)
@@ -376,7 +354,7 @@ def run_experiment(name: str, meshes: list[str], cfg: Config, out: str, progress
     rows = read_rows(csv_path, name)
     summary = summarize(name, rows, cfg)
     summary["plots"] = plot(name, rows, out, [Path(m).stem for m in meshes])
-    write_atomic(os.path.join(out, f"{name}.json"), lambda fh: fh.write(json.dumps(summary, indent=2) + "\n"))
+    atomic_write(os.path.join(out, f"{name}.json"), lambda fh: fh.write(json.dumps(summary, indent=2) + "\n"))
     return summary
 
 
@@ -511,7 +489,7 @@ def _anytime_figure(rows: list[dict[str, str]], meshes: list[str]) -> Any:
 
 def _save(fig: Any, path: str) -> str:
     fig.tight_layout()
-    write_atomic(path, lambda fh: fig.savefig(fh, format="png", dpi=110, bbox_inches="tight"), "wb")
+    atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=110, bbox_inches="tight"), "wb")
     import matplotlib.pyplot as plt
 
     plt.close(fig)

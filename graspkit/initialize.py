@@ -9,8 +9,8 @@ import numpy as np
 
 from graspkit.errors import GraspkitError
 from graspkit.hierarchy import Level
+from graspkit.plugin import Option
 from graspkit.quality import FORCE_CLOSURE_TOL
-from graspkit.registry import Option
 
 
 class Random:

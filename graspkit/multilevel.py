@@ -28,9 +28,9 @@ from typing import Any
 
 import numpy as np
 
-from graspkit import contracts
 from graspkit.hierarchy import Hierarchy
 from graspkit.matching import FaceMatcher
+from graspkit.plugin import contracts
 from graspkit.quality import FORCE_CLOSURE_TOL
 from graspkit.search import Climb, LevelObjective, hill_climb, level_quality, product
 

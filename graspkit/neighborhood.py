@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from graspkit.registry import Option
+from graspkit.plugin import Option
 
 
 def ring(adjacency: sp.csr_matrix, face: int, eta: int) -> np.ndarray:

@@ -63,25 +63,12 @@ def make_problem(
     top_faces: int = 100,
 ) -> Any:
     """A problem with `graspkit run`'s defaults (cached hierarchy), optionally the fingertip model."""
-    from graspkit import cli, multilevel
-    from graspkit.cache import load_hierarchy
+    from graspkit import api
+    from graspkit.settings import Settings
 
-    neighborhood = str(ring) if ring else "adaptive"
-    built, _ = cli.build_strategies("l1", "centroid", neighborhood, "random", [], 1.0, 8)
-    strategies = multilevel.Strategies(
-        built["quality"], built["reachability"], built["neighborhood"], built["initializer"],
-        reach=reach, alpha=4.0, objective=objective, beam=3 if objective == "feasible" else 1,
-    )  # fmt: skip
-    model, hierarchy, _ = load_hierarchy(path, levels, top_faces)
-    feas = cli.fingertip_feasibility(path, model, hierarchy, None, 0.0, 3) if collision else None
-    if feas is not None:
-        strategies.initializer = cli.feas_initializer(strategies.initializer)
-    problem = multilevel.Problem(
-        hierarchy,
-        strategies,
-        allowed=None if feas is None else feas.allowed,
-        grasp_filter=None if feas is None else feas.grasp_filter,
-    )
+    settings = Settings(reach=reach, objective=objective, beam=3 if objective == "feasible" else 1, levels=levels,
+                        top_faces=top_faces, neighborhood=str(ring) if ring else "adaptive", fingertip=collision)  # fmt: skip
+    problem = api.prepare(path, settings).problem
     problem.warm()
     return problem
 

@@ -25,7 +25,7 @@ from graspkit.bounds import (
     support_bound,
     transferred_facet_bounds,
 )
-from graspkit.registry import Option
+from graspkit.plugin import Option
 
 #: Q values at or below this count as "origin on the boundary": not force-closed. It sits well
 #: above Qhull's joggle (about 1e-10 on these coordinates) and well below any useful grasp.

@@ -19,7 +19,6 @@ import subprocess
 import sys
 import tempfile
 from dataclasses import dataclass, field
-from importlib import metadata
 from typing import Any, Protocol
 
 import numpy as np
@@ -367,34 +366,37 @@ class OSMesaRenderer:
 
 
 def available() -> dict[str, str]:
-    """Registered renderers, name -> 'module:attr', in preference order (graspkit's own first)."""
-    found: dict[str, str] = {}
+    """Registered renderers (entry points of `graspkit.renderer`, in-process ones too), name ->
+    'module:attr', in preference order: graspkit's own first."""
+    from graspkit.plugin import registry
+
     try:
-        eps = list(metadata.entry_points(group=GROUP))
+        found = registry.entries("renderer")
     except Exception:  # broken metadata must not hide the built-in renderers
-        eps = []
-    for name, value in BUILTIN.items():
-        found[name] = next((ep.value for ep in eps if ep.name == name), value)
-    for ep in sorted(eps, key=lambda e: e.name):
-        found.setdefault(ep.name, ep.value)
-    return found
+        found = {}
+    out = {name: found[name].value for name in sorted(found, key=lambda n: (found[n].distribution != registry.OWN, n))}
+    return out or dict(BUILTIN)
+
+
+def _factory(value: str) -> Any:
+    import importlib
+
+    module, _, attr = value.partition(":")
+    obj: Any = importlib.import_module(module)
+    for part in attr.split("."):
+        obj = getattr(obj, part)
+    return obj
 
 
 def load(name: str) -> Any:
     """Instantiate the renderer registered as `name` (in this process)."""
-    import importlib
-
-    module, _, attr = available()[name].partition(":")
-    return getattr(importlib.import_module(module), attr)()
+    return _factory(available()[name])()
 
 
 def _attribute(name: str, key: str, default: Any) -> Any:
     """A class attribute of renderer `name`, read without starting it."""
     try:
-        import importlib
-
-        module, _, attr = available()[name].partition(":")
-        return getattr(getattr(importlib.import_module(module), attr), key, default)
+        return getattr(_factory(available()[name]), key, default)
     except Exception:
         return default
 
@@ -429,7 +431,7 @@ def _render_in_child(name: str, jobs: list[tuple[Scene, Camera]], timeout: float
         env.setdefault("OPENBLAS_NUM_THREADS", "1")
         try:
             proc = subprocess.run(
-                [sys.executable, "-m", "graspkit.render", name, job_file, out_file],
+                [sys.executable, "-m", "graspkit.render", available()[name], job_file, out_file],
                 stdin=subprocess.DEVNULL,
                 capture_output=True,
                 text=True,
@@ -459,12 +461,14 @@ def _reason(stderr: str, code: int) -> str:
 
 
 def _child(argv: list[str]) -> int:
-    """Entry of the child process: render the pickled jobs, write images, exit without teardown."""
-    name, job_file, out_file = argv
+    """Entry of the child process: render the pickled jobs with the renderer class at 'module:attr'
+    (importable in the child: an in-process registration must live in a module), write images,
+    exit without teardown."""
+    value, job_file, out_file = argv
     try:
         with open(job_file, "rb") as fh:
             jobs = pickle.load(fh)
-        renderer = load(name)
+        renderer = _factory(value)()
         images = {f"i{k}": renderer.render(scene, camera) for k, (scene, camera) in enumerate(jobs)}
         for k, (_, camera) in enumerate(jobs):
             if images[f"i{k}"].shape != (camera.height, camera.width, 3):

@@ -28,10 +28,10 @@ from typing import Any
 
 import numpy as np
 
-from graspkit import registry
 from graspkit import render as rd
 from graspkit.errors import GraspkitError
 from graspkit.hierarchy import Hierarchy, Level
+from graspkit.plugin import registry
 from graspkit.reachability import penalty
 
 #: contact colours: saturated, distinct hues that survive shading (RGB 0..1)

@@ -5,12 +5,13 @@ from __future__ import annotations
 import json
 import os
 import sys
-import tempfile
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from graspkit.files import atomic_write
 from graspkit.hierarchy import Hierarchy
 from graspkit.mesh import Mesh
 from graspkit.multilevel import Run, ranked
@@ -119,16 +120,146 @@ def write_json(doc: dict[str, Any], target: str) -> None:
     if target == "-":
         sys.stdout.write(text + "\n")
         return
-    directory = os.path.dirname(os.path.abspath(target))
-    fd, tmp = tempfile.mkstemp(prefix=".graspkit-", suffix=".json", dir=directory)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text + "\n")
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it private; results are ordinary files
-        os.replace(tmp, target)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic_write(target, lambda fh: fh.write(text + "\n"))
+
+
+# --------------------------------------------------------------------------- typed access
+
+
+@dataclass(frozen=True)
+class Grasp:
+    """One grasp of a result: m contacts on the input mesh.
+
+    `faces` index the input file's triangles; `points` (face centroids) and `normals` (inward,
+    unit) are in the normalised frame, `points_input` in the input's. `extra` holds what else the
+    document says about the grasp (fingertip clearances, closing details).
+    """
+
+    faces: np.ndarray  # (m,) int
+    points: np.ndarray  # (m, 3)
+    normals: np.ndarray  # (m, 3)
+    points_input: np.ndarray  # (m, 3)
+    quality: float
+    reachability: float
+    objective: float
+    force_closed: bool
+    reachable: bool
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Grasp:
+        known = ("faces", "points", "normals", "points_input", "quality", "reachability", "objective",
+                 "force_closed", "reachable")  # fmt: skip
+        return cls(
+            faces=np.asarray(d["faces"], dtype=np.int64),
+            points=np.asarray(d["points"], dtype=np.float64).reshape(-1, 3),
+            normals=np.asarray(d["normals"], dtype=np.float64).reshape(-1, 3),
+            points_input=np.asarray(d["points_input"], dtype=np.float64).reshape(-1, 3),
+            quality=float(d["quality"]),
+            reachability=float(d["reachability"]),
+            objective=float(d["objective"]),
+            force_closed=bool(d["force_closed"]),
+            reachable=bool(d["reachable"]),
+            extra={k: v for k, v in d.items() if k not in known},
+        )
+
+    @property
+    def feasible(self) -> bool:
+        """Force-closed and within the reach bound (what a default run promises)."""
+        return self.force_closed and self.reachable
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """One run of a result: its seed and start, the grasp it returned and its per-level record."""
+
+    seed: int
+    start_faces: np.ndarray  # (m,) top-level faces
+    feasible: bool
+    repaired: bool
+    evaluations: int
+    grasp: Grasp
+    levels: list[dict[str, Any]]
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> RunRecord:
+        return cls(
+            seed=int(d["seed"]),
+            start_faces=np.asarray(d.get("start_faces", []), dtype=np.int64),
+            feasible=bool(d.get("feasible", d["grasp"]["force_closed"] and d["grasp"]["reachable"])),
+            repaired=bool(d.get("repaired", False)),
+            evaluations=int(d.get("evaluations", 0)),
+            grasp=Grasp.from_dict(d["grasp"]),
+            levels=list(d.get("levels", [])),
+        )
+
+
+class Result:
+    """What `graspkit.synthesize` returns: the best grasp, every run (best first) and the
+    `graspkit.result/1` document they came from.
+
+    A result made in this process keeps its mesh and hierarchy (for `report`); one read with
+    `from_json` re-loads them from the mesh file when a report needs them.
+    """
+
+    def __init__(self, doc: dict[str, Any], settings: Any = None, mesh: Mesh | None = None,
+                 hierarchy: Hierarchy | None = None) -> None:  # fmt: skip
+        self.doc = doc
+        self.mesh, self.hierarchy = mesh, hierarchy
+        self._settings = settings
+        self._path: str | None = None  # the JSON file it was read from
+
+    @property
+    def grasp(self) -> Grasp:
+        """The best grasp (the first run's)."""
+        return Grasp.from_dict(self.doc["grasp"])
+
+    @property
+    def runs(self) -> list[RunRecord]:
+        """Every run, best first (feasible first unless the paper's objective was used)."""
+        return [RunRecord.from_dict(r) for r in self.doc["runs"]]
+
+    @property
+    def settings(self) -> Any:
+        """The `graspkit.Settings` the result was made with (read back from ``params``)."""
+        if self._settings is None:
+            from graspkit.settings import Settings
+
+            self._settings = Settings.from_result(self.doc)
+        return self._settings
+
+    @property
+    def params(self) -> dict[str, Any]:
+        return self.doc["params"]
+
+    def to_json(self, path: str | os.PathLike | None = None) -> str:
+        """The document as JSON text; with `path`, also written there atomically ('-': stdout)."""
+        text = json.dumps(self.doc, indent=2)
+        if path is not None:
+            write_json(self.doc, os.fspath(path))
+        return text
+
+    @classmethod
+    def from_json(cls, source: str | os.PathLike) -> Result:
+        """A result from a JSON file written by `to_json` or `graspkit run --json` (checked)."""
+        from graspkit import report
+
+        out = cls(report.load_result(os.fspath(source)))
+        out._path = os.fspath(source)
+        return out
+
+    def report(self, out: str | os.PathLike, renderer: str = "auto", width: int = 800, height: int = 600,
+               log: Callable[[str], None] | None = None) -> Any:  # fmt: skip
+        """Write the off-screen PNG report (views, figures, index.html) into directory `out`."""
+        from graspkit import report
+
+        out = os.fspath(out)
+        report.check_out_dir(out)
+        if self.hierarchy is None:
+            self.mesh, self.hierarchy = report.rebuild(self.doc, self._path)
+        return report.write(self.doc, self.hierarchy, out, renderer, width, height, log or (lambda msg: None))
+
+    def __repr__(self) -> str:
+        g = self.doc["grasp"]
+        return (f"<graspkit.Result {self.doc['mesh']['path']}: Q {g['quality']:.4f} R {g['reachability']:.3f} "
+                f"force-closed {g['force_closed']} reachable {g['reachable']}, {len(self.doc['runs'])} run(s)>")  # fmt: skip

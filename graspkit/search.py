@@ -16,7 +16,7 @@ theta is Eq. (2) (soft penalty), or, with `LevelObjective.hard`, the feasible-on
 the default run's repair: a grasp that is not force-closed is -inf and every reachable grasp
 scores above every unreachable one (Q - HARD_OFFSET - HARD_SLOPE (R - r) beyond the bound). Both
 go through the same pruned search. Every strategy output is checked where it enters
-(`graspkit.contracts`).
+(`graspkit.plugin.contracts`).
 """
 
 from __future__ import annotations
@@ -27,8 +27,8 @@ from typing import Any
 
 import numpy as np
 
-from graspkit import contracts
 from graspkit.hierarchy import Level
+from graspkit.plugin import contracts
 from graspkit.quality import FORCE_CLOSURE_TOL
 from graspkit.reachability import penalty
 

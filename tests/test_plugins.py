@@ -12,16 +12,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from graspkit import registry, testing
+from graspkit import testing
 from graspkit.errors import GraspkitError
-from graspkit.registry import Option
+from graspkit.plugin import Option, registry
 
 GRASPKIT = [sys.executable, "-m", "graspkit"]
 
 FAKE_MODULE = '''
 """A throw-away third-party plugin module."""
 import numpy as np
-from graspkit.registry import Option
+from graspkit.plugin import Option
 
 
 class Farthest:

@@ -15,8 +15,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from graspkit import contracts, registry
 from graspkit.errors import GraspkitError
+from graspkit.plugin import contracts, registry
 from graspkit.shapes import bean, write_off
 
 GRASPKIT = [sys.executable, "-m", "graspkit"]

@@ -18,7 +18,7 @@ import os
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -27,61 +27,10 @@ from graspkit.errors import GraspkitError
 from graspkit.hierarchy import Hierarchy
 from graspkit.mesh import Mesh
 from graspkit.quality import FORCE_CLOSURE_TOL
+from graspkit.settings import Settings
 
 #: file suffixes read as a saved result rather than a mesh
 RESULT_SUFFIXES = (".json",)
-
-
-@dataclass(frozen=True)
-class Settings:
-    """The search settings the panel edits (the options of `graspkit run` the viewer exposes)."""
-
-    contacts: int = 3
-    mu: float = 1.0
-    cone_edges: int = 8
-    reach: float = 0.5
-    alpha: float = 4.0
-    seed: int = 0
-    restarts: int = 1
-    fingertip: bool = True
-    finger_radius: float | None = None  # input units; None: collision.DEFAULT_RADIUS times the scale
-    finger_length: float = 0.0  # input units
-    quality: str = "l1"
-    reachability: str = "centroid"
-    neighborhood: str = "adaptive"
-    init: str = "random"
-    options: dict[str, dict[str, Any]] = field(default_factory=dict)  # per group, as params["options"]
-    objective: str = "feasible"
-    beam: int = 3  # graspkit run's default
-    exhaustive: bool = False
-
-    @classmethod
-    def from_result(cls, doc: dict[str, Any]) -> Settings:
-        """The settings a saved result was made with (defaults for what older results lack)."""
-        p = doc.get("params", {})
-        col = doc.get("collision") or {}
-        finger = col.get("finger") or {}
-        d = cls()
-        return cls(
-            contacts=int(p.get("contacts", d.contacts)),
-            mu=float(p.get("mu", d.mu)),
-            cone_edges=int(p.get("cone_edges", d.cone_edges)),
-            reach=float(p.get("reach", d.reach)),
-            alpha=float(p.get("alpha", d.alpha)),
-            seed=int(p.get("seed", d.seed)),
-            restarts=int(p.get("restarts", d.restarts)),
-            fingertip=bool(col.get("enabled", False)),
-            finger_radius=finger.get("radius"),
-            finger_length=float(finger.get("length", 0.0)),
-            quality=str(p.get("quality", d.quality)),
-            reachability=str(p.get("reachability", d.reachability)),
-            neighborhood=str(p.get("neighborhood", d.neighborhood)),
-            init=str(p.get("init", d.init)),
-            options={g: dict(v) for g, v in (p.get("options") or {}).items() if isinstance(v, dict)},
-            objective=str(p.get("objective", d.objective)),
-            beam=int(p.get("beam", d.beam)),
-            exhaustive=bool(p.get("exhaustive", d.exhaustive)),
-        )
 
 
 @dataclass(frozen=True)
@@ -193,34 +142,10 @@ class Session:
         return len(self.hierarchy.levels) - 1
 
     def build_strategies(self) -> tuple[Any, dict[str, dict[str, Any]]]:
-        """Fresh `multilevel.Strategies` and the options used, wired as `graspkit run` wires them."""
-        from graspkit import multilevel, registry
-        from graspkit.cli import neighborhood_choice
+        """Fresh `multilevel.Strategies` and the options used, wired by the facade as for `graspkit run`."""
+        from graspkit import api
 
-        s = self.settings
-        nb_name, nb_options = neighborhood_choice(s.neighborhood)
-        selected = {
-            "quality": s.quality,
-            "reachability": s.reachability,
-            "neighborhood": nb_name,
-            "initializer": s.init,
-        }
-        base = {g: dict(v) for g, v in s.options.items()}
-        base.setdefault("quality", {}).update(mu=s.mu, edges=s.cone_edges)
-        base["neighborhood"] = {**base.get("neighborhood", {}), **nb_options}
-        built, used = registry.build(selected, [], base)
-        strategies = multilevel.Strategies(
-            quality=built["quality"],
-            reachability=built["reachability"],
-            neighborhood=built["neighborhood"],
-            initializer=built["initializer"],
-            reach=s.reach,
-            alpha=s.alpha,
-            exhaustive=s.exhaustive,
-            objective=s.objective,
-            beam=s.beam,
-        )
-        return strategies, used
+        return api.strategies(self.settings)
 
     def strategies(self) -> Any:
         """The strategies for evaluating shown grasps (cached until the settings change)."""
@@ -235,28 +160,17 @@ class Session:
             return None
         key = (s.finger_radius, s.finger_length, s.contacts)
         if key not in self._feasibility:
-            from graspkit.cli import fingertip_feasibility
+            from graspkit import api
 
-            self._feasibility[key] = fingertip_feasibility(
-                self.path, self.model, self.hierarchy, s.finger_radius, s.finger_length, s.contacts
-            )
+            self._feasibility[key] = api.fingertip_masks(self.path, self.model, self.hierarchy, s)
         return self._feasibility[key]
 
     def problem(self) -> Any:
         """A fresh `multilevel.Problem` (own evaluators and look-up tables) for one job."""
-        from graspkit import multilevel
-        from graspkit.cli import feas_initializer
+        from graspkit import api
 
         strategies, _ = self.build_strategies()
-        feas = self.feasibility()
-        if feas is not None:
-            strategies.initializer = feas_initializer(strategies.initializer)
-        return multilevel.Problem(
-            self.hierarchy,
-            strategies,
-            allowed=None if feas is None else feas.allowed,
-            grasp_filter=None if feas is None else feas.grasp_filter,
-        )
+        return api.problem(self.hierarchy, strategies, self.feasibility())
 
     # ---- evaluating, climbing, searching
 
@@ -319,11 +233,7 @@ class Session:
 
         s = self.settings
         t0 = time.perf_counter()
-        if self.hierarchy.levels[-1].n_faces < s.contacts:
-            raise GraspkitError(
-                self.path, f"top level has {self.hierarchy.levels[-1].n_faces} faces, fewer than {s.contacts} contacts"
-            )
-        from graspkit.cli import check_work
+        from graspkit.api import check_work
 
         check_work(self.path, self.hierarchy, s.contacts, s.neighborhood)
         problem = self.problem()
@@ -349,45 +259,21 @@ class Session:
 
     def params(self, **extra: Any) -> dict[str, Any]:
         """The `params` of a result made with the current settings (the keys `graspkit run` writes)."""
-        from graspkit import __version__
-
-        s = self.settings
         _, used = self._strategies if self._strategies is not None else self.build_strategies()
-        out = {
-            "contacts": s.contacts,
-            "mu": s.mu,
-            "cone_edges": s.cone_edges,
-            "reach": s.reach,
-            "alpha": s.alpha,
-            "levels": self.levels,
-            "top_faces": self.top_faces,
-            "neighborhood": s.neighborhood,
-            "quality": s.quality,
-            "reachability": s.reachability,
-            "init": s.init,
-            "options": used,
-            "seed": s.seed,
-            "restarts": s.restarts,
-            "objective": s.objective,
-            "beam": s.beam,
-            "time_budget": None,
-            "exhaustive": s.exhaustive,
-            "version": __version__,
-        }
-        out.update(extra)
-        return out
+        shape = {"levels": self.levels, "top_faces": self.top_faces, "time_budget": None}
+        return self.settings.params(used, **{**shape, **extra})
 
     def document(self, runs: list[Any], timings: dict[str, Any], **params: Any) -> dict[str, Any]:
         """`result.build` for `runs` with the current settings and fingertip model."""
         from graspkit import result
-        from graspkit.cli import collision_result
+        from graspkit.api import collision_info
 
         feas = self.feasibility()
         timings = dict(timings)
         timings["hierarchy_cache"] = self.loading.get("cache", "off")
         if feas is not None:
             timings["collision_s"] = float(sum(feas.seconds))
-        extra = collision_result(feas, self.hierarchy, self.model)
+        extra = collision_info(feas, self.hierarchy, self.model)
         if "annotate" in extra:
             inner = extra["annotate"]
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from graspkit_isotropy import Isotropy, MinSingular
 
-from graspkit import registry
+from graspkit.plugin import registry
 from graspkit.testing import check_quality_plugin, equator_grasp, random_grasps, sphere_level
 
 

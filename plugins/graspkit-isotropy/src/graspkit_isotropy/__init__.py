@@ -19,8 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from graspkit.plugin import Option
 from graspkit.quality import FORCE_CLOSURE_TOL, L1, contact_batch, l1_quality
-from graspkit.registry import Option
 
 __version__ = "0.1.0"
 

@@ -1,14 +1,10 @@
-"""Strategy registry: every strategy, built-in or third-party, comes from an entry point.
+"""Strategy registry: every strategy comes from an entry point or an in-process registration.
 
-Groups: graspkit.quality, graspkit.reachability, graspkit.neighborhood, graspkit.initializer.
-graspkit's own strategies are declared in its pyproject.toml exactly like a plugin's.
-
-An entry point names a *factory*: usually a class, called with the strategy's options as keyword
-arguments, whose instances satisfy the group's interface (the Protocols below). A factory may
-declare its options as a sequence of `Option` in an ``options`` attribute and give a one-line
-``description``; without them the options are read off its signature and the description off its
-docstring. Loading is isolated: a plugin that fails to import, raises while it is built, or does
-not satisfy its interface is reported (`Entry.problem`) and every other strategy keeps working.
+Groups and interfaces are declared in `graspkit.plugin`; graspkit's own strategies are entry
+points in its pyproject.toml exactly like a plugin's. Loading is isolated: a plugin that fails to
+import, raises while it is built, or does not satisfy its interface is reported (`Entry.problem`)
+and every other strategy keeps working. graspkit's own names cannot be taken over, and two other
+packages registering one name is a clash that names both.
 """
 
 from __future__ import annotations
@@ -17,139 +13,15 @@ import inspect
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import metadata
-from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
-
-import numpy as np
+from typing import Any
 
 from graspkit.errors import GraspkitError
+from graspkit.plugin import ARITY, GROUPS, PROTOCOLS, Option
 
-if TYPE_CHECKING:
-    import scipy.sparse as sp
-
-    from graspkit.hierarchy import Level
-
-GROUPS = ("quality", "reachability", "neighborhood", "initializer")
-
-
-# --------------------------------------------------------------------------- interfaces
-
-
-@runtime_checkable
-class QualityMetric(Protocol):
-    """``graspkit.quality``: Q of a batch of grasps, larger is better.
-
-    ``points`` and ``normals`` are (B, m, 3) float64 arrays (contact points and *inward* unit
-    normals, in the mesh's normalised frame), ``center`` the (3,) centre of mass; the result is a
-    (B,) float array. Q must not depend on the order of the contacts (the search caches unordered
-    face sets). Q > 0 means force-closed; values <= 0 mean "not force-closed" (a metric may return
-    negative values to give the hill climber a slope there, like ``l1-signed``).
-
-    Optional fast path: ``for_level(midpoints, normals, center) -> LevelQuality`` precomputes
-    per-face data once per hierarchy level; without it the search calls ``__call__`` on gathered
-    contacts and cannot prune (see `graspkit.search.GenericLevelQuality`).
-    """
-
-    def __call__(self, points: np.ndarray, normals: np.ndarray, center: np.ndarray) -> np.ndarray: ...
-
-
-@runtime_checkable
-class LevelQuality(Protocol):
-    """What ``QualityMetric.for_level`` returns: Q and upper bounds for grasps as face indices.
-
-    ``evaluate(faces)`` takes (B, m) int face indices of the level and returns the same (B,) values
-    as calling the metric on those faces' midpoints and normals. ``bound(faces, anchor)`` returns
-    (B,) upper bounds on them; ``anchor`` is the (m,) grasp the candidates surround (row b's
-    contact s lies near anchor[s]), a hint for tight bounds; ``inf`` is always valid. An optional
-    ``refine(faces, anchor, decide=None)`` gives tighter (costlier) bounds for the candidates the
-    cheap ones could not rule out (see `graspkit.quality.L1Level`). An evaluator that also has
-    ``learn(row) -> int`` opts into staged refinement: ``refine(faces, anchor, decide, part=...,
-    learned_from=...)`` with ``part`` one of "all", "first", "rest", "none" (which of its own
-    facets to walk, and whether after the learned ones from index ``learned_from``; see
-    `graspkit.quality.L1Level.refine`), and ``learn(row)`` called
-    after each exact evaluation, returning how many facets it has learned for this anchor. The
-    search treats a bound <= FORCE_CLOSURE_TOL as proof that the value is exactly 0, so a metric
-    with negative values must keep such bounds above that tolerance (``l1-signed`` does).
-    """
-
-    def evaluate(self, faces: np.ndarray) -> np.ndarray: ...
-
-    def bound(self, faces: np.ndarray, anchor: np.ndarray) -> np.ndarray: ...
-
-
-@runtime_checkable
-class ReachabilityModel(Protocol):
-    """``graspkit.reachability``: R of a batch of grasps, (B, m, 3) points -> (B,) floats >= 0.
-
-    R is compared with the bound r of Eq. (2); it must not depend on the order of the contacts.
-    """
-
-    def __call__(self, points: np.ndarray) -> np.ndarray: ...
-
-
-@runtime_checkable
-class NeighborhoodStrategy(Protocol):
-    """``graspkit.neighborhood``: per-contact candidate faces for one hill-climbing step.
-
-    Called with the level's (F, F) CSR vertex-sharing adjacency, the current grasp (m,) of face
-    indices and whether it is force-closed; returns m 1-D int arrays of distinct faces, contact
-    i's array containing grasp[i]. The climber searches their Cartesian product (Eq. 4).
-    """
-
-    def __call__(self, adjacency: sp.csr_matrix, grasp: np.ndarray, force_closed: bool) -> list[np.ndarray]: ...
-
-
-@runtime_checkable
-class Initializer(Protocol):
-    """``graspkit.initializer``: the top level's starting grasps, (S, m) int face indices.
-
-    Called with the top `Level`, the number of contacts m, a seeded ``numpy.random.Generator``
-    (the only randomness allowed, so runs are reproducible under ``--seed``) and the level's
-    `graspkit.search.LevelObjective`, whose ``allowed`` mask (see
-    `graspkit.initialize.allowed_faces`) the starts must honour and whose ``exact(sorted_rows)``
-    gives Q. Every row starts one run; rows use distinct faces.
-    """
-
-    def __call__(self, level: Level, contacts: int, rng: np.random.Generator, objective: Any) -> np.ndarray: ...
-
-
-PROTOCOLS: dict[str, type] = {
-    "quality": QualityMetric,
-    "reachability": ReachabilityModel,
-    "neighborhood": NeighborhoodStrategy,
-    "initializer": Initializer,
-}
-#: positional arguments each group's strategies are called with
-ARITY = {"quality": 3, "reachability": 1, "neighborhood": 3, "initializer": 4}
-
-
-# --------------------------------------------------------------------------- options
-
-
-@dataclass(frozen=True)
-class Option:
-    """One option a strategy accepts: its keyword name, type (int, float, str or bool), default, help."""
-
-    name: str
-    type: type = float
-    default: Any = None
-    help: str = ""
-
-    def parse(self, text: str) -> Any:
-        """Convert a command-line string to this option's type; ValueError if it does not fit."""
-        if self.type is bool:
-            low = text.strip().lower()
-            if low in ("1", "true", "yes", "on"):
-                return True
-            if low in ("0", "false", "no", "off"):
-                return False
-            raise ValueError(f"expected true/false, got {text!r}")
-        try:
-            return self.type(text)
-        except (TypeError, ValueError):
-            raise ValueError(f"expected {self.type.__name__}, got {text!r}") from None
-
-    def describe(self) -> str:
-        return f"{self.name} ({self.type.__name__}, default {self.default!r}){': ' + self.help if self.help else ''}"
+#: groups selected by `graspkit run`'s strategy options (renderers are chosen by --renderer)
+SEARCH_GROUPS = GROUPS[:4]
+#: the distribution name of in-process registrations
+IN_PROCESS = "in-process"
 
 
 def declared_options(factory: Any) -> tuple[Option, ...]:
@@ -158,7 +30,7 @@ def declared_options(factory: Any) -> tuple[Option, ...]:
     if declared is not None:
         out = tuple(declared)
         if not all(isinstance(o, Option) for o in out):
-            raise TypeError("'options' must be a sequence of graspkit.registry.Option")
+            raise TypeError("'options' must be a sequence of graspkit.plugin.Option")
         return out
     try:
         sig = inspect.signature(factory)
@@ -195,7 +67,7 @@ class Entry:
     value: str
     distribution: str
     version: str
-    entry_point: metadata.EntryPoint
+    entry_point: Any  # a metadata.EntryPoint, or `_Given` for an in-process registration
     shadows: list[str] = field(default_factory=list)  # other distributions registering the same name
     _loaded: bool = False
     _factory: Any = None
@@ -209,7 +81,7 @@ class Entry:
     @property
     def clash(self) -> bool:
         """Registered by two distributions, neither of them graspkit: ambiguous, never chosen."""
-        return bool(self.shadows) and self.distribution != OWN
+        return bool(self.shadows) and self.distribution not in (OWN, IN_PROCESS)
 
     def load(self) -> Any:
         """The factory; raises GraspkitError naming the plugin and package if it is broken."""
@@ -267,8 +139,47 @@ class Entry:
         self._problem = interface_problem(self.group, obj)
 
 
+@dataclass(frozen=True)
+class _Given:
+    """An in-process registration in an entry point's shape."""
+
+    factory: Any
+
+    @property
+    def value(self) -> str:
+        return f"{getattr(self.factory, '__module__', '?')}:{getattr(self.factory, '__qualname__', '?')}"
+
+    def load(self) -> Any:
+        return self.factory
+
+
+_LOCAL: dict[str, dict[str, Entry]] = {}
+
+
+def register(group: str, name: str, factory: Any) -> None:
+    """In-process registration (see `graspkit.plugin.register`); GraspkitError if unusable."""
+    if group not in GROUPS:
+        raise GraspkitError(name, f"unknown group {group!r}; groups: {', '.join(GROUPS)}")
+    if not isinstance(name, str) or not name or name.isdigit() or name.strip() != name:
+        raise GraspkitError(repr(name), "a strategy name must be a non-empty string, not a number")
+    own = {n for n, e in _installed(group).items() if e.distribution == OWN}
+    if name in own:
+        raise GraspkitError(name, f"is graspkit's own {group}; register under another name")
+    entry = Entry(group, name, _Given(factory).value, IN_PROCESS, "", _Given(factory))
+    if entry.problem:
+        raise GraspkitError(name, f"{group} {name!r}: {entry.problem}")
+    _LOCAL.setdefault(group, {})[name] = entry
+
+
+def unregister(group: str, name: str) -> None:
+    """Forget an in-process registration."""
+    _LOCAL.get(group, {}).pop(name, None)
+
+
 def interface_problem(group: str, obj: Any) -> str | None:
     """Why `obj` does not satisfy `group`'s interface, or None if it does."""
+    if group == "renderer":
+        return _renderer_problem(obj)
     if not isinstance(obj, PROTOCOLS[group]):
         return f"does not satisfy the {group} interface: {type(obj).__name__} object is not callable"
     try:
@@ -286,13 +197,39 @@ def interface_problem(group: str, obj: Any) -> str | None:
     return None
 
 
+def _renderer_problem(obj: Any) -> str | None:
+    missing = [a for a in ("name", "install_hint") if not isinstance(getattr(obj, a, None), str)]
+    if missing:
+        return f"does not satisfy the renderer interface: no str attribute {', '.join(missing)}"
+    if not callable(getattr(obj, "render", None)):
+        return "does not satisfy the renderer interface: no render(scene, camera) method"
+    try:
+        inspect.signature(obj.render).bind(None, None)
+    except TypeError:
+        return f"does not satisfy the renderer interface: render signature is {inspect.signature(obj.render)}"
+    except ValueError:
+        pass
+    return None
+
+
 def flag(group: str) -> str:
     """The `graspkit run` option selecting a group's strategy."""
     return "init" if group == "initializer" else group
 
 
 def entries(group: str) -> dict[str, Entry]:
-    """All registered strategies of a group, by name.
+    """All registered strategies of a group by name: entry points, then in-process ones (which
+    shadow an installed plugin's name for this process)."""
+    found = dict(_installed(group))
+    for name, entry in _LOCAL.get(group, {}).items():
+        old = found.get(name)
+        entry.shadows = [] if old is None else [old.source]
+        found[name] = entry
+    return found
+
+
+def _installed(group: str) -> dict[str, Entry]:
+    """The strategies of a group registered by entry points, by name.
 
     graspkit's own names cannot be taken over: another distribution registering one is ignored
     (and listed as such). Two other distributions registering the same name are a clash: the
@@ -404,12 +341,16 @@ def parse_opts(pairs: Iterable[str], selected: Mapping[str, str]) -> dict[str, d
 
 
 def build(
-    selected: Mapping[str, str], pairs: Iterable[str] = (), base: Mapping[str, Mapping[str, Any]] | None = None
+    selected: Mapping[str, str],
+    pairs: Iterable[str] = (),
+    base: Mapping[str, Mapping[str, Any]] | None = None,
+    options: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
     """Build the selected strategies ({group: name}) with options; return them and the options used.
 
     Each strategy gets the `base` options it declares (e.g. --mu as ``mu`` for a quality that has
-    one; others are ignored), overridden by the ``--opt`` `pairs`. Unknown or broken strategies,
+    one; others are ignored), overridden by `options` ({group: {key: value}}, every key must be
+    declared; strings are parsed) and by the ``--opt`` `pairs`. Unknown or broken strategies,
     unknown keys and unparsable values are GraspkitErrors.
     """
     for group, name in selected.items():
@@ -421,6 +362,7 @@ def build(
         entry = get(group, name)
         declared = {o.name: o.default for o in entry.options}
         values = {k: v for k, v in (base or {}).get(group, {}).items() if k in declared}
+        values.update(check_options(entry, (options or {}).get(group, {})))
         values.update(check_options(entry, given[group]))
         built[group] = create(group, name, **values)
         used[group] = {**declared, **values}
@@ -458,15 +400,10 @@ def broken(groups: Sequence[str] = GROUPS) -> list[Entry]:
 
 
 __all__ = [
-    "ARITY",
-    "GROUPS",
+    "IN_PROCESS",
+    "OWN",
+    "SEARCH_GROUPS",
     "Entry",
-    "Initializer",
-    "LevelQuality",
-    "NeighborhoodStrategy",
-    "Option",
-    "QualityMetric",
-    "ReachabilityModel",
     "broken",
     "build",
     "check_options",
@@ -477,4 +414,6 @@ __all__ = [
     "interface_problem",
     "listing",
     "parse_opts",
+    "register",
+    "unregister",
 ]
