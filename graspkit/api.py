@@ -399,7 +399,8 @@ def sample(
 ) -> Result:
     """Sec. V-E's baseline: per batch, the best of `samples` reachable grasps drawn uniformly from
     the mesh's faces (L1 quality, centroid reachability; batch i uses seed + i)."""
-    from graspkit import baselines, result
+    from graspkit import result
+    from graspkit.study import baselines
 
     s = (settings or Settings()).replace(**changes).check()
     for label, value in (("--samples", samples), ("--batches", batches)):
@@ -453,7 +454,8 @@ def close(
     """Sec. V-F's baseline: close one virtual fingertip per contact along an approach line
     ('normal': the start face's inward normal, 'center': towards the centre of mass); the starts
     are `synthesize`'s top-level starts without the fingertip model."""
-    from graspkit import baselines, result
+    from graspkit import result
+    from graspkit.study import baselines
 
     if approach not in ("normal", "center"):
         raise GraspkitError("--approach", f"must be 'normal' or 'center', got {approach!r}")

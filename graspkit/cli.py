@@ -421,8 +421,9 @@ def experiment(
 ) -> None:
     """Run (or resume from OUT/NAME.csv) one of the paper's experiments of Sec. V, or one of graspkit's
     own (feasibility, best-known, anytime; --runs: seeds per setting), and plot it."""
-    from graspkit import experiments, multilevel
     from graspkit import mesh as meshmod
+    from graspkit import multilevel
+    from graspkit.study import experiments
 
     try:
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from graspkit import outcomes
+from graspkit.study import outcomes
 
 
 def feasibility(folder: Path) -> None:

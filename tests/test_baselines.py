@@ -9,9 +9,10 @@ import sys
 import numpy as np
 import pytest
 
-from graspkit import baselines, hierarchy, mesh
+from graspkit import hierarchy, mesh
 from graspkit.quality import L1Level, l1_quality, primitive_wrenches
 from graspkit.shapes import bean, icosphere, write_off
+from graspkit.study import baselines
 
 
 def graspkit(*args: str) -> subprocess.CompletedProcess:

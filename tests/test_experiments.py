@@ -10,10 +10,12 @@ import sys
 import numpy as np
 import pytest
 
-from graspkit import experiments, hierarchy, mesh
-from graspkit.experiments import COLUMNS, Config, run_experiment
+from graspkit import hierarchy, mesh
 from graspkit.quality import l1_quality
 from graspkit.shapes import bean, write_off
+from graspkit.study import experiments
+from graspkit.study.experiments import Config, run_experiment
+from graspkit.study.store import COLUMNS
 
 PNG = b"\x89PNG\r\n\x1a\n"
 

@@ -23,6 +23,8 @@ import numpy as np
 
 #: seconds of each anytime trajectory
 BUDGET = 8.0
+#: the experiments of this module
+NAMES = ("feasibility", "best-known", "anytime")
 #: reachable grasps per sampling chunk in the anytime experiment
 CHUNK = 2000
 #: the best-known methods before the default runs: 3 sampling batches, many restarts, 8 restarts with ring 3
@@ -112,7 +114,7 @@ def _best_known(
     path: str, params: dict[str, Any], run: int, cached: Any, shape: dict[str, int]
 ) -> list[dict[str, Any]]:
     from graspkit import multilevel
-    from graspkit.baselines import sample_batch
+    from graspkit.study.baselines import sample_batch
 
     reach, seed0 = float(params["reach"]), int(params["seed"])
     method = BEST_KNOWN_METHODS[run] if run < len(BEST_KNOWN_METHODS) else "default"
@@ -143,7 +145,7 @@ def _best_known(
 def _anytime(path: str, params: dict[str, Any], seed: int, cached: Any, shape: dict[str, int]) -> list[dict[str, Any]]:
     """Best feasible Q over time for graspkit's runs and for random sampling, BUDGET seconds each."""
     from graspkit import multilevel
-    from graspkit.baselines import best_exact, draw_reachable
+    from graspkit.study.baselines import best_exact, draw_reachable
 
     reach = float(params["reach"])
     problem = cached(

@@ -1,0 +1,93 @@
+"""A report's inputs and outputs: the checked result document, its rebuilt hierarchy, what was written."""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from graspkit import render as rd
+from graspkit.errors import GraspkitError
+from graspkit.hierarchy import Hierarchy
+
+
+@dataclass
+class Report:
+    """What a report wrote and how: files (relative names), renderer used, why 3D is missing."""
+
+    directory: str
+    files: list[str] = field(default_factory=list)
+    renderer: str | None = None
+    missing: str | None = None
+    cameras: dict[str, rd.Camera] = field(default_factory=dict)
+    contacts: dict[str, np.ndarray] = field(default_factory=dict)  # image -> (m, 3) contact points shown
+    visible: dict[str, np.ndarray] = field(default_factory=dict)  # image -> (m,) bool: contact unoccluded
+
+
+def load_result(path: str) -> dict[str, Any]:
+    """Read and check a graspkit result JSON; GraspkitError naming the file otherwise."""
+    if not os.path.exists(path):
+        raise GraspkitError(path, "no such file")
+    if os.path.isdir(path):
+        raise GraspkitError(path, "is a directory, not a result JSON file")
+    try:
+        with open(path, encoding="utf-8") as fh:
+            doc = json.load(fh)
+    except json.JSONDecodeError as exc:
+        raise GraspkitError(path, f"not valid JSON (line {exc.lineno}: {exc.msg})") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise GraspkitError(path, f"cannot be read ({exc})") from None
+    if not isinstance(doc, dict) or not str(doc.get("schema", "")).startswith("graspkit.result/"):
+        raise GraspkitError(path, "not a graspkit result (no 'schema': 'graspkit.result/...')")
+    try:
+        mesh_path = doc["mesh"]["path"]
+        params = doc["params"]
+        runs = doc["runs"]
+        for key in ("levels", "top_faces", "contacts", "reach", "alpha"):
+            params[key]
+        for run in runs:
+            for lv in run["levels"]:
+                lv["level"], lv["path"], lv["end_faces"], lv["faces"]
+    except (KeyError, TypeError) as exc:
+        raise GraspkitError(path, f"not a complete graspkit result (missing {exc})") from None
+    if not isinstance(mesh_path, str) or not runs:
+        raise GraspkitError(path, "not a complete graspkit result (no mesh path or no runs)")
+    return doc
+
+
+def rebuild(doc: dict[str, Any], result_path: str | None = None) -> tuple[Any, Hierarchy]:
+    """Re-load the result's mesh and its hierarchy (cached) with the result's parameters."""
+    from graspkit.cache import load_hierarchy
+
+    where = result_path or "result"
+    mesh_path = doc["mesh"]["path"]
+    candidates = [mesh_path]
+    if result_path and not os.path.isabs(mesh_path):
+        candidates.append(os.path.join(os.path.dirname(os.path.abspath(result_path)), mesh_path))
+    found = next((c for c in candidates if os.path.isfile(c)), None)
+    if found is None:
+        raise GraspkitError(where, f"its mesh {mesh_path} does not exist (the report re-loads the mesh)")
+    try:
+        model, hierarchy, _ = load_hierarchy(found, int(doc["params"]["levels"]), int(doc["params"]["top_faces"]))
+    except GraspkitError as exc:
+        raise GraspkitError(where, f"its mesh {exc}") from None
+    want = doc["mesh"].get("faces_per_level")
+    if want is not None and list(want) != hierarchy.faces_per_level:
+        raise GraspkitError(
+            where, f"mesh {mesh_path} now gives {hierarchy.faces_per_level} faces per level, the result has {want}"
+        )
+    for run in doc["runs"]:
+        for lv in run["levels"]:
+            n = hierarchy.levels[lv["level"]].n_faces if lv["level"] < len(hierarchy.levels) else 0
+            if not n or any(not 0 <= f < n for g in lv["path"] for f in g):
+                raise GraspkitError(where, f"level {lv['level']} path refers to faces that mesh {mesh_path} lacks")
+    return model, hierarchy
+
+
+def final_faces(run: dict[str, Any]) -> np.ndarray:
+    """The run's level-0 grasp as level-0 face indices (the result's `grasp.faces` are input indices)."""
+    last = min(run["levels"], key=lambda lv: lv["level"])
+    return np.asarray(last["end_faces"], dtype=np.int64)
