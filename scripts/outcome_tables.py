@@ -16,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from graspkit.study import outcomes
+from graspkit.study.anytime import anytime_curves
+from graspkit.study.best_known import best_known_table
 
 
 def feasibility(folder: Path) -> None:
@@ -41,7 +42,7 @@ def best_known(folder: Path) -> None:
     if not path.exists():
         return
     with open(path, newline="") as fh:
-        table = outcomes.best_known_table(list(csv.DictReader(fh)))
+        table = best_known_table(list(csv.DictReader(fh)))
     methods = ["sample", "restarts", "restarts8-ring3", "default"]
     print(
         "| mesh | r | best of 3 x 50k samples | best of 64 restarts | best of 8, ring 3 | best default run "
@@ -65,7 +66,7 @@ def anytime(folder: Path) -> None:
     with open(path, newline="") as fh:
         rows = list(csv.DictReader(fh))
     budgets = np.array([0.5, 1.0, 2.0, 4.0, 8.0])
-    curves = outcomes.anytime_curves(rows, budgets)
+    curves = anytime_curves(rows, budgets)
     print("| mesh | r | method | " + " | ".join(f"{b:g} s" for b in budgets) + " |")
     print("| --- | --- | --- | " + " | ".join("---" for _ in budgets) + " |")
     for (mesh, setting, method), c in sorted(curves.items()):

@@ -186,3 +186,39 @@ def test_cli_parallel_and_errors(small, tmp_path):
         p = subprocess.run([*cmd, *args, "--out", str(out)], capture_output=True, text=True)
         assert p.returncode == 2 and word in p.stderr and p.stderr.count("\n") == 1 and "Traceback" not in p.stderr
     assert not (out / "levels.json").exists()
+
+
+def test_every_experiment_is_a_module_behind_the_interface():
+    from graspkit.study.base import Experiment
+
+    assert list(experiments.EXPERIMENTS) == ["levels", "neighbors", "complexity", "neighborhood", "sampling",
+                                             "heuristic", "contacts", "feasibility", "best-known", "anytime"]  # fmt: skip
+    modules = set()
+    for name, exp in experiments.EXPERIMENTS.items():
+        assert isinstance(exp, Experiment) and exp.name == name and exp.reproduces
+        assert type(exp).execute is not None and exp.settings(Config())
+        modules.add(type(exp).__module__)
+    assert len(modules) == len(experiments.EXPERIMENTS)  # one module per experiment
+
+
+def test_feasibility_and_anytime_experiments(small, tmp_path, monkeypatch):
+    from graspkit.study import anytime
+
+    s = run_experiment("feasibility", [small], cfg(runs=2), str(tmp_path), progress=False)
+    rows = read(tmp_path / "feasibility.csv")
+    assert len(rows) == 2 * 4 == s["rows"]  # 2 seeds x (r 0.5, 0.33) x (paper, feasible)
+    assert set(s["feasible_share"]) == {f"bean2/r={r}/{o}" for r in (0.5, 0.33) for o in ("paper", "feasible")}
+    for r in rows:
+        assert r["method"] == r["setting"].split("/")[1]
+        assert r["reachable"] == str(int(float(r["reachability"]) <= float(r["reach"])))
+    monkeypatch.setattr(anytime, "BUDGET", 0.4)
+    s = run_experiment("anytime", [small], cfg(runs=1), str(tmp_path), progress=False)
+    assert s["plots"] == ["anytime-anytime.png"]
+    rows = read(tmp_path / "anytime.csv")
+    for method in ("graspkit", "sampling"):
+        for setting in ("r=0.5", "r=0.133"):
+            traj = [r for r in rows if r["method"] == method and r["setting"] == setting]
+            assert traj, (method, setting)
+            q = [float(r["quality"]) for r in traj]
+            t = [float(r["seconds"]) for r in traj]
+            assert q == sorted(q) and t == sorted(t)  # best-so-far against time
