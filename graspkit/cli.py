@@ -295,6 +295,8 @@ def run(
             f"time load {timings['load_s']:.2f}s hierarchy {timings['hierarchy_s']:.2f}s search {timings['search_s']:.2f}s",
             file=out,
         )
+        if doc["infeasible"]:
+            print(f"infeasible: {doc['infeasible']['reason']}", file=out)
 
 
 _SIGINT_SEEN = [False]

@@ -80,6 +80,8 @@ class SignedL1Level(L1Level):
     price of evaluating such grasps exactly (one hull each).
     """
 
+    zero_unless_force_closed = False  # negative below force closure
+
     def evaluate(self, faces: np.ndarray) -> np.ndarray:
         faces = np.asarray(faces)
         return signed_from_wrench_sets(self.wrenches[faces].reshape(len(faces), -1, 6))

@@ -30,8 +30,9 @@ import numpy as np
 
 from graspkit import contracts
 from graspkit.hierarchy import Hierarchy
+from graspkit.infeasibility import Proof, ProvenNotForceClosed, prove_no_force_closure
 from graspkit.matching import FaceMatcher
-from graspkit.quality import FORCE_CLOSURE_TOL
+from graspkit.quality import FORCE_CLOSURE_TOL, L1
 from graspkit.search import Climb, LevelObjective, hill_climb, level_quality, product
 
 #: the objectives a run can optimise (see the module docstring)
@@ -88,6 +89,7 @@ class Run:
     levels: list[LevelRecord] = field(default_factory=list)
     feasible: bool = False  # force-closed and reachable (R <= r) on level 0
     repaired: bool = False  # the grasp came from the repair climb or the best feasible grasp met
+    infeasible: dict[str, Any] | None = None  # Problem.infeasibility(): why no grasp is force-closed
 
     @property
     def evaluations(self) -> int:
@@ -107,6 +109,11 @@ class Problem:
 
     `allowed` optionally holds, per level, which faces a contact may occupy (e.g. where a
     fingertip fits); `grasp_filter(level, rows)` optionally rejects whole grasps.
+
+    Each level is first tried for a proof that none of its grasps is force-closed
+    (`graspkit.infeasibility`, L1-family qualities only). On a proven level the search, unless
+    exhaustive, uses `ProvenNotForceClosed` (Q = 0 without a hull), which is exact: the climbs
+    move by reachability alone, to the grasps the exhaustive search returns.
     """
 
     def __init__(
@@ -121,6 +128,7 @@ class Problem:
         self._quality: dict[int, Any] = {}
         self._matchers: dict[int, tuple[FaceMatcher, np.ndarray]] = {}
         self._entry: int | None = None
+        self._proofs: dict[int, Proof | None] = {}
 
     @property
     def top(self) -> int:
@@ -152,10 +160,41 @@ class Problem:
                     break
         return self._entry
 
+    def proof(self, lv: int) -> Proof | None:
+        """A proof that no grasp on level `lv`'s allowed faces is force-closed (None: none found, or
+        a quality outside the L1 family, whose cones the proof is about)."""
+        if lv not in self._proofs:
+            q = self.strategies.quality
+            proof = None
+            if isinstance(q, L1):
+                level = self.hierarchy.levels[lv]
+                ids = np.arange(level.n_faces) if self.allowed is None else np.flatnonzero(self.allowed[lv])
+                proof = prove_no_force_closure(
+                    level.midpoints[ids], level.normals[ids], self.hierarchy.center, q.mu, q.edges
+                )
+            self._proofs[lv] = proof
+        return self._proofs[lv]
+
+    def infeasibility(self) -> dict[str, Any] | None:
+        """The result's `infeasible` entry: level 0's proof, and every level proven, or None when
+        level 0 (where the answer lives) has no proof."""
+        proof = self.proof(0)
+        if proof is None:
+            return None
+        return {**proof.to_dict(), "levels": [lv for lv in range(self.top + 1) if self.proof(lv) is not None]}
+
     def objective(self, lv: int, hard: bool = False) -> LevelObjective:
         """A fresh objective (own look-up table) for level `lv`; `hard`: the feasible-only theta."""
         if lv not in self._quality:
-            self._quality[lv] = level_quality(self.strategies.quality, self.hierarchy.levels[lv], self.hierarchy.center)
+            evaluator = level_quality(self.strategies.quality, self.hierarchy.levels[lv], self.hierarchy.center)
+            if (
+                not self.strategies.exhaustive
+                and getattr(evaluator, "zero_unless_force_closed", False)
+                and self.proof(lv) is not None
+            ):
+                allowed = None if self.allowed is None else self.allowed[lv]
+                evaluator = ProvenNotForceClosed(evaluator, allowed)
+            self._quality[lv] = evaluator
         s = self.strategies
         gf = self.grasp_filter
         return LevelObjective(
@@ -417,8 +456,11 @@ def run_one(problem: Problem, start: np.ndarray, seed: int = 0, beam: int | None
     """One run under the strategies' objective: `refine_beam` ("feasible"; `beam` overrides the
     strategies' width, `quick` is a time budget's first run) or Alg. 1 ("paper")."""
     if problem.strategies.objective == "paper":
-        return refine_multilevel(problem, start, seed)
-    return refine_beam(problem, start, seed, beam, quick)
+        run = refine_multilevel(problem, start, seed)
+    else:
+        run = refine_beam(problem, start, seed, beam, quick)
+    run.infeasible = problem.infeasibility()
+    return run
 
 
 def starts_for(problem: Problem, contacts: int, seed: int) -> np.ndarray:

@@ -211,6 +211,9 @@ class L1Level:
     learned_facets = 8
     #: at most this many evaluated hulls are kept for `learn` and for the next anchor
     kept_hulls = 256
+    #: `evaluate` is exactly 0 on every grasp that is not force-closed, so a proof that a level has
+    #: no force-closed grasp (graspkit.infeasibility) gives every Q there without a hull
+    zero_unless_force_closed = True
 
     def __init__(self, wrenches: np.ndarray) -> None:
         self.wrenches = np.ascontiguousarray(wrenches, dtype=np.float64)  # (F, k, 6)

@@ -91,7 +91,11 @@ def build(
     collision: dict[str, Any] | None = None,
     annotate: Annotate | None = None,
 ) -> dict[str, Any]:
-    """The whole result document, runs best first; `collision` describes the fingertip checks."""
+    """The whole result document, runs best first; `collision` describes the fingertip checks.
+
+    `infeasible` is null, or the proof (graspkit.infeasibility) that no grasp on level 0's allowed
+    faces is force-closed: {proof, reason, direction, margin, faces, mu, cone_edges, levels}.
+    """
     order = ranked(runs, feasible_first=params.get("objective", "feasible") != "paper")
     reach = float(params["reach"])
     return {
@@ -109,6 +113,7 @@ def build(
         "runs": [run_dict(mesh, hierarchy, r, reach, annotate) for r in order],
         "evaluations": int(sum(r.evaluations for r in runs)),
         "timings": timings,
+        "infeasible": order[0].infeasible,
         **({} if collision is None else {"collision": collision}),
     }
 

@@ -85,6 +85,15 @@ class LevelObjective:
             return reach, np.where(reach > self.bound, HARD_OFFSET + HARD_SLOPE * (reach - self.bound), 0.0)
         return reach, penalty(reach, self.bound, self.alpha)
 
+    @property
+    def ceiling(self) -> float:
+        """An upper bound on theta over every grasp of the level: inf, except on a level whose
+        evaluator is `proven` to have no force-closed grasp (Q = 0, so theta = -penalty <= 0; -inf
+        under the hard objective). A climb at the ceiling cannot improve and stops at once."""
+        if not getattr(self.quality, "proven", False):
+            return np.inf
+        return -np.inf if self.hard else 0.0
+
     def theta(self, q: np.ndarray, pen: np.ndarray) -> np.ndarray:
         """theta from exact Q and the penalty; in hard mode a grasp that is not force-closed is -inf."""
         if self.hard:
@@ -243,14 +252,15 @@ def hill_climb(objective: LevelObjective, neighborhood: Callable[..., list[np.nd
     """Alg. 2: move to the best grasp of N(C) until none improves theta.
 
     A start that the grasp filter rejects (e.g. overlapping fingertips after extension) counts as
-    theta = -inf, so the climb must move to a feasible grasp if the neighbourhood has one.
+    theta = -inf, so the climb must move to a feasible grasp if the neighbourhood has one. A grasp
+    at the objective's `ceiling` stops the climb without a neighbourhood: nothing can beat it.
     """
     current = np.asarray(start, dtype=np.int64)
     theta, q, reach = objective.score(current)
     feasible = objective.grasp_filter is None or bool(objective.grasp_filter(current[None])[0])
     path = [current.tolist()]
     steps = 0
-    while True:
+    while objective.ceiling > (theta if feasible else -np.inf) + IMPROVEMENT:
         sets = contracts.neighbourhoods(
             neighborhood(objective.level.adjacency, current, q > 0), current, objective.level.n_faces
         )

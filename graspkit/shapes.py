@@ -63,6 +63,17 @@ def bean(subdivisions: int = 4) -> tuple[np.ndarray, np.ndarray]:
     return out, f
 
 
+def spherical_cap(angle: float = 35.0, subdivisions: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """An open spherical cap: the faces of `icosphere(subdivisions)` whose centroid lies within
+    `angle` degrees of +z (112 faces for the defaults). With a shallow cap every inward normal lies
+    within `angle` of -z, so with friction mu < tan(90 - angle) no grasp on it is force-closed."""
+    v, f = icosphere(subdivisions)
+    c = v[f].mean(axis=1)
+    keep = f[c[:, 2] > np.cos(np.radians(angle)) * np.linalg.norm(c, axis=1)]
+    used, inv = np.unique(keep, return_inverse=True)
+    return v[used], inv.reshape(keep.shape)
+
+
 def write_off(path: str, vertices: np.ndarray, faces: np.ndarray) -> None:
     """Write an OFF file with full float precision."""
     with open(path, "w") as fh:

@@ -1,0 +1,201 @@
+"""Proofs that no grasp on a set of faces is force-closed, whatever the number of contacts m.
+
+A grasp is force-closed when the origin lies strictly inside the convex hull of its contacts'
+primitive wrenches w_ij = (f_ij, (p_i - z) x f_ij) (graspkit.quality), i.e. when their positive
+span is all of R^6. Suppose a direction u in R^6 and a margin t > 0 exist with
+
+    u . w / |u| <= -t   for every cone-edge wrench w of every candidate face.
+
+Then every wrench of every grasp on those faces lies in the open half-space {u . w < 0}: the convex
+hull of any subset stays at distance >= t from the origin, so the origin is never inside it and no
+grasp, of any m and any choice of faces, is force-closed. u is a twist (velocity v, angular
+velocity omega, u = (v - c x omega, omega) up to the sign convention): u . w = f . (v + omega x
+(p - z)) is the power of contact force f under that rigid motion, so the proof says "this motion
+moves the object away from every possible fingertip force at once".
+
+Two special cases come first because they are cheaper and easier to read:
+
+- force half-space (u = (v, 0)): every friction cone lies in one open half-space of force
+  directions, e.g. a shallow cap or a single flat patch pushed from one side (3 LP variables);
+- wrench half-space (general u): adds the torque coordinates, e.g. every force may point in
+  many directions but only with torques of one sign about some axis.
+
+Both are found by one small linear program (scipy's HiGHS): maximise t subject to
+W u + t <= 0 row-wise and -1 <= u <= 1. Its answer is never trusted as such: the margin is
+recomputed from u in float64 over every row and the proof holds only when it exceeds
+`PROOF_MARGIN`, far above Qhull's joggle (about 1e-10) and FORCE_CLOSURE_TOL, so every exact
+evaluation of such a grasp is Q = 0 as well. Cheaper necessary conditions prune the LP: the mean
+of a face's k cone edges is its normal (force) and normal wrench (n, (p - z) x n), so if normals
+cannot be separated the cone edges cannot either, and if a deterministic subset of the rows
+cannot be separated neither can all of them. Neither shortcut ever turns a proof into a non-proof.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.optimize import linprog
+
+from graspkit.quality import FORCE_CLOSURE_TOL, primitive_wrenches
+
+#: Euclidean distance from the origin that a separating direction must keep every wrench (or
+#: force) at before it counts as a proof: ten times the force-closure tolerance
+PROOF_MARGIN = 10.0 * FORCE_CLOSURE_TOL
+#: rows of the subset LP that screens out meshes with no chance of a proof (closed ones, at once)
+SCREEN_ROWS = 256
+
+
+@dataclass(frozen=True)
+class Proof:
+    """A certificate that no grasp on `faces` faces is force-closed."""
+
+    kind: str  # "force half-space" or "wrench half-space"
+    direction: np.ndarray  # (3,) or (6,) unit vector u with u . w <= -margin for every cone edge w
+    margin: float  # smallest distance of a cone-edge force/wrench from the separating hyperplane
+    faces: int  # faces the proof covers (allowed faces of the level)
+    mu: float
+    edges: int
+
+    @property
+    def reason(self) -> str:
+        """One sentence for people: what was proven and why."""
+        if self.kind == "force half-space":
+            what = "every friction cone lies in one open half-space of force directions"
+        else:
+            what = "every cone-edge wrench lies in one open half-space of wrench space"
+        return (
+            f"no force-closed grasp exists for any number of contacts: {what} "
+            f"(direction {(np.round(self.direction, 4) + 0.0).tolist()}, margin {self.margin:.3g}; "
+            f"{self.faces} faces, mu {self.mu:g}, {self.edges} cone edges)"
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "proof": self.kind,
+            "reason": self.reason,
+            "direction": self.direction.tolist(),
+            "margin": float(self.margin),
+            "faces": int(self.faces),
+            "mu": float(self.mu),
+            "cone_edges": int(self.edges),
+        }
+
+
+def separation_margin(vectors: np.ndarray, direction: np.ndarray) -> float:
+    """min over rows v of -(u . v) / |u|: the margin `direction` certifies (<= 0: none)."""
+    u = np.asarray(direction, dtype=np.float64)
+    norm = float(np.linalg.norm(u))
+    if not len(vectors) or norm == 0.0:
+        return 0.0
+    return float(-(np.asarray(vectors, dtype=np.float64) @ u).max() / norm)
+
+
+def separating_direction(vectors: np.ndarray) -> tuple[np.ndarray, float, float] | None:
+    """Max-margin strict separation of the rows of `vectors` (N, d) from the origin.
+
+    Returns (u, margin, value): a unit u with u . v <= -margin for every row v, `margin` recomputed
+    from u over all rows (not the LP's), and `value`, the LP's optimum max t s.t. u . v + t <= 0,
+    |u|_inf <= 1. Any unit direction's margin is <= value (scale it to |u|_inf = 1) and the
+    returned margin is >= value / sqrt(d), up to the solver's tolerance. None when
+    the LP finds no strictly separating u.
+    """
+    v = np.asarray(vectors, dtype=np.float64)
+    n, d = v.shape
+    if n == 0:
+        return None
+    a_ub = np.hstack([v, np.ones((n, 1))])
+    c = np.zeros(d + 1)
+    c[-1] = -1.0
+    res = linprog(c, A_ub=a_ub, b_ub=np.zeros(n), bounds=[(-1.0, 1.0)] * d + [(None, 1.0)], method="highs")
+    if res.status != 0 or res.x is None or -res.fun <= 0.0:
+        return None
+    u = res.x[:d] / np.linalg.norm(res.x[:d])
+    return u, separation_margin(v, u), float(-res.fun)
+
+
+def _separable(vectors: np.ndarray, necessary: np.ndarray) -> tuple[np.ndarray, float] | None:
+    """A direction separating `vectors` from the origin by more than PROOF_MARGIN, or None.
+
+    `necessary` must be separable (by the same u, with at least the same margin) whenever
+    `vectors` is. A direction with Euclidean margin t > PROOF_MARGIN, scaled to |u|_inf = 1,
+    has an LP value >= t on every subset of the rows, so screening a subset of `necessary`, then
+    all of it, by LP value loses no proof; only the final answer needs the recomputed margin.
+    """
+    for rows in (necessary[:: max(1, len(necessary) // SCREEN_ROWS)], necessary):
+        found = separating_direction(rows)
+        if found is None or found[2] <= PROOF_MARGIN:
+            return None
+    found = separating_direction(vectors)
+    if found is None or found[1] <= PROOF_MARGIN:
+        return None
+    return found[0], found[1]
+
+
+def prove_no_force_closure(
+    points: np.ndarray, normals: np.ndarray, center: np.ndarray, mu: float = 1.0, edges: int = 8
+) -> Proof | None:
+    """A proof that no grasp on these contacts (face midpoints and inward normals (F, 3), centre of
+    mass (3,)) is force-closed under the L1 cone model (mu, k edges), or None if none is found.
+
+    Pure: depends only on its arguments. None never claims the opposite; it means the two
+    half-space arguments of the module docstring do not apply.
+    """
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    n = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
+    if not len(p):
+        return None
+    n = n / np.linalg.norm(n, axis=1, keepdims=True)
+    w = primitive_wrenches(p, n, center, mu, edges)  # (F, k, 6)
+    forces = w[..., :3].reshape(-1, 3)
+    found = _separable(forces, n)
+    kind = "force half-space"
+    if found is None:
+        normal_wrenches = np.concatenate([n, np.cross(p - np.asarray(center, dtype=np.float64), n)], axis=1)
+        found = _separable(w.reshape(-1, 6), normal_wrenches)
+        kind = "wrench half-space"
+    if found is None:
+        return None
+    return Proof(kind, found[0], found[1], len(p), float(mu), int(edges))
+
+
+class ProvenNotForceClosed:
+    """The per-level evaluator of a level with a `Proof`: Q = 0 for every grasp on allowed faces.
+
+    The proof puts every wrench of every such grasp at distance > PROOF_MARGIN from the origin,
+    so the wrapped evaluator (one whose Q is exactly 0 below force closure) would return 0 for
+    each of them after a hull; here the bound and the value are 0 at once, which the search reads
+    as "not force-closed, theta = -penalty" without a hull. Grasps touching a face outside
+    `allowed` (which the search never offers) go to the wrapped evaluator.
+    """
+
+    #: tells the search that Q = 0 on every grasp it offers (`LevelObjective.ceiling`)
+    proven = True
+
+    def __init__(self, inner: Any, allowed: np.ndarray | None = None) -> None:
+        self.inner, self.allowed = inner, allowed
+
+    def _covered(self, faces: np.ndarray) -> np.ndarray:
+        faces = np.asarray(faces, dtype=np.int64)
+        if self.allowed is None:
+            return np.ones(len(faces), dtype=bool)
+        return self.allowed[faces].all(axis=1)
+
+    def evaluate(self, faces: np.ndarray) -> np.ndarray:
+        """Exact Q for grasps (B, m): 0 where the proof covers the grasp."""
+        faces = np.asarray(faces, dtype=np.int64)
+        out = np.zeros(len(faces))
+        other = ~self._covered(faces)
+        if other.any():
+            out[other] = self.inner.evaluate(faces[other])
+        return out
+
+    def bound(self, faces: np.ndarray, anchor: np.ndarray) -> np.ndarray:
+        """Upper bounds on Q: 0 where the proof covers the grasp."""
+        faces = np.asarray(faces, dtype=np.int64)
+        out = np.zeros(len(faces))
+        other = ~self._covered(faces)
+        if other.any():
+            out[other] = self.inner.bound(faces[other], anchor)
+        return out
