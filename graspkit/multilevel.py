@@ -110,7 +110,7 @@ class Problem:
     `allowed` optionally holds, per level, which faces a contact may occupy (e.g. where a
     fingertip fits); `grasp_filter(level, rows)` optionally rejects whole grasps.
 
-    Each level is first tried for a proof that none of its grasps is force-closed
+    Each level (unless `prove` is False, e.g. to time the search without it) is first tried for a proof that none of its grasps is force-closed
     (`graspkit.infeasibility`, L1-family qualities only). On a proven level the search, unless
     exhaustive, uses `ProvenNotForceClosed` (Q = 0 without a hull), which is exact: the climbs
     move by reachability alone, to the grasps the exhaustive search returns.
@@ -122,8 +122,9 @@ class Problem:
         strategies: Strategies,
         allowed: list[np.ndarray] | None = None,
         grasp_filter: Callable[[int, np.ndarray], np.ndarray] | None = None,
+        prove: bool = True,
     ) -> None:
-        self.hierarchy, self.strategies = hierarchy, strategies
+        self.hierarchy, self.strategies, self.prove = hierarchy, strategies, prove
         self.allowed, self.grasp_filter = allowed, grasp_filter
         self._quality: dict[int, Any] = {}
         self._matchers: dict[int, tuple[FaceMatcher, np.ndarray]] = {}
@@ -166,7 +167,7 @@ class Problem:
         if lv not in self._proofs:
             q = self.strategies.quality
             proof = None
-            if isinstance(q, L1):
+            if self.prove and isinstance(q, L1):
                 level = self.hierarchy.levels[lv]
                 ids = np.arange(level.n_faces) if self.allowed is None else np.flatnonzero(self.allowed[lv])
                 proof = prove_no_force_closure(

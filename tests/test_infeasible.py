@@ -1,0 +1,170 @@
+"""Proofs that no grasp is force-closed (graspkit.infeasibility) and the runs that use them."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from graspkit import hierarchy as hier
+from graspkit import infeasibility, multilevel, quality
+from graspkit import mesh as meshmod
+from graspkit.infeasibility import PROOF_MARGIN, prove_no_force_closure, separating_direction
+from graspkit.initialize import Random
+from graspkit.metrics import SignedL1
+from graspkit.neighborhood import Adaptive, Ring
+from graspkit.quality import L1, l1_quality
+from graspkit.reachability import Centroid
+from graspkit.shapes import box, icosphere, spherical_cap, write_off
+
+
+def random_grasps(points, normals, rng, count=300, m=3):
+    idx = np.array([rng.choice(len(points), m, replace=False) for _ in range(count)])
+    return points[idx], normals[idx]
+
+
+def test_normals_in_a_half_space_are_proven_and_every_grasp_has_q_zero():
+    rng = np.random.default_rng(0)
+    # inward normals within 30 degrees of -z: with mu = 1 every cone edge stays within 75 degrees
+    tilt, turn = np.radians(30) * np.sqrt(rng.random(200)), 2 * np.pi * rng.random(200)
+    normals = np.stack([np.sin(tilt) * np.cos(turn), np.sin(tilt) * np.sin(turn), -np.cos(tilt)], axis=1)
+    points = rng.normal(size=(200, 3))
+    proof = prove_no_force_closure(points, normals, np.zeros(3), mu=1.0, edges=8)
+    assert proof is not None and proof.kind == "force half-space"
+    assert proof.margin > PROOF_MARGIN and proof.direction[2] > 0.99
+    w = quality.primitive_wrenches(points, normals, np.zeros(3), 1.0, 8)[..., :3].reshape(-1, 3)
+    assert (w @ proof.direction).max() <= -proof.margin + 1e-12  # the certificate holds row by row
+    for m in (3, 5):
+        assert np.all(l1_quality(*random_grasps(points, normals, rng, m=m), np.zeros(3)) == 0.0)
+    # friction wide enough to tip a cone edge past the horizontal: no force half-space any more
+    assert prove_no_force_closure(points, normals, np.zeros(3), mu=2.0, edges=8) is None
+
+
+def test_a_ratchet_is_proven_in_wrench_space_only():
+    # contacts around the z axis pushing clockwise: forces point every way, torques about z never up
+    phi = 2 * np.pi * np.arange(24) / 24
+    points = np.stack([np.cos(phi), np.sin(phi), 0.1 * np.sin(3 * phi)], axis=1)
+    normals = np.stack([np.sin(phi), -np.cos(phi), np.zeros(24)], axis=1)
+    forces = quality.primitive_wrenches(points, normals, np.zeros(3), 0.5, 8)[..., :3].reshape(-1, 3)
+    assert separating_direction(forces) is None
+    proof = prove_no_force_closure(points, normals, np.zeros(3), mu=0.5, edges=8)
+    assert proof is not None and proof.kind == "wrench half-space"
+    assert abs(proof.direction[5]) > 0.9  # the twist is a turn about z
+    rng = np.random.default_rng(1)
+    assert np.all(l1_quality(*random_grasps(points, normals, rng), np.zeros(3), 0.5, 8) == 0.0)
+
+
+@pytest.mark.parametrize("shape", [icosphere(2), box((1.0, 0.6, 0.4), 3)], ids=["sphere", "box"])
+def test_closed_shapes_are_not_proven(shape):
+    level = hier.make_level(*shape)
+    center = shape[0].mean(axis=0)
+    assert prove_no_force_closure(level.midpoints, level.normals, center, mu=1.0, edges=8) is None
+    assert prove_no_force_closure(level.midpoints, level.normals, center, mu=0.1, edges=4) is None
+
+
+def test_no_contacts_prove_nothing():
+    assert prove_no_force_closure(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(3)) is None
+
+
+@pytest.fixture(scope="module")
+def cap_hierarchy():
+    return hier.build(meshmod.prepare(*spherical_cap()), steps=4, top_faces=100)
+
+
+@pytest.fixture(scope="module")
+def tiny_cap_hierarchy():
+    v, f = spherical_cap(40.0, 2)
+    return hier.build(meshmod.prepare(v, f), steps=1, top_faces=30)
+
+
+def problem(h, exhaustive=False, prove=True, neighborhood=None, q=None, objective="feasible"):
+    s = multilevel.Strategies(
+        q or L1(), Centroid(), neighborhood or Adaptive(), Random(), exhaustive=exhaustive, objective=objective
+    )
+    return multilevel.Problem(h, s, prove=prove)
+
+
+def run(p, seed):
+    return multilevel.run_one(p, multilevel.starts_for(p, 3, seed)[0], seed)
+
+
+@pytest.fixture
+def hull_count(monkeypatch):
+    """Counts Qhull calls of the per-level evaluators."""
+    calls = [0]
+    inner = quality.convex_hull
+
+    def counted(w):
+        calls[0] += 1
+        return inner(w)
+
+    monkeypatch.setattr(quality, "convex_hull", counted)
+    return calls
+
+
+def test_cap_run_reports_the_proof_without_hulls(cap_hierarchy, hull_count):
+    p = problem(cap_hierarchy)
+    for seed in range(3):
+        r = run(p, seed)
+        assert r.quality == 0.0 and not r.feasible
+        assert r.infeasible is not None and r.infeasible["proof"] == "force half-space"
+        assert r.infeasible["levels"] == list(range(len(cap_hierarchy.levels)))
+        assert "no force-closed grasp exists" in r.infeasible["reason"]
+        assert r.evaluations <= 3 * len(r.levels)  # only the climbs' own grasps, each Q = 0 without a hull
+    assert hull_count[0] == 0
+
+
+def test_cap_run_without_the_proof_pays_hulls_for_the_same_grasps(cap_hierarchy, hull_count):
+    for seed in range(3):
+        fast = run(problem(cap_hierarchy), seed)
+        hull_count[0] = 0
+        slow = run(problem(cap_hierarchy, prove=False), seed)
+        assert hull_count[0] > 0 and slow.infeasible is None
+        assert sorted(fast.faces.tolist()) == sorted(slow.faces.tolist())
+        assert [lv.path for lv in fast.levels] == [lv.path for lv in slow.levels]
+        assert fast.objective == slow.objective and fast.reachability == slow.reachability
+
+
+@pytest.mark.parametrize("objective", ["feasible", "paper"])
+def test_proven_runs_equal_the_exhaustive_runs(tiny_cap_hierarchy, objective):
+    for seed in range(2):
+        fast = run(problem(tiny_cap_hierarchy, neighborhood=Ring(1), objective=objective), seed)
+        exact = run(problem(tiny_cap_hierarchy, exhaustive=True, neighborhood=Ring(1), objective=objective), seed)
+        assert exact.evaluations > 10 * fast.evaluations  # exhaustive hulls every candidate
+        assert exact.infeasible == fast.infeasible and fast.infeasible is not None
+        assert fast.faces.tolist() == exact.faces.tolist()
+        assert [lv.path for lv in fast.levels] == [lv.path for lv in exact.levels]
+        assert (fast.objective, fast.quality, fast.reachability) == (exact.objective, exact.quality, exact.reachability)
+
+
+def test_signed_quality_keeps_its_search_but_reports_the_proof(tiny_cap_hierarchy):
+    p = problem(tiny_cap_hierarchy, q=SignedL1(), neighborhood=Ring(1), objective="paper")
+    r = run(p, 0)
+    assert r.infeasible is not None and r.quality < 0  # minus the depth: no shortcut to Q = 0
+    assert not isinstance(p._quality[0], infeasibility.ProvenNotForceClosed)
+
+
+def test_closed_mesh_runs_are_unchanged():
+    h = hier.build(meshmod.prepare(*icosphere(2)), steps=1, top_faces=100)
+    p = problem(h)
+    assert all(p.proof(lv) is None for lv in range(len(h.levels)))
+    assert run(p, 0).infeasible is None
+
+
+def test_cli_cap_exits_0_with_the_reason_in_the_json(tmp_path):
+    mesh, out = tmp_path / "cap.off", tmp_path / "cap.json"
+    write_off(str(mesh), *spherical_cap())
+    res = subprocess.run(
+        [sys.executable, "-m", "graspkit", "run", str(mesh), "--workers", "1", "--no-cache", "--json", str(out)],
+        capture_output=True,
+        text=True,
+    )
+    assert res.returncode == 0, res.stderr
+    doc = json.loads(out.read_text())
+    assert doc["grasp"]["force_closed"] is False and doc["grasp"]["quality"] == 0.0
+    assert doc["infeasible"]["proof"] == "force half-space" and doc["infeasible"]["faces"] > 0
+    assert doc["evaluations"] <= 3 * len(doc["runs"][0]["levels"])
+    assert "infeasible: no force-closed grasp exists" in res.stdout
