@@ -32,6 +32,7 @@ cannot be separated neither can all of them. Neither shortcut ever turns a proof
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -115,19 +116,20 @@ def separating_direction(vectors: np.ndarray) -> tuple[np.ndarray, float, float]
     return u, separation_margin(v, u), float(-res.fun)
 
 
-def _separable(vectors: np.ndarray, necessary: np.ndarray) -> tuple[np.ndarray, float] | None:
-    """A direction separating `vectors` from the origin by more than PROOF_MARGIN, or None.
+def _separable(vectors: Callable[[], np.ndarray], necessary: np.ndarray) -> tuple[np.ndarray, float] | None:
+    """A direction separating the rows of `vectors()` from the origin by more than PROOF_MARGIN, or None.
 
-    `necessary` must be separable (by the same u, with at least the same margin) whenever
-    `vectors` is. A direction with Euclidean margin t > PROOF_MARGIN, scaled to |u|_inf = 1,
-    has an LP value >= t on every subset of the rows, so screening a subset of `necessary`, then
-    all of it, by LP value loses no proof; only the final answer needs the recomputed margin.
+    `necessary` must be separable (by the same u, with at least the same margin) whenever the
+    vectors are. A direction with Euclidean margin t > PROOF_MARGIN, scaled to |u|_inf = 1, has an
+    LP value >= t on every subset of the rows, so screening a subset of `necessary`, then all of
+    it, by LP value loses no proof; only the final answer needs the recomputed margin. `vectors`
+    is called only when both screens pass.
     """
     for rows in (necessary[:: max(1, len(necessary) // SCREEN_ROWS)], necessary):
         found = separating_direction(rows)
         if found is None or found[2] <= PROOF_MARGIN:
             return None
-    found = separating_direction(vectors)
+    found = separating_direction(vectors())
     if found is None or found[1] <= PROOF_MARGIN:
         return None
     return found[0], found[1]
@@ -147,13 +149,15 @@ def prove_no_force_closure(
     if not len(p):
         return None
     n = n / np.linalg.norm(n, axis=1, keepdims=True)
-    w = primitive_wrenches(p, n, center, mu, edges)  # (F, k, 6)
-    forces = w[..., :3].reshape(-1, 3)
-    found = _separable(forces, n)
+    c = np.asarray(center, dtype=np.float64)
+
+    def cone_edges() -> np.ndarray:  # (F k, 6), built only for a level that passes a screen
+        return primitive_wrenches(p, n, c, mu, edges).reshape(-1, 6)
+
+    found = _separable(lambda: cone_edges()[:, :3], n)
     kind = "force half-space"
     if found is None:
-        normal_wrenches = np.concatenate([n, np.cross(p - np.asarray(center, dtype=np.float64), n)], axis=1)
-        found = _separable(w.reshape(-1, 6), normal_wrenches)
+        found = _separable(cone_edges, np.concatenate([n, np.cross(p - c, n)], axis=1))
         kind = "wrench half-space"
     if found is None:
         return None
