@@ -198,13 +198,16 @@ def run(
         write_report(res, report_dir, renderer, width, height, quiet)
     if not quiet:
         g, t = res.doc["grasp"], res.doc["timings"]
+        out = sys.stderr if json_out == "-" else sys.stdout
         print(
             f"best grasp: Q {g['quality']:.4f}  R {g['reachability']:.3f} (bound {reach})  objective {g['objective']:.4f}  "
             f"force-closed {'yes' if g['force_closed'] else 'no'}  reachable {'yes' if g['reachable'] else 'no'}\n"
             f"faces {g['faces']}  evaluations {res.doc['evaluations']}  "
             f"time load {t['load_s']:.2f}s hierarchy {t['hierarchy_s']:.2f}s search {t['search_s']:.2f}s",
-            file=sys.stderr if json_out == "-" else sys.stdout,
+            file=out,
         )
+        if res.doc.get("infeasible"):
+            print(f"infeasible: {res.doc['infeasible']['reason']}", file=out)
 
 
 def _progress_printer(log: Any, settings: Settings) -> Any:
