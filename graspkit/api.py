@@ -154,11 +154,17 @@ def strategies(settings: Settings) -> tuple[Strategies, dict[str, dict[str, Any]
     )
 
 
-def fingertip_masks(path: str, model: Mesh, hierarchy: Hierarchy, settings: Settings) -> Feasibility | None:
-    """The fingertip model of `settings` (input units) and its per-level masks; None when off."""
+def fingertip_masks(
+    path: str, model: Mesh, hierarchy: Hierarchy, settings: Settings, cache_key: str | None = None
+) -> Feasibility | None:
+    """The fingertip model of `settings` (input units) and its per-level masks; None when off.
+
+    With the `cache_key` of the hierarchy's cache entry, the masks are read from and stored beside
+    it, keyed by the fingertip model as well, so a cached run skips the fcl checks.
+    """
     if not settings.fingertip:
         return None
-    from graspkit import collision
+    from graspkit import cache, collision
 
     radius, length = settings.finger_radius, settings.finger_length
     r = collision.DEFAULT_RADIUS if radius is None else radius / model.scale
@@ -168,7 +174,11 @@ def fingertip_masks(path: str, model: Mesh, hierarchy: Hierarchy, settings: Sett
             f"a fingertip of radius {r * model.scale:.4g} and length {length:.4g} is larger than the object "
             f"(radius {model.scale:.4g}; limits: radius 1x, length 10x the object's radius)",
         )
-    feas = collision.level_masks(hierarchy, collision.Fingertip(r, length / model.scale))
+    finger = collision.Fingertip(r, length / model.scale)
+    known = None if cache_key is None else cache.load_masks(cache_key, finger, hierarchy)
+    feas = collision.level_masks(hierarchy, finger, allowed=known)
+    if cache_key is not None and known is None:
+        cache.save_masks(cache_key, finger, feas.allowed)
     for lv, ok in enumerate(feas.allowed):
         if not ok.any() or (lv == 0 and ok.sum() < settings.contacts):
             raise GraspkitError(
@@ -251,7 +261,7 @@ def prepare(source: Any, settings: Settings, log: Log | None = None, name: str |
     strat, used = strategies(settings)
     path, model, hierarchy, loading = mesh_and_hierarchy(source, settings, name)
     check_work(path, hierarchy, settings.contacts, settings.neighborhood, log)
-    feas = fingertip_masks(path, model, hierarchy, settings)
+    feas = fingertip_masks(path, model, hierarchy, settings, loading.get("key"))
     return Prepared(path, model, hierarchy, loading, feas, problem(hierarchy, strat, feas), used, settings)
 
 
@@ -356,6 +366,7 @@ def _timings(prep: Prepared) -> dict[str, Any]:
     }
     if prep.feas is not None:
         out["collision_s"] = float(sum(prep.feas.seconds))
+        out["collision_cache"] = "hit" if prep.feas.cached else "computed"
     return out
 
 

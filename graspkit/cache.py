@@ -14,6 +14,7 @@ import os
 import stat
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -23,7 +24,7 @@ from graspkit import mesh as meshmod
 from graspkit.files import atomic_write
 
 #: bump when mesh cleaning, normalisation or coarsening changes what they produce
-FORMAT = 3
+FORMAT = 4
 
 
 def cache_dir() -> Path:
@@ -71,6 +72,8 @@ def _save(target: Path, entry_key: str, mesh: meshmod.Mesh, hierarchy: hier.Hier
     for i, lv in enumerate(hierarchy.levels):
         arrays[f"v{i}"], arrays[f"f{i}"] = lv.vertices, lv.faces
         arrays[f"ip{i}"], arrays[f"ix{i}"] = lv.adjacency.indptr, lv.adjacency.indices
+    for i, table in enumerate(hierarchy.nearest):
+        arrays[f"nn{i}"] = table
     meta = {
         "closed": mesh.closed,
         "scale": mesh.scale,
@@ -113,7 +116,8 @@ def _load(target: Path, entry_key: str) -> tuple[meshmod.Mesh, hier.Hierarchy]:
             n = len(f)
             adjacency = sp.csr_matrix((np.ones(len(z[f"ix{i}"])), z[f"ix{i}"], z[f"ip{i}"]), shape=(n, n))
             levels.append(hier.Level(v, f, v[f].mean(axis=1), -meshmod.face_normals(v, f), adjacency))
-        return mesh, hier.Hierarchy(tuple(levels), z["center"], tuple(meta["hierarchy_notes"]))
+        nearest = tuple(z[f"nn{i}"] for i in range(int(meta["levels"]) - 1))
+        return mesh, hier.Hierarchy(tuple(levels), z["center"], tuple(meta["hierarchy_notes"]), nearest)
 
 
 def _check_indices(z: dict[str, np.ndarray], levels: int) -> None:
@@ -128,6 +132,12 @@ def _check_indices(z: dict[str, np.ndarray], levels: int) -> None:
                 raise InvalidEntry(f"level {i} is incomplete")
         if z[f"f{i}"].max(initial=-1) >= len(z[f"v{i}"]) or z[f"f{i}"].min(initial=0) < 0:
             raise InvalidEntry(f"face indices of level {i} outside its vertices")
+    for i in range(levels - 1):
+        nn = z.get(f"nn{i}")
+        if nn is None or nn.ndim != 2 or len(nn) != len(z[f"f{i + 1}"]):
+            raise InvalidEntry(f"nearest table of level {i} is missing or has the wrong shape")
+        if nn.max(initial=-1) >= len(z[f"f{i}"]) or nn.min(initial=0) < 0:
+            raise InvalidEntry(f"nearest table of level {i} refers to faces level {i} lacks")
 
 
 def load_hierarchy(
@@ -151,7 +161,7 @@ def load_hierarchy(
             try:
                 mesh, hierarchy = _load(target, entry_key)
                 t1 = time.perf_counter()
-                return mesh, hierarchy, {"load_s": t1 - t0, "hierarchy_s": 0.0, "cache": "hit"}
+                return mesh, hierarchy, {"load_s": t1 - t0, "hierarchy_s": 0.0, "cache": "hit", "key": entry_key}
             except InvalidEntry as exc:
                 note = f"cache entry {target} rebuilt: {exc}"
             except Exception as exc:  # unreadable or damaged: rebuilt, never trusted
@@ -167,6 +177,46 @@ def load_hierarchy(
         except OSError:
             status = "unwritable"
     info: dict[str, float | str] = {"load_s": t1 - t0, "hierarchy_s": t2 - t1, "cache": status}
+    if status in ("miss", "rebuilt"):
+        info["key"] = entry_key
     if note:
         info["cache_note"] = note
     return model, hierarchy, info
+
+
+# --------------------------------------------------------------------------- fingertip masks
+
+
+def _mask_path(entry_key: str, finger: Any) -> Path:
+    spec = f"{entry_key}|r={finger.radius!r}|l={finger.length!r}|t={finger.shrink!r}|format={FORMAT}"
+    return cache_dir() / f"{entry_key}-tip-{hashlib.sha256(spec.encode()).hexdigest()[:16]}.npz"
+
+
+def load_masks(entry_key: str, finger: Any, hierarchy: hier.Hierarchy) -> list[np.ndarray] | None:
+    """The fingertip masks (one bool array per level) cached for this hierarchy entry and finger
+    model, or None when there are none or they do not prove themselves (then they are recomputed)."""
+    path = _mask_path(entry_key, finger)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            meta = json.loads(bytes(z["meta"]).decode())
+            masks = [z[f"a{i}"] for i in range(len(hierarchy.levels))]
+    except Exception:  # missing, unreadable, incomplete: recomputed, never trusted
+        return None
+    payload = {f"a{i}": m for i, m in enumerate(masks)}
+    if meta.get("path") != path.name or meta.get("checksum") != checksum(payload):
+        return None
+    if [len(m) for m in masks] != hierarchy.faces_per_level or any(m.dtype != np.bool_ for m in masks):
+        return None
+    return masks
+
+
+def save_masks(entry_key: str, finger: Any, masks: list[np.ndarray]) -> None:
+    """Store fingertip masks beside their hierarchy entry (atomically; a failure only costs time)."""
+    path = _mask_path(entry_key, finger)
+    arrays = {f"a{i}": np.asarray(m, dtype=np.bool_) for i, m in enumerate(masks)}
+    meta = {"path": path.name, "checksum": checksum(arrays)}
+    arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+    try:
+        atomic_write(path, lambda fh: np.savez(fh, **arrays), "wb", private=True)
+    except OSError:
+        pass

@@ -360,13 +360,22 @@ class ObjectModel:
 
 @dataclass
 class Feasibility:
-    """Per-level allowed-face masks and the grasp filter for `multilevel.Problem`."""
+    """Per-level allowed-face masks and the grasp filter for `multilevel.Problem`; `model` (the
+    fcl object, for the clearances of returned grasps) is built when first needed."""
 
     finger: Fingertip
     allowed: list[np.ndarray]
     grasp_filter: PairFilter
-    model: ObjectModel
+    level0: tuple[np.ndarray, np.ndarray]  # (vertices, faces) of level 0
     seconds: list[float]
+    cached: bool = False  # the masks came from the on-disk cache
+    _model: ObjectModel | None = None
+
+    @property
+    def model(self) -> ObjectModel:
+        if self._model is None:
+            self._model = ObjectModel(*self.level0)
+        return self._model
 
     @property
     def infeasible_per_level(self) -> list[int]:
@@ -378,12 +387,19 @@ def level_masks(
     finger: Fingertip,
     model: ObjectModel | None = None,
     clock: Callable[[], float] | None = None,
+    allowed: list[np.ndarray] | None = None,
 ) -> Feasibility:
-    """Check every level-0 face with fcl once, derive the coarse levels' masks, build the filter."""
+    """Check every level-0 face with fcl once, derive the coarse levels' masks, build the filter;
+    with `allowed` (masks computed before, e.g. cached) only the filter is built."""
     import time
 
     clock = clock or time.perf_counter
     lv0 = hierarchy.levels[0]
+    if allowed is not None:
+        zeros = [0.0] * len(allowed)
+        return Feasibility(
+            finger, allowed, PairFilter(hierarchy, finger), (lv0.vertices, lv0.faces), zeros, True, model
+        )
     t0 = clock()
     model = model or ObjectModel(lv0.vertices, lv0.faces)
     ok0 = ~model.collides(lv0.midpoints, lv0.normals, finger)
@@ -394,7 +410,7 @@ def level_masks(
         t = clock()
         allowed.append(coarse_feasible(lv0.features, ok0, area0, lv.features))
         seconds.append(clock() - t)
-    return Feasibility(finger, allowed, PairFilter(hierarchy, finger), model, seconds)
+    return Feasibility(finger, allowed, PairFilter(hierarchy, finger), (lv0.vertices, lv0.faces), seconds, False, model)
 
 
 def grasp_report(feas: Feasibility, hierarchy: Hierarchy, faces: np.ndarray, scale: float) -> dict[str, Any]:

@@ -42,6 +42,8 @@ class Hierarchy:
     levels: tuple[Level, ...]
     center: np.ndarray
     notes: tuple[str, ...] = field(default=())
+    #: nearest[l]: (|F_{l+1}|, k) level-l faces nearest in 6D to each level-(l+1) face (Eq. 5), or ()
+    nearest: tuple[np.ndarray, ...] = field(default=())
 
     @property
     def faces_per_level(self) -> list[int]:
@@ -108,4 +110,11 @@ def build(mesh: Mesh, steps: int = 4, top_faces: int = 100, min_faces: int = 8) 
             )
             break
         levels.append(make_level(v, f))
-    return Hierarchy(tuple(levels), mesh.center_of_mass, tuple(notes))
+    return Hierarchy(tuple(levels), mesh.center_of_mass, tuple(notes), nearest_tables(levels))
+
+
+def nearest_tables(levels: list[Level] | tuple[Level, ...]) -> tuple[np.ndarray, ...]:
+    """Per level l < L, the level-l faces nearest to each level-(l+1) face (see `graspkit.matching`)."""
+    from graspkit.matching import nearest_table
+
+    return tuple(nearest_table(levels[lv].features, levels[lv + 1].features) for lv in range(len(levels) - 1))

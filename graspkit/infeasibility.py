@@ -37,7 +37,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.optimize import linprog
 
 from graspkit.quality import FORCE_CLOSURE_TOL, primitive_wrenches
 
@@ -109,6 +108,8 @@ def separating_direction(vectors: np.ndarray) -> tuple[np.ndarray, float, float]
     a_ub = np.hstack([v, np.ones((n, 1))])
     c = np.zeros(d + 1)
     c[-1] = -1.0
+    from scipy.optimize import linprog  # imported here: closed meshes never get this far
+
     res = linprog(c, A_ub=a_ub, b_ub=np.zeros(n), bounds=[(-1.0, 1.0)] * d + [(None, 1.0)], method="highs")
     if res.status != 0 or res.x is None or -res.fun <= 0.0:
         return None

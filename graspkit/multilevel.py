@@ -30,7 +30,7 @@ import numpy as np
 
 from graspkit.hierarchy import Hierarchy
 from graspkit.infeasibility import Proof, ProvenNotForceClosed, prove_no_force_closure
-from graspkit.matching import FaceMatcher
+from graspkit.matching import FaceMatcher, match_from_table
 from graspkit.plugin import contracts
 from graspkit.quality import FORCE_CLOSURE_TOL, L1
 from graspkit.search import Climb, LevelObjective, hill_climb, level_quality, product
@@ -211,7 +211,13 @@ class Problem:
         )
 
     def extend(self, grasp: np.ndarray, lv: int) -> np.ndarray:
-        """Eq. (5): carry a grasp of level lv + 1 to level lv by 6D nearest-face matching."""
+        """Eq. (5): carry a grasp of level lv + 1 to level lv by 6D nearest-face matching (the
+        hierarchy's nearest tables when they decide, else the k-d tree over the allowed faces)."""
+        if lv < len(self.hierarchy.nearest):
+            allowed = None if self.allowed is None else self.allowed[lv]
+            faces = match_from_table(self.hierarchy.nearest[lv][np.asarray(grasp)], allowed)
+            if faces is not None:
+                return faces
         matcher, ids = self._matcher(lv)
         return ids[matcher.match(self.hierarchy.levels[lv + 1].features[grasp])]
 
@@ -225,10 +231,10 @@ class Problem:
         return self._matchers[lv]
 
     def warm(self) -> None:
-        """Build every level's evaluator and matcher now (e.g. before forking workers)."""
+        """Build every level's evaluator (and matcher, without nearest tables) now, e.g. before forking workers."""
         for lv in range(self.top + 1):
             self.objective(lv)
-            if lv < self.top:
+            if lv < self.top and lv >= len(self.hierarchy.nearest):
                 self._matcher(lv)
         warm_up = getattr(self._quality.get(0), "warm_up", None)
         if warm_up is not None:

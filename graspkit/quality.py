@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import os
 from concurrent.futures import ThreadPoolExecutor
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from scipy.spatial import ConvexHull, QhullError
 
 from graspkit.bounds import (
     fixed_directions,
@@ -26,6 +26,9 @@ from graspkit.bounds import (
     transferred_facet_bounds,
 )
 from graspkit.plugin import Option
+
+if TYPE_CHECKING:
+    from scipy.spatial import ConvexHull
 
 #: Q values at or below this count as "origin on the boundary": not force-closed. It sits well
 #: above Qhull's joggle (about 1e-10 on these coordinates) and well below any useful grasp.
@@ -67,11 +70,18 @@ def primitive_wrenches(
     return np.ascontiguousarray(np.moveaxis(out, 0, -2))
 
 
+def _qhull() -> Any:
+    """scipy.spatial, imported when the first hull is computed (listing plugins needs none)."""
+    import scipy.spatial
+
+    return scipy.spatial
+
+
 def convex_hull(wrenches: np.ndarray) -> ConvexHull | None:
     """Qhull's hull of one wrench set (n, 6) with the project's options; None if flat or failed."""
     try:
-        return ConvexHull(wrenches, qhull_options=QHULL_OPTIONS)
-    except (QhullError, ValueError):
+        return _qhull().ConvexHull(wrenches, qhull_options=QHULL_OPTIONS)
+    except (_qhull().QhullError, ValueError):
         return None
 
 

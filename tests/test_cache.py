@@ -80,3 +80,35 @@ def test_a_fifo_is_neither_hashed_nor_read_from_the_cache(tmp_path, monkeypatch)
     os.mkfifo(tmp_path / "c" / f"{cache.key(path, 1, 100)}.npz")
     status = cache.load_hierarchy(path, 1, 100)[2]
     assert status["cache"] == "rebuilt" and "not a regular file" in status["cache_note"]
+
+
+def test_fingertip_masks_are_cached_per_finger_model(tmp_path, monkeypatch):
+    import graspkit
+    from graspkit import collision
+    from graspkit.shapes import bean, write_off
+
+    monkeypatch.setenv("GRASPKIT_CACHE", str(tmp_path / "c"))
+    path = tmp_path / "bean.off"
+    write_off(str(path), *bean(3))
+    fast = {"levels": 2, "beam": 1}
+    first = graspkit.synthesize(path, **fast)
+    second = graspkit.synthesize(path, **fast)
+    assert (first.doc["timings"]["collision_cache"], second.doc["timings"]["collision_cache"]) == ("computed", "hit")
+    assert second.doc["grasp"] == first.doc["grasp"] and second.doc["collision"]["infeasible_faces_per_level"] == \
+        first.doc["collision"]["infeasible_faces_per_level"]  # fmt: skip
+    other = graspkit.synthesize(path, finger_radius=0.2 * first.doc["mesh"]["normalization"]["scale"], **fast)
+    assert other.doc["timings"]["collision_cache"] == "computed"  # another finger model, other masks
+    # the cached masks are exactly what the fcl checks compute
+    m, h, info = cache.load_hierarchy(str(path), 2, 100)
+    finger = collision.Fingertip(collision.DEFAULT_RADIUS)
+    masks = cache.load_masks(info["key"], finger, h)
+    fresh = collision.level_masks(h, finger).allowed
+    assert masks is not None and all(np.array_equal(a, b) for a, b in zip(masks, fresh, strict=True))
+    # damaged or foreign mask files are recomputed, never trusted
+    tips = sorted((tmp_path / "c").glob("*-tip-*.npz"))
+    assert len(tips) == 2
+    for tip in tips:
+        tip.write_bytes(tip.read_bytes()[:100])
+    again = graspkit.synthesize(path, **fast)
+    assert again.doc["timings"]["collision_cache"] == "computed" and again.doc["grasp"] == first.doc["grasp"]
+    assert cache.load_masks(info["key"], finger, h) is not None  # rewritten whole
