@@ -23,6 +23,7 @@ from hypothesis import strategies as st
 from graspkit import mesh as meshmod
 from graspkit import readers
 from graspkit.errors import GraspkitError
+from graspkit.readers import common
 from graspkit.shapes import bean, icosphere, write_off
 
 CRASHERS = Path(__file__).resolve().parent / "data" / "crashers"
@@ -595,7 +596,7 @@ def test_shared_meshes_read_as_open3d_reads_them(shared_mesh, name):
 @settings(max_examples=150, deadline=None, derandomize=True, database=None)
 @given(st.binary(max_size=200).map(lambda b: bytes(x if x > 40 else b" \t\n\r\x0b\x0c\x00\x1c"[x % 8] for x in b)))
 def test_tokenizer_agrees_with_splitting_each_line(text):
-    t = readers._Tokens.of(text)
+    t = common._Tokens.of(text)
     lines = text.split(b"\n")
     assert t.count.tolist() == [len(line.split()) for line in lines]
     assert t.words == text.split()
@@ -613,10 +614,10 @@ def test_integer_parsing_matches_python(words):
     except ValueError:
         ok = False
     if ok:
-        assert readers._numbers(words, int, str, "x").tolist() == want
+        assert common._numbers(words, int, str, "x").tolist() == want
     else:
         with pytest.raises(GraspkitError):
-            readers._numbers(words, int, str, "x")
+            common._numbers(words, int, str, "x")
 
 
 def off_triangles(data: bytes) -> int:
