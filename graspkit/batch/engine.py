@@ -1,0 +1,156 @@
+"""Running the jobs on Dask: a LocalCluster graspkit owns, or an existing scheduler or client.
+
+Tasks carry only a `task.Spec` (paths and settings); each one's future is collected with
+``as_completed``, and a progress line (done / failed / running, rate, ETA) goes to stderr. A task
+whose worker died more often than the scheduler allows (``KilledWorker``), or whose search
+process kept crashing past ``retries``, becomes a ``crashed`` row; nothing else stops the batch.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+import time
+import uuid
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any, TextIO
+
+from graspkit.batch import store
+from graspkit.batch.task import Spec
+
+Log = Callable[[str], None]
+
+
+@contextlib.contextmanager
+def connect(client: Any = None, scheduler: str | None = None, workers: int = 0, memory_limit: str | None = "auto",
+            retries: int = 2, dashboard: bool = True, log: Log | None = None) -> Iterator[Any]:  # fmt: skip
+    """A `distributed.Client`: `client` as given, one to `scheduler`, or a LocalCluster's (closed after).
+
+    The LocalCluster has `workers` single-threaded worker processes (0: one per core) with
+    `memory_limit` each, and lets a task outlive ``retries`` worker deaths before ``KilledWorker``.
+    """
+    import dask
+    from distributed import Client, LocalCluster
+
+    if client is not None:
+        yield client
+        return
+    if scheduler is not None:
+        with Client(scheduler, timeout="20s") as c:
+            _announce(c, log)
+            yield c
+        return
+    import os
+
+    n = workers or os.cpu_count() or 1
+    with dask.config.set({"distributed.scheduler.allowed-failures": retries}):
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                               memory_limit=memory_limit or "auto", dashboard_address=":0" if dashboard else None,
+                               silence_logs=40)  # fmt: skip
+        try:
+            with Client(cluster) as c:
+                _announce(c, log)
+                yield c
+        finally:
+            cluster.close()
+
+
+def _announce(client: Any, log: Log | None) -> None:
+    if log is None:
+        return
+    link = getattr(client, "dashboard_link", None)
+    info = client.scheduler_info()
+    log(f"graspkit: batch: {len(info.get('workers', {}))} Dask worker(s) at {client.scheduler.address}")
+    if link and "dashboard" in str(info.get("services", {})):
+        log(f"graspkit: batch: Dask dashboard {link}")
+
+
+def execute(client: Any, specs: Sequence[Spec], retries: int = 2, progress: Progress | None = None,
+            on_row: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:  # fmt: skip
+    """Run every spec on `client`; its summary rows in the order of `specs`."""
+    from distributed import as_completed
+
+    from graspkit.batch import task
+
+    futures = {}
+    for i, spec in enumerate(specs):
+        fut = client.submit(task.run, spec, key=f"graspkit-{spec.name}-{uuid.uuid4().hex[:12]}", pure=False,
+                            retries=retries)  # fmt: skip
+        futures[fut] = i
+    rows: list[dict[str, Any] | None] = [None] * len(specs)
+    for fut in as_completed(futures):
+        i = futures[fut]
+        rows[i] = _row(fut, specs[i])
+        fut.release()
+        if on_row is not None:
+            on_row(rows[i])  # type: ignore[arg-type]
+        if progress is not None:
+            progress.update(rows[i])  # type: ignore[arg-type]
+    return [r for r in rows if r is not None]
+
+
+def _row(fut: Any, spec: Spec) -> dict[str, Any]:
+    """A future's row; an exception (crashed search, KilledWorker, lost task) is a 'crashed' row."""
+    try:
+        return fut.result()
+    except Exception as exc:  # noqa: BLE001 (every other mesh must still finish)
+        name = type(exc).__name__
+        if name == "KilledWorker":
+            reason = f"{spec.path}: its Dask worker died (out of memory or killed) each time it was tried"
+        else:
+            reason = " ".join(f"{spec.path}: {name}: {exc}".split()) if spec.path not in str(exc) else str(exc)
+        return {"name": spec.name, "path": spec.path, "status": store.CRASHED, "error": reason, "reused": False,
+                "origin": spec.origin}  # fmt: skip
+
+
+class Progress:
+    """A one-line progress bar on stderr: meshes done / failed / running, rate and ETA."""
+
+    def __init__(self, total: int, slots: Callable[[], int], stream: TextIO | None = None) -> None:
+        self.total, self.slots = total, slots
+        self.stream = stream or sys.stderr
+        self.done = self.failed = 0
+        self.t0 = time.monotonic()
+        self._last = 0.0
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+
+    def update(self, row: dict[str, Any]) -> None:
+        self.done += 1
+        self.failed += row.get("status") != store.OK
+        now = time.monotonic()
+        if self.tty or now - self._last > 5.0 or self.done == self.total:
+            self._last = now
+            self.draw()
+
+    def draw(self) -> None:
+        elapsed = max(time.monotonic() - self.t0, 1e-9)
+        rate = self.done / elapsed * 60.0
+        left = self.total - self.done
+        eta = f"{left / (self.done / elapsed):.0f}s" if self.done else "?"
+        running = min(left, self.slots())
+        width = 24
+        fill = int(width * self.done / max(self.total, 1))
+        line = (f"[{'#' * fill}{'.' * (width - fill)}] {self.done}/{self.total} done, {self.failed} failed, "
+                f"{running} running, {rate:.1f} meshes/min, ETA {eta}")  # fmt: skip
+        end = "\r" if self.tty and self.done < self.total else "\n"
+        self.stream.write(line + end)
+        self.stream.flush()
+
+
+def slots_of(client: Any) -> Callable[[], int]:
+    """How many tasks the cluster can run at once (worker threads), re-read every few seconds."""
+    cache = {"t": 0.0, "n": 1}
+
+    def slots() -> int:
+        if time.monotonic() - cache["t"] > 5.0:
+            try:
+                cache["n"] = max(1, sum(client.nthreads().values()))
+            except Exception:  # noqa: BLE001 (a progress bar must never fail the batch)
+                pass
+            cache["t"] = time.monotonic()
+        return int(cache["n"])
+
+    return slots
+
+
+__all__ = ["Progress", "connect", "execute", "slots_of"]
