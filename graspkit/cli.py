@@ -572,3 +572,8 @@ def main() -> None:
         typer.echo("graspkit: interrupted", err=True)
         sys.exit(130)
     sys.exit(code if isinstance(code, int) else 0)
+
+
+from graspkit.batch.command import batch_command  # noqa: E402 (reuses the option aliases above; light imports)
+
+app.command("batch")(batch_command)
