@@ -96,7 +96,7 @@ def read_manifest(path: str, base: Settings) -> list[Job]:
             raise GraspkitError(where, "no 'path'")
         mesh = os.path.join(folder, os.path.expanduser(mesh.strip()))
         overrides = {k: v for k, v in row.items() if v is not None}
-        overrides = {k: _convert(where, k, v) for k, v in overrides.items()}
+        overrides = dict(_convert(where, k, v) for k, v in overrides.items())
         try:
             base.replace(**overrides).check()
         except GraspkitError as exc:
@@ -147,13 +147,17 @@ _FIELDS = {f.name: f for f in fields(Settings)}
 _DEFAULTS = Settings()
 
 
-def _convert(where: str, name: str, value: Any) -> Any:
-    """A manifest value as the type of its Settings field (CSV cells are text)."""
+def _convert(where: str, name: str, value: Any) -> tuple[str, Any]:
+    """(Settings field, value of its type) of a manifest entry (CSV cells are text)."""
     if name == "no_collision":
-        name, value = "fingertip", not _bool(where, name, value)
+        return "fingertip", not _bool(where, name, value)
     if name not in _FIELDS or name in NOT_PER_MESH:
         allowed = sorted(n for n in _FIELDS if n not in NOT_PER_MESH)
         raise GraspkitError(where, f"unknown per-mesh setting {name!r}; allowed: path, {', '.join(allowed)}")
+    return name, _typed(where, name, value)
+
+
+def _typed(where: str, name: str, value: Any) -> Any:
     default = getattr(_DEFAULTS, name)
     try:
         if isinstance(default, bool):
