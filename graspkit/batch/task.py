@@ -95,6 +95,7 @@ def compute(spec: Spec, worker: str) -> dict[str, Any]:
         reason = _one_line(f"{spec.path}: {type(exc).__name__}: {exc}")
         return _failure(spec, worker, store.FAILED, reason, time.perf_counter() - t0, info)
     info["seconds"] = time.perf_counter() - t0
+    info["peak_mb"] = _peak_mb()
     info["overrides"] = {k: v for k, v in store.params_of(s).items() if k != "version"}
     doc = res.doc
     doc["batch"] = info
@@ -129,6 +130,16 @@ def _file_info(spec: Spec) -> dict[str, Any]:
     s = spec.settings.replace(workers=1)
     return {"name": spec.name, "path": spec.path, "origin": spec.origin, "content_hash": digest, "size": st.st_size,
             "mtime_ns": st.st_mtime_ns, "key": store.key(digest, s)}  # fmt: skip
+
+
+def _peak_mb() -> float | None:
+    """Peak resident memory of this (search) process in MiB, where the OS reports it."""
+    try:
+        import resource
+
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # KiB on Linux
+    except (ImportError, OSError):
+        return None
 
 
 def _one_line(text: str) -> str:

@@ -1,0 +1,120 @@
+"""Benchmark `graspkit batch`: meshes per minute of a shell loop of `graspkit run` (a process
+per mesh) against `batch` on a LocalCluster of 1 and 2 workers, the engine's per-task overhead
+and the peak memory per worker and per search process.
+
+    python bench/bench_batch.py [--meshes 40] [--loop 12] [--levels 3] [--out /tmp/bench-batch]
+
+The meshes are generated shapes (beans, spheres, boxes of several sizes) plus the shared meshes
+($GRASPKIT_SHARED/meshes) when available. Each configuration starts from an empty hierarchy
+cache. The shell loop runs the first --loop meshes only (it pays Python start per mesh).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+
+import graspkit  # noqa: E402
+from graspkit import shapes  # noqa: E402
+
+
+def make_meshes(folder: Path, n: int) -> list[str]:
+    """`n` meshes: the shared ones first, then generated shapes of varied size and proportion."""
+    folder.mkdir(parents=True, exist_ok=True)
+    paths: list[str] = []
+    shared = Path(os.environ.get("GRASPKIT_SHARED", "/work/shared")) / "meshes"
+    if shared.is_dir():
+        paths += sorted(str(p) for p in shared.iterdir() if p.suffix in (".off", ".obj", ".ply", ".stl"))
+    i = 0
+    while len(paths) < n:
+        kind = i % 3
+        if kind == 0:
+            v, f = shapes.bean(2 + i % 2)
+            v = v * (1.0 + 0.1 * i, 1.0, 1.0 - 0.01 * i)
+        elif kind == 1:
+            v, f = shapes.icosphere(2 + i % 2)
+            v = v * (1.0 + 0.05 * i, 1.0, 0.7)
+        else:
+            v, f = shapes.box((1.0 + 0.1 * i, 1.0, 0.5 + 0.02 * i), divisions=3 + i % 4)
+        p = folder / f"gen{i:03d}.off"
+        shapes.write_off(str(p), v, f)
+        paths.append(str(p))
+        i += 1
+    return paths[:n]
+
+
+def shell_loop(paths: list[str], levels: int, cache: Path) -> float:
+    """Seconds for `graspkit run` once per mesh, one process each (what a shell loop does)."""
+    env = {**os.environ, "GRASPKIT_CACHE": str(cache), "PYTHONPATH": str(REPO)}
+    t0 = time.perf_counter()
+    for p in paths:
+        subprocess.run([sys.executable, "-m", "graspkit", "run", p, "--levels", str(levels), "--workers", "1", "-q"],
+                       check=False, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    return time.perf_counter() - t0
+
+
+def on_cluster(paths: list[str], levels: int, workers: int, out: Path, cache: Path) -> dict[str, float]:
+    """Wall time, task seconds and memory of one batch on a fresh LocalCluster of `workers`."""
+    import psutil
+    from distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None, silence_logs=50) as cluster, Client(cluster) as client:  # fmt: skip
+        client.wait_for_workers(workers)
+        t0 = time.perf_counter()
+        rows = graspkit.batch(paths, out, client=client, cache_dir=cache, levels=levels)
+        wall = time.perf_counter() - t0
+        worker_mb = client.run(lambda: psutil.Process().memory_info().rss / 2**20)
+    ok = [r for r in rows if r["status"] == "ok"]
+    busy = sum(float(r["seconds"]) for r in rows if r.get("seconds") is not None)
+    return {
+        "wall": wall,
+        "ok": len(ok),
+        "failed": len(rows) - len(ok),
+        "busy": busy,
+        "overhead": (wall * workers - busy) / len(rows),
+        "worker_mb": max(worker_mb.values()),
+        "search_peak_mb": max(float(r["peak_mb"]) for r in ok),
+        "search_median_mb": statistics.median(float(r["peak_mb"]) for r in ok),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--meshes", type=int, default=40)
+    ap.add_argument("--loop", type=int, default=12, help="meshes for the shell loop")
+    ap.add_argument("--levels", type=int, default=3)
+    ap.add_argument("--out", default="/tmp/bench-batch")
+    a = ap.parse_args()
+    root = Path(a.out)
+    shutil.rmtree(root, ignore_errors=True)
+    paths = make_meshes(root / "meshes", a.meshes)
+    print(f"{len(paths)} meshes, --levels {a.levels}, fingertip checks on; {os.cpu_count()} cores; "
+          f"load average {os.getloadavg()[0]:.1f} at start", flush=True)  # fmt: skip
+    loop = shell_loop(paths[: a.loop], a.levels, root / "cache-loop")
+    loop_rate = len(paths[: a.loop]) / loop * 60
+    print(f"shell loop of `graspkit run`: {len(paths[: a.loop])} meshes in {loop:.1f}s = {loop_rate:.1f} meshes/min",
+          flush=True)  # fmt: skip
+    rates = {}
+    for w in (1, 2):
+        r = on_cluster(paths, a.levels, w, root / f"out{w}", root / f"cache{w}")
+        rates[w] = len(paths) / r["wall"] * 60
+        print(f"batch, {w} worker(s): {len(paths)} meshes ({r['ok']} ok, {r['failed']} failed) in {r['wall']:.1f}s = "
+              f"{rates[w]:.1f} meshes/min; engine overhead {r['overhead']:.2f}s per task; worker process "
+              f"{r['worker_mb']:.0f} MiB, search process peak {r['search_peak_mb']:.0f} MiB "
+              f"(median {r['search_median_mb']:.0f})", flush=True)  # fmt: skip
+    print(f"speed-up 2 over 1 worker: {rates[2] / rates[1]:.2f}x; 1 worker over the shell loop: "
+          f"{rates[1] / loop_rate:.2f}x; load average {os.getloadavg()[0]:.1f} at the end")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
