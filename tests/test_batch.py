@@ -232,3 +232,40 @@ def test_names_and_keys_are_stable(tmp_path):
     s = graspkit.Settings()
     assert store.key("h", s) == store.key("h", s.replace(workers=3, cache=False))
     assert store.key("h", s) != store.key("h", s.replace(reach=0.4)) != store.key("g", s)
+
+
+class Boom:
+    """An initializer plugin that raises."""
+
+    name = "boom"
+
+    def __call__(self, level, contacts, rng, objective):
+        raise RuntimeError("the plugin broke")
+
+
+class Crash:
+    """An initializer plugin whose process dies (as a segfault or the OOM killer would end it)."""
+
+    name = "crash"
+
+    def __call__(self, level, contacts, rng, objective):
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
+def test_task_turns_a_plugin_exception_into_a_row_and_a_dead_search_into_a_retryable_error(tmp_path):
+    from graspkit.batch import task
+
+    mesh = tmp_path / "m.off"
+    shapes.write_off(str(mesh), *shapes.bean(2))
+    st = store.Store(tmp_path / "out").create()
+    base = graspkit.Settings(**OPTS)
+    spec = task.Spec(str(mesh), "m", str(mesh), base.replace(init=Boom()), st.out)
+    row = task.run(spec)
+    assert row["status"] == "failed" and "the plugin broke" in row["error"] and "m.off" in row["error"]
+    assert (tmp_path / "out" / "failures" / "m.json").exists() and not (
+        tmp_path / "out" / "results" / "m.json"
+    ).exists()
+    with pytest.raises(task.SearchCrashed, match="killed by SIGKILL"):
+        task.run(task.Spec(str(mesh), "m", str(mesh), base.replace(init=Crash()), st.out))
+    ok = task.run(task.Spec(str(mesh), "m", str(mesh), base, st.out))
+    assert ok["status"] == "ok" and not (tmp_path / "out" / "failures" / "m.json").exists()
