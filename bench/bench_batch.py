@@ -88,6 +88,25 @@ def on_cluster(paths: list[str], levels: int, workers: int, out: Path, cache: Pa
     }
 
 
+def _spin(_: int) -> float:
+    t0 = time.perf_counter()
+    x = 0
+    for i in range(6_000_000):
+        x += i * i % 7
+    return time.perf_counter() - t0
+
+
+def calibrate() -> float:
+    """Speed-up of a fixed CPU job on 2 processes over 1 right now: what the second core gives."""
+    import multiprocessing as mp
+
+    one = _spin(0)
+    t0 = time.perf_counter()
+    with mp.get_context("fork").Pool(2) as pool:
+        pool.map(_spin, [0, 1])
+    return 2 * one / (time.perf_counter() - t0)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--meshes", type=int, default=40)
@@ -100,6 +119,7 @@ def main() -> None:
     paths = make_meshes(root / "meshes", a.meshes)
     print(f"{len(paths)} meshes, --levels {a.levels}, fingertip checks on; {os.cpu_count()} cores; "
           f"load average {os.getloadavg()[0]:.1f} at start", flush=True)  # fmt: skip
+    print(f"calibration: a fixed CPU job runs {calibrate():.2f}x faster on 2 processes than on 1", flush=True)
     loop = shell_loop(paths[: a.loop], a.levels, root / "cache-loop")
     loop_rate = len(paths[: a.loop]) / loop * 60
     print(f"shell loop of `graspkit run`: {len(paths[: a.loop])} meshes in {loop:.1f}s = {loop_rate:.1f} meshes/min",
@@ -112,6 +132,7 @@ def main() -> None:
               f"{rates[w]:.1f} meshes/min; engine overhead {r['overhead']:.2f}s per task; worker process "
               f"{r['worker_mb']:.0f} MiB, search process peak {r['search_peak_mb']:.0f} MiB "
               f"(median {r['search_median_mb']:.0f})", flush=True)  # fmt: skip
+    print(f"calibration at the end: {calibrate():.2f}x on 2 processes", flush=True)
     print(f"speed-up 2 over 1 worker: {rates[2] / rates[1]:.2f}x; 1 worker over the shell loop: "
           f"{rates[1] / loop_rate:.2f}x; load average {os.getloadavg()[0]:.1f} at the end")  # fmt: skip
 

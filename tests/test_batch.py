@@ -269,3 +269,29 @@ def test_task_turns_a_plugin_exception_into_a_row_and_a_dead_search_into_a_retry
         task.run(task.Spec(str(mesh), "m", str(mesh), base.replace(init=Crash()), st.out))
     ok = task.run(task.Spec(str(mesh), "m", str(mesh), base, st.out))
     assert ok["status"] == "ok" and not (tmp_path / "out" / "failures" / "m.json").exists()
+
+
+class KillsItsWorkerOn48Faces:
+    """Random starts, but on a 48-face mesh it kills the Dask worker running it (every time)."""
+
+    name = "kills-worker"
+
+    def __call__(self, level, contacts, rng, objective):
+        from graspkit.initialize import Random
+
+        if level.n_faces == 48:
+            os.kill(os.getppid(), signal.SIGKILL)  # the forked search's parent: the Dask worker
+            time.sleep(60)
+        return Random()(level, contacts, rng, objective)
+
+
+def test_own_local_cluster_a_worker_dying_every_time_is_a_crashed_row(tmp_path):
+    folder = tmp_path / "meshes"
+    folder.mkdir()
+    shapes.write_off(str(folder / "poison.off"), *shapes.box(divisions=2))  # 48 faces
+    for name in ("bean", "sphere"):
+        shapes.write_off(str(folder / f"{name}.off"), *GOOD[name])
+    rows = by_name(graspkit.batch(folder, tmp_path / "out", workers=2, retries=1, init=KillsItsWorkerOn48Faces(),
+                                  memory_limit="2GB", **OPTS))  # fmt: skip
+    assert rows["poison"]["status"] == "crashed" and "worker died" in rows["poison"]["error"]
+    assert rows["bean"]["status"] == rows["sphere"]["status"] == "ok"

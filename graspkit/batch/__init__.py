@@ -91,9 +91,13 @@ def batch(
     say(f"graspkit: batch: {len(jobs)} mesh(es), {len(jobs) - len(todo)} already done, {len(todo)} to run")
     if todo:
         done = [r for r in rows if r is not None]
-        with engine.connect(client, scheduler, workers, memory_limit, retries, dashboard and progress, say) as c:
-            bar = engine.Progress(len(todo), engine.slots_of(c)) if progress else None
-            fresh = engine.execute(c, [spec for _, spec in todo], retries, bar, on_row=_saver(st, done))
+        try:
+            with engine.connect(client, scheduler, workers, memory_limit, retries, dashboard and progress, say) as c:
+                bar = engine.Progress(len(todo), engine.slots_of(c)) if progress else None
+                fresh = engine.execute(c, [spec for _, spec in todo], retries, bar, on_row=_saver(st, done))
+        except BaseException:  # interrupted or the cluster went away: keep a summary of what finished
+            st.write_summary(done)
+            raise
         for (i, _), row in zip(todo, fresh, strict=True):
             rows[i] = row
     final = [r for r in rows if r is not None]
