@@ -2,11 +2,11 @@
 per mesh) against `batch` on a LocalCluster of 1 and 2 workers, the engine's per-task overhead
 and the peak memory per worker and per search process.
 
-    python bench/bench_batch.py [--meshes 40] [--loop 12] [--levels 3] [--out /tmp/bench-batch]
+    python bench/bench_batch.py [--meshes 40] [--loop 0] [--levels 3] [--out /tmp/bench-batch]
 
 The meshes are generated shapes (beans, spheres, boxes of several sizes) plus the shared meshes
 ($GRASPKIT_SHARED/meshes) when available. Each configuration starts from an empty hierarchy
-cache. The shell loop runs the first --loop meshes only (it pays Python start per mesh).
+cache. The shell loop runs the same meshes (or the first --loop), paying Python start per mesh.
 """
 
 from __future__ import annotations
@@ -110,7 +110,7 @@ def calibrate() -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--meshes", type=int, default=40)
-    ap.add_argument("--loop", type=int, default=12, help="meshes for the shell loop")
+    ap.add_argument("--loop", type=int, default=0, help="meshes for the shell loop (0: all, the same as batch)")
     ap.add_argument("--levels", type=int, default=3)
     ap.add_argument("--out", default="/tmp/bench-batch")
     a = ap.parse_args()
@@ -120,9 +120,10 @@ def main() -> None:
     print(f"{len(paths)} meshes, --levels {a.levels}, fingertip checks on; {os.cpu_count()} cores; "
           f"load average {os.getloadavg()[0]:.1f} at start", flush=True)  # fmt: skip
     print(f"calibration: a fixed CPU job runs {calibrate():.2f}x faster on 2 processes than on 1", flush=True)
-    loop = shell_loop(paths[: a.loop], a.levels, root / "cache-loop")
-    loop_rate = len(paths[: a.loop]) / loop * 60
-    print(f"shell loop of `graspkit run`: {len(paths[: a.loop])} meshes in {loop:.1f}s = {loop_rate:.1f} meshes/min",
+    looped = paths[: a.loop or len(paths)]
+    loop = shell_loop(looped, a.levels, root / "cache-loop")
+    loop_rate = len(looped) / loop * 60
+    print(f"shell loop of `graspkit run`: {len(looped)} meshes in {loop:.1f}s = {loop_rate:.1f} meshes/min",
           flush=True)  # fmt: skip
     rates = {}
     for w in (1, 2):

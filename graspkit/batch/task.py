@@ -202,7 +202,7 @@ def _wait(pid: int, rfd: int, spec: Spec, memory_limit: int | None) -> tuple[byt
     if how:
         return b"", how
     if os.WIFSIGNALED(status):
-        return b"".join(chunks), f"killed by {signal.Signals(os.WTERMSIG(status)).name}"
+        return b"", f"killed by {signal.Signals(os.WTERMSIG(status)).name}"  # a partial row is no row
     code = os.WEXITSTATUS(status)
     return (b"".join(chunks), "ok") if code == 0 else (b"", f"exit code {code}")
 
