@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from graspkit.cli import (
+from graspkit.cli.options import (
     Alpha,
     Beam,
     ConeEdges,

@@ -1,9 +1,4 @@
-"""The `graspkit` command line: thin callers of the Python facade (`graspkit.api`).
-
-Every option is declared once below (its flag, range and help) and maps to one `Settings` field,
-so `run`, `sample`, `close`, `view` and `batch` share names, defaults and checks. Heavy libraries
-are imported by the commands that use them, so `graspkit --help` starts fast.
-"""
+"""The commands: thin callers of the facade (`graspkit.api`), heavy imports inside each."""
 
 from __future__ import annotations
 
@@ -14,124 +9,45 @@ from typing import Annotated, Any
 
 import typer
 
+from graspkit.cli.app import app, interrupted
+from graspkit.cli.options import (
+    Alpha,
+    Beam,
+    ConeEdges,
+    Contacts,
+    D,
+    Exhaustive,
+    FingerLength,
+    FingerRadius,
+    Height,
+    Init,
+    JsonOut,
+    Levels,
+    MeshArg,
+    Mu,
+    Neighborhood,
+    NoCache,
+    NoCollision,
+    Objective,
+    Opt,
+    Quality,
+    Quiet,
+    Reach,
+    Reachability,
+    Renderer,
+    ReportDir,
+    Restarts,
+    Seed,
+    TimeBudget,
+    TopFaces,
+    Width,
+    Workers,
+    echo_err,
+    fail,
+    settings_from,
+)
 from graspkit.errors import GraspkitError
 from graspkit.settings import Settings
-
-app = typer.Typer(
-    add_completion=False,
-    no_args_is_help=True,
-    help="Multilevel contact-level grasp synthesis on triangle meshes (Hang et al., ICRA 2014).",
-)
-
-D = Settings()
-
-# --------------------------------------------------------------------------- options, declared once
-
-MeshArg = Annotated[
-    Path | None, typer.Argument(help="OFF, PLY, OBJ or STL mesh (default: the shipped meshes/bean.off).")
-]
-Contacts = Annotated[int, typer.Option("--contacts", "-m", min=2, help="Number of point contacts m.")]
-Mu = Annotated[float, typer.Option("--mu", min=0.0, help="Coulomb friction coefficient.")]
-ConeEdges = Annotated[int, typer.Option("--cone-edges", min=3, max=64, help="Edges k of the linearised friction cone.")]
-Reach = Annotated[
-    float, typer.Option("--reach", "-r", min=0.0, help="Reachability bound r of Eq. (2), normalised units.")
-]
-Alpha = Annotated[float, typer.Option("--alpha", min=0.0, max=100.0, help="Penalty factor alpha of Eq. (2).")]
-Levels = Annotated[int, typer.Option("--levels", min=0, max=20, help="Coarsening steps u of Eq. (3).")]
-TopFaces = Annotated[int, typer.Option("--top-faces", min=4, help="Faces o wanted at the top level (Eq. 3).")]
-Neighborhood = Annotated[
-    str,
-    typer.Option(
-        "--neighborhood", help="'adaptive' (eta 1, 2 while not force-closed), a fixed ring order 1..4, or a plugin."
-    ),
-]
-Quality = Annotated[str, typer.Option("--quality", help="Quality metric (see `graspkit plugins`).")]
-Reachability = Annotated[str, typer.Option("--reachability", help="Reachability model (see `graspkit plugins`).")]
-Init = Annotated[str, typer.Option("--init", help="Initialiser: 'random', 'kmeans' (Sec. V-F) or a plugin's.")]
-Opt = Annotated[
-    list[str],
-    typer.Option(
-        "--opt",
-        metavar="KEY=VALUE",
-        help="Strategy option key=value or group.key=value, repeatable (see `graspkit plugins -v`).",
-    ),
-]
-Seed = Annotated[int, typer.Option("--seed", min=0, help="Seed of the first run; run i uses seed + i.")]
-Restarts = Annotated[
-    int, typer.Option("--restarts", min=1, max=100_000, help="Independent starts; the best is reported first.")
-]
-Objective = Annotated[
-    str,
-    typer.Option(
-        "--objective",
-        help="'feasible': beam over the levels, level-0 repair, feasible grasps ranked first (default); "
-        "'paper': Alg. 1 and Eq. (2) exactly as published (Sec. V).",
-    ),
-]
-Beam = Annotated[
-    int,
-    typer.Option(
-        "--beam", min=1, max=64, help="'feasible' objective: grasps kept on the beam's first level, halved per level."
-    ),
-]
-TimeBudget = Annotated[
-    float | None,
-    typer.Option(
-        "--time-budget", help="Keep starting runs (seed, seed+1, ...) for this many seconds; overrides --restarts."
-    ),
-]
-Workers = Annotated[int, typer.Option("--workers", min=0, help="Processes for the runs (0: one per core).")]
-Exhaustive = Annotated[
-    bool, typer.Option("--exhaustive", help="Evaluate every candidate exactly (no bound pruning); same grasps, slower.")
-]
-NoCache = Annotated[
-    bool, typer.Option("--no-cache", help="Rebuild the hierarchy instead of reusing the on-disk cache.")
-]
-JsonOut = Annotated[str | None, typer.Option("--json", help="Write the result as JSON to PATH ('-' for stdout).")]
-Quiet = Annotated[bool, typer.Option("--quiet", "-q", help="No progress or summary.")]
-FingerRadius = Annotated[
-    float | None,
-    typer.Option(
-        "--finger-radius", help="Fingertip sphere radius, input mesh units (default: 0.05 x the object radius)."
-    ),
-]
-FingerLength = Annotated[
-    float,
-    typer.Option(
-        "--finger-length", help="Capsule length behind the fingertip along the approach, input units (0: a sphere)."
-    ),
-]
-NoCollision = Annotated[bool, typer.Option("--no-collision", help="Skip the python-fcl fingertip collision checks.")]
-ReportDir = Annotated[str | None, typer.Option("--report", help="Also write a PNG + index.html report into DIR.")]
-Renderer = Annotated[
-    str, typer.Option("--renderer", help="3D renderer: 'auto' (first that works), open3d, osmesa, plugins.")
-]
-Width = Annotated[int, typer.Option("--width", min=64, max=8192, help="Image width in pixels.")]
-Height = Annotated[int, typer.Option("--height", min=64, max=8192, help="Image height in pixels.")]
-
-
-def fail(message: str, code: int = 2) -> None:
-    typer.echo(f"graspkit: error: {message}", err=True)
-    raise typer.Exit(code)
-
-
-def echo_err(msg: str) -> None:
-    typer.echo(msg, err=True)
-
-
-def settings_from(opt: list[str] | None = None, *, no_collision: bool = False, no_cache: bool = False,
-                  **values: Any) -> Settings:  # fmt: skip
-    """The `Settings` of a command's options (``--opt`` pairs parsed for the chosen strategies), checked."""
-    s = Settings(**values, fingertip=not no_collision, cache=not no_cache).check()
-    if opt:
-        from graspkit.plugin import registry
-
-        selected = {g: n for g, n in s.selected().items() if isinstance(n, str)}
-        for group, name in selected.items():
-            registry.get(group, name).load()  # an unknown strategy is named before its options
-        s = s.replace(options=registry.parse_opts(opt, selected))
-    return s
-
 
 # --------------------------------------------------------------------------- run
 
@@ -510,74 +426,9 @@ def view(
         fail(str(exc))
 
 
-_SIGINT_SEEN = [False]
-
-
-def _on_sigint(signum: int, frame: Any) -> None:
-    """Ctrl-C: remember it (a C extension may turn the KeyboardInterrupt into another error), raise."""
-    _SIGINT_SEEN[0] = True
-    raise KeyboardInterrupt
-
-
-def interrupted(exc: BaseException) -> bool:
-    """Whether a Ctrl-C is behind `exc`: one arrived, or a KeyboardInterrupt is in its chain."""
-    if _SIGINT_SEEN[0]:
-        return True
-    seen: set[int] = set()
-    cur: BaseException | None = exc
-    while cur is not None and id(cur) not in seen:
-        if isinstance(cur, KeyboardInterrupt):
-            return True
-        seen.add(id(cur))
-        cur = cur.__cause__ or cur.__context__
-    return False
-
-
 @app.command()
 def version() -> None:
     """Print graspkit's version."""
     from graspkit import __version__
 
     typer.echo(__version__)
-
-
-def _click_exceptions() -> tuple[tuple[type[Exception], ...], tuple[type[BaseException], ...]]:
-    """Usage-error and abort classes of the click typer runs on (typer >= 0.24 vendors its own)."""
-    import click
-
-    usage: list[type[Exception]] = [click.exceptions.UsageError]
-    abort: list[type[BaseException]] = [click.exceptions.Abort]
-    try:
-        from typer._click import exceptions as vendored
-
-        usage.append(vendored.UsageError)
-        abort.append(typer.Abort)
-    except ImportError:
-        pass
-    return tuple(usage), tuple(abort)
-
-
-def main() -> None:
-    """Entry point: every usage error is one line on stderr and exit code 2 (not click's usage box)."""
-    import signal
-
-    signal.signal(signal.SIGINT, _on_sigint)
-    usage, abort = _click_exceptions()
-    try:
-        code = app(standalone_mode=False)
-    except usage as exc:
-        if type(exc).__name__ == "NoArgsIsHelpError":  # bare `graspkit`: the help was wanted
-            typer.echo(exc.ctx.get_help() if exc.ctx is not None else "", err=True)
-            sys.exit(2)
-        where = f" (see '{exc.ctx.command_path} --help')" if exc.ctx is not None else ""
-        typer.echo(f"graspkit: error: {' '.join(exc.format_message().split())}{where}", err=True)
-        sys.exit(2)
-    except (KeyboardInterrupt, *abort):
-        typer.echo("graspkit: interrupted", err=True)
-        sys.exit(130)
-    sys.exit(code if isinstance(code, int) else 0)
-
-
-from graspkit.batch.command import batch_command  # noqa: E402 (reuses the option aliases above; light imports)
-
-app.command("batch")(batch_command)
