@@ -55,6 +55,7 @@ def grasp_dict(
 def run_dict(
     mesh: Mesh, hierarchy: Hierarchy, run: Run, reach_bound: float, annotate: Annotate | None = None
 ) -> dict[str, Any]:
+    """One run of the document: seed, start, flags, its grasp and its per-level record."""
     return {
         "seed": run.seed,
         "start_faces": run.start,
@@ -235,6 +236,7 @@ class Result:
 
     @property
     def params(self) -> dict[str, Any]:
+        """The document's ``params``: every parameter the result was made with."""
         return self.doc["params"]
 
     def to_json(self, path: str | os.PathLike | None = None) -> str:

@@ -25,7 +25,8 @@ from graspkit.quality import FORCE_CLOSURE_TOL, l1_quality
 from graspkit.reachability import centroid_reach, objective
 from graspkit.viewer import display_problem
 from graspkit.viewer import scene as sc
-from graspkit.viewer.state import Session, Viewer, panel_text, path_steps, run_items
+from graspkit.viewer.session import Session
+from graspkit.viewer.state import Viewer, panel_text, path_steps, run_items
 
 REPO = Path(__file__).resolve().parent.parent
 BEAN = REPO / "meshes" / "bean.off"
@@ -289,7 +290,8 @@ DRIVER = textwrap.dedent(
     import numpy as np
     from graspkit.neighborhood import ring
     from graspkit.viewer import scene as sc
-    from graspkit.viewer.state import Session, Viewer
+    from graspkit.viewer.session import Session
+    from graspkit.viewer.state import Viewer
     from graspkit.viewer.window import open_window
 
     result, out = sys.argv[1], sys.argv[2]

@@ -90,9 +90,13 @@ class LevelQuality(Protocol):
     with negative values must keep such bounds above that tolerance (``l1-signed`` does).
     """
 
-    def evaluate(self, faces: np.ndarray) -> np.ndarray: ...
+    def evaluate(self, faces: np.ndarray) -> np.ndarray:
+        """Exact Q of (B, m) face grasps of the level: (B,) floats."""
+        ...
 
-    def bound(self, faces: np.ndarray, anchor: np.ndarray) -> np.ndarray: ...
+    def bound(self, faces: np.ndarray, anchor: np.ndarray) -> np.ndarray:
+        """Upper bounds (B,) on Q of (B, m) face grasps near the (m,) grasp `anchor`."""
+        ...
 
 
 @runtime_checkable
@@ -144,7 +148,9 @@ class Renderer(Protocol):
     name: str
     install_hint: str
 
-    def render(self, scene: Scene, camera: Camera) -> np.ndarray: ...
+    def render(self, scene: Scene, camera: Camera) -> np.ndarray:
+        """The (camera.height, camera.width, 3) uint8 image of `scene`."""
+        ...
 
 
 PROTOCOLS: dict[str, type] = {
@@ -185,6 +191,7 @@ class Option:
             raise ValueError(f"expected {self.type.__name__}, got {text!r}") from None
 
     def describe(self) -> str:
+        """One line for `graspkit plugins -v`: name, type, default and help."""
         return f"{self.name} ({self.type.__name__}, default {self.default!r}){': ' + self.help if self.help else ''}"
 
 

@@ -76,6 +76,7 @@ class Entry:
 
     @property
     def source(self) -> str:
+        """'distribution version', how errors and listings name where a strategy comes from."""
         return f"{self.distribution} {self.version}"
 
     @property
@@ -106,11 +107,13 @@ class Entry:
 
     @property
     def options(self) -> tuple[Option, ...]:
+        """The options the factory declares (or its signature implies)."""
         self._check()
         return self._options
 
     @property
     def description(self) -> str:
+        """The one-line description `graspkit plugins` shows."""
         self._check()
         return describe(self._factory) if self._factory is not None else ""
 

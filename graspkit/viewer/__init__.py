@@ -73,7 +73,8 @@ def main(
     """Open the window on `target` (a mesh, searched at once, or a result JSON) until it is closed;
     with `screenshot`, render it once, save the PNG and return. GraspkitError for a bad file, a
     missing display or a screenshot that could not be written."""
-    from graspkit.viewer.state import Session, Viewer
+    from graspkit.viewer.session import Session
+    from graspkit.viewer.state import Viewer
 
     if screenshot is not None:
         check_screenshot(screenshot)
