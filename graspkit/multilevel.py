@@ -273,7 +273,7 @@ def _record(
         candidates=candidates,
         objective=climb.theta,
         quality=climb.quality,
-        reachability=climb.reach,
+        reachability=climb.reachability,
         path=climb.path,
         seconds=time.perf_counter() - t0,
     )
@@ -401,7 +401,7 @@ def _keep(problem: Problem, strands: list[_Strand], width: int) -> list[_Strand]
         if key not in seen:
             seen.add(key)
             distinct.append(strand)
-    distinct.sort(key=lambda t: (not problem.feasible(t.climb.quality, t.climb.reach), -t.climb.theta))
+    distinct.sort(key=lambda t: (not problem.feasible(t.climb.quality, t.climb.reachability), -t.climb.theta))
     return distinct[:width]
 
 
@@ -421,7 +421,7 @@ def repair(problem: Problem, run: Run, objective: LevelObjective | None = None) 
         hard.table = objective.table  # exact Q values carry over
         climb = hill_climb(hard, problem.strategies.neighborhood, run.faces)
         objective.evaluations += hard.evaluations
-        q, reach = climb.quality, climb.reach
+        q, reach = climb.quality, climb.reachability
         if problem.feasible(q, reach):
             best = _replace(problem, run, climb.faces, objective)
     met = _best_feasible_met(problem, objective)

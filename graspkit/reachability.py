@@ -21,15 +21,15 @@ def span_reach(points: np.ndarray) -> np.ndarray:
     return 0.5 * d.max(axis=(-1, -2))
 
 
-def penalty(reach: np.ndarray, bound: float, alpha: float) -> np.ndarray:
+def penalty(reachability: np.ndarray, bound: float, alpha: float) -> np.ndarray:
     """The reachability penalty of Eq. (2): exp(alpha (R - r)) - 1 where R > r, else 0."""
-    reach = np.asarray(reach, dtype=np.float64)
-    return np.where(reach > bound, np.expm1(alpha * (reach - bound)), 0.0)
+    r = np.asarray(reachability, dtype=np.float64)
+    return np.where(r > bound, np.expm1(alpha * (r - bound)), 0.0)
 
 
-def objective(quality: np.ndarray, reach: np.ndarray, bound: float, alpha: float) -> np.ndarray:
+def objective(quality: np.ndarray, reachability: np.ndarray, bound: float, alpha: float) -> np.ndarray:
     """theta = Q - penalty(R), Eq. (2)."""
-    return np.asarray(quality, dtype=np.float64) - penalty(reach, bound, alpha)
+    return np.asarray(quality, dtype=np.float64) - penalty(reachability, bound, alpha)
 
 
 class Centroid:

@@ -67,8 +67,8 @@ class LevelObjective:
 
     level: Level
     quality: Any  # per-level evaluator: evaluate(faces), bound(faces, anchor)
-    reach: Callable[[np.ndarray], np.ndarray]
-    bound: float
+    reachability: Callable[[np.ndarray], np.ndarray]  # the model: (B, m, 3) points -> R (B,)
+    bound: float  # the reach bound r of Eq. (2)
     alpha: float
     exhaustive: bool = False
     allowed: np.ndarray | None = None  # (F,) bool: faces a contact may occupy (None: all)
@@ -80,10 +80,10 @@ class LevelObjective:
 
     def penalties(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Reachability R and its penalty for grasps (B, m): Eq. (2), or the hard one."""
-        reach = contracts.values("reachability", self.reach(self.level.midpoints[rows]), len(rows), "R", low=0.0)
+        r = contracts.values("reachability", self.reachability(self.level.midpoints[rows]), len(rows), "R", low=0.0)
         if self.hard:
-            return reach, np.where(reach > self.bound, HARD_OFFSET + HARD_SLOPE * (reach - self.bound), 0.0)
-        return reach, penalty(reach, self.bound, self.alpha)
+            return r, np.where(r > self.bound, HARD_OFFSET + HARD_SLOPE * (r - self.bound), 0.0)
+        return r, penalty(r, self.bound, self.alpha)
 
     @property
     def ceiling(self) -> float:
@@ -123,8 +123,8 @@ class LevelObjective:
         """(theta, Q, R) of one grasp."""
         key = np.sort(np.asarray(grasp))[None]
         q = self.exact(key)
-        reach, pen = self.penalties(np.asarray(grasp)[None])
-        return float(self.theta(q, pen)[0]), float(q[0]), float(reach[0])
+        r, pen = self.penalties(np.asarray(grasp)[None])
+        return float(self.theta(q, pen)[0]), float(q[0]), float(r[0])
 
     def best(self, rows: np.ndarray, anchor: np.ndarray, anchor_theta: float | None = None) -> tuple[int, float]:
         """Index and theta of the best candidate grasp in `rows` (P, m), slot s near anchor[s].
@@ -243,7 +243,7 @@ class Climb:
     faces: np.ndarray
     theta: float
     quality: float
-    reach: float
+    reachability: float  # R of the final grasp
     steps: int
     path: list[list[int]]
 
@@ -256,7 +256,7 @@ def hill_climb(objective: LevelObjective, neighborhood: Callable[..., list[np.nd
     at the objective's `ceiling` stops the climb without a neighbourhood: nothing can beat it.
     """
     current = np.asarray(start, dtype=np.int64)
-    theta, q, reach = objective.score(current)
+    theta, q, r = objective.score(current)
     feasible = objective.grasp_filter is None or bool(objective.grasp_filter(current[None])[0])
     path = [current.tolist()]
     steps = 0
@@ -273,7 +273,7 @@ def hill_climb(objective: LevelObjective, neighborhood: Callable[..., list[np.nd
         if not best_t > (theta if feasible else -np.inf) + IMPROVEMENT:
             break
         current, feasible = rows[i], True
-        theta, q, reach = objective.score(current)
+        theta, q, r = objective.score(current)
         path.append(current.tolist())
         steps += 1
-    return Climb(current, theta, q, reach, steps, path)
+    return Climb(current, theta, q, r, steps, path)
