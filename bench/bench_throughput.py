@@ -4,10 +4,10 @@
 
 Per mesh, one process and one core: `graspkit.synthesize(mesh, restarts=N, workers=1)` with the
 default options (fingertip model on), after a first call has cached the hierarchy and the
-fingertip masks, as a dataset run meets every mesh after the first pass. Reported: search
-seconds per grasp (median of the runs' level times), the whole call's seconds, and grasps per
-core-hour = N / whole call * 3600 (what `graspkit batch` on one core would deliver per mesh of
-that kind), plus the share of feasible grasps.
+fingertip masks, as a dataset run meets every mesh after the first pass. Reported: the whole
+call's seconds, seconds per grasp (call / N: every strand of the beam, the repair and the result
+included) and grasps per core-hour = N / call * 3600 (what `graspkit batch` on one core would
+deliver per mesh of that kind), plus the share of feasible grasps.
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ def main() -> None:
         t0 = time.perf_counter()
         res = graspkit.synthesize(path, restarts=args.restarts, workers=1)
         call = time.perf_counter() - t0
-        per = statistics.median(sum(lv["seconds"] for lv in r["levels"]) for r in res.doc["runs"])
+        per = call / args.restarts
         rate = args.restarts / call * 3600
         total.append(rate)
         feasible = sum(r.feasible for r in res.runs) / len(res.runs)
