@@ -231,6 +231,30 @@ def entries(group: str) -> dict[str, Entry]:
     return found
 
 
+_SCANNED: dict[tuple[Any, ...], dict[str, list[Any]]] = {}
+
+
+def _entry_points() -> dict[str, list[Any]]:
+    """Every installed ``graspkit.*`` entry point by group. Scanning the installed distributions
+    costs tens of milliseconds, so the scan is kept until `sys.path` or one of its directories
+    changes (a plugin installed or put on the path meanwhile is seen)."""
+    import os
+    import sys
+
+    def stamp(p: str) -> int:
+        try:
+            return os.stat(p or ".").st_mtime_ns
+        except OSError:
+            return 0
+
+    key = tuple((p, stamp(p)) for p in sys.path)
+    if key not in _SCANNED:
+        found = {f"graspkit.{g}": list(metadata.entry_points(group=f"graspkit.{g}")) for g in GROUPS}
+        _SCANNED.clear()
+        _SCANNED[key] = found
+    return _SCANNED[key]
+
+
 def _installed(group: str) -> dict[str, Entry]:
     """The strategies of a group registered by entry points, by name.
 
@@ -241,7 +265,7 @@ def _installed(group: str) -> dict[str, Entry]:
     if group not in GROUPS:
         raise KeyError(group)
     found: dict[str, Entry] = {}
-    for ep in metadata.entry_points(group=f"graspkit.{group}"):
+    for ep in _entry_points().get(f"graspkit.{group}", ()):
         dist = getattr(ep, "dist", None)
         name, version = (dist.name, dist.version) if dist else ("?", "?")
         entry = Entry(group, ep.name, ep.value, name, version, ep)
