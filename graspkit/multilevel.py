@@ -8,9 +8,9 @@ Two objectives (`Strategies.objective`):
 
 - ``"paper"``: Alg. 1 exactly as published: one descent per start, the soft penalty of Eq. (2) on
   every level, runs ranked by theta. Sec. V's experiments use it.
-- ``"feasible"`` (default): a run keeps the `beam` best distinct grasps per level (the start plus
-  the best grasps through random faces of a level fine enough for the reach bound), halving the
-  beam on each level down; on level 0
+- ``"feasible"`` (default): a run keeps the `beam` best distinct grasps per level (the best grasps
+  through the start's first face and through random faces of a level fine enough for the reach
+  bound), halving the beam on each level down; on level 0
   a grasp that is not force-closed and reachable gets a repair climb under the hard objective
   (only force-closed grasps, every reachable one above every unreachable one), and the run returns
   the best feasible grasp it met on level 0. Runs are ranked feasible first, then by theta.
@@ -40,6 +40,10 @@ OBJECTIVES = ("feasible", "paper")
 BEAM_START_ROWS = 500
 #: faces within 2r a face needs (median) on the level where the beam starts
 ENTRY_NEIGHBOURS = 12
+#: random reachable grasps of level 0 a time budget's quick first run starts from the best of
+QUICK_SAMPLES = 2000
+#: draws per attempt, and attempts, `sampled_start` makes to find QUICK_SAMPLES reachable grasps
+QUICK_DRAWS, QUICK_ATTEMPTS = 8 * QUICK_SAMPLES, 8
 
 
 @dataclass
@@ -256,34 +260,79 @@ def beam_starts(
     lv: int,
     objective: LevelObjective | None = None,
 ) -> np.ndarray:
-    """Up to `count` starts (S, m) on level `lv`: for each of `count` random allowed faces f, the
-    grasp through f with the highest theta (exact, by the pruned search) among grasps of f and the
-    faces nearest to it (as many as keep the product below BEAM_START_ROWS grasps). `objective`:
-    the level's objective whose look-up table the climbs from these starts will use."""
+    """Up to `count` starts (S, m) on level `lv`: `face_start` through each of `count` random
+    allowed faces. `objective`: the level's objective whose look-up table the climbs from these
+    starts will use."""
     if count <= 0:
         return np.zeros((0, contacts), dtype=np.int64)
-    level = problem.hierarchy.levels[lv]
     objective = objective or problem.objective(lv)
-    ids = np.arange(level.n_faces) if objective.allowed is None else np.flatnonzero(objective.allowed)
+    ids = _allowed_ids(objective)
     if len(ids) < contacts:
         return np.zeros((0, contacts), dtype=np.int64)
+    out = []
+    for f in rng.choice(ids, size=min(count, len(ids)), replace=False).tolist():
+        grasp = face_start(objective, contacts, f)
+        if grasp is not None:
+            out.append(grasp)
+    return np.asarray(out, dtype=np.int64).reshape(-1, contacts)
+
+
+def face_start(objective: LevelObjective, contacts: int, face: int) -> np.ndarray | None:
+    """The grasp through `face` with the highest theta (exact, by the pruned search) among grasps
+    of `face` and the allowed faces nearest to it (as many as keep the product below
+    BEAM_START_ROWS grasps); None if the grasp filter rejects them all. A start that is near
+    force closure and within reach, so its climb is short (a random start climbs far)."""
+    level, ids = objective.level, _allowed_ids(objective)
     near = len(ids) - 1
     while near > contacts - 1 and math.comb(near, contacts - 1) > BEAM_START_ROWS:
         near -= 1
-    out = []
-    for f in rng.choice(ids, size=min(count, len(ids)), replace=False).tolist():
-        d = np.linalg.norm(level.midpoints[ids] - level.midpoints[f], axis=1)
-        others = ids[np.argsort(d, kind="stable")]
-        others = others[others != f][:near]
-        rows = product([np.array([f])] + [others] * (contacts - 1))
-        if objective.grasp_filter is not None:
+    d = np.linalg.norm(level.midpoints[ids] - level.midpoints[face], axis=1)
+    others = ids[np.argsort(d, kind="stable")]
+    others = others[others != face][:near]
+    rows = product([np.array([face])] + [others] * (contacts - 1))
+    if objective.grasp_filter is not None:
+        rows = rows[objective.grasp_filter(rows)]
+    if not len(rows):
+        return None
+    i, _ = objective.best(rows, rows[0])
+    return rows[i] if i >= 0 else None
+
+
+def _allowed_ids(objective: LevelObjective) -> np.ndarray:
+    """The faces of the objective's level a contact may occupy."""
+    return np.arange(objective.level.n_faces) if objective.allowed is None else np.flatnonzero(objective.allowed)
+
+
+def sampled_start(
+    problem: Problem, objective: LevelObjective, contacts: int, rng: np.random.Generator, size: int = QUICK_SAMPLES
+) -> np.ndarray | None:
+    """The best (exact, by the pruned search) of up to `size` uniformly drawn grasps of level 0
+    with distinct allowed faces, R <= r and past the grasp filter; None if none is force-closed.
+
+    A time budget's first answer at the cost of one chunk of random sampling: on meshes where a
+    full run is slow (thin parts, long climbs) it gives an answer long before the first run ends.
+    """
+    ids = np.arange(objective.level.n_faces) if objective.allowed is None else np.flatnonzero(objective.allowed)
+    if len(ids) < contacts:
+        return None
+    kept: list[np.ndarray] = []
+    have = 0
+    for _ in range(QUICK_ATTEMPTS):
+        rows = ids[rng.integers(len(ids), size=(QUICK_DRAWS, contacts))]
+        srt = np.sort(rows, axis=1)
+        rows = rows[np.all(srt[:, 1:] != srt[:, :-1], axis=1)]
+        rows = rows[objective.penalties(rows)[0] <= problem.strategies.reach]
+        if objective.grasp_filter is not None and len(rows):
             rows = rows[objective.grasp_filter(rows)]
-        if not len(rows):
-            continue
-        i, _ = objective.best(rows, rows[0])
-        if i >= 0:
-            out.append(rows[i])
-    return np.asarray(out, dtype=np.int64).reshape(-1, contacts)
+        kept.append(rows[: size - have])
+        have += len(kept[-1])
+        if have >= size:
+            break
+    rows = np.concatenate(kept)
+    if not len(rows):
+        return None
+    i, theta = objective.best(rows, rows[0])
+    return rows[i] if i >= 0 and theta > FORCE_CLOSURE_TOL else None
 
 
 def beam_widths(beam: int, levels: int) -> list[int]:
@@ -300,50 +349,73 @@ def refine_beam(
 ) -> Run:
     """graspkit's default run: Alg. 1 over a beam of grasps, then the level-0 repair (module docstring).
 
-    The beam holds `start` and the best grasps through `beam - 1` random faces of the entry level
-    (drawn from `seed`); every level refines each kept grasp, and the best distinct ones (feasible
-    first, then theta) go down. `beam` defaults to the strategies'; with 1 this is Alg. 1 from
-    `start` plus the repair. `quick` (the first run of a time budget): a single strand, the best
-    grasp through one random face of the entry level, so no climb starts far from force closure.
+    The beam starts on the entry level with `face_start` through the first face of `start` (the
+    initialiser's grasp carried down to the entry level; cheaper and no worse than climbing from
+    the random grasp itself, which starts far from force closure) and `beam_starts` through
+    `beam - 1` random faces (drawn from `seed`); every level refines each kept grasp, and the best
+    distinct ones (feasible first, then theta) go down. `beam` defaults to the strategies'; with 1
+    this is Alg. 1 from `start` plus the repair. `quick` (the
+    first run of a time budget): a level-0 climb from the best of a chunk of random reachable
+    grasps (`sampled_start`), or, if that finds none force-closed, a single strand.
     """
     s = problem.strategies
     width = s.beam if beam is None else beam
     grasp = np.asarray(start, dtype=np.int64)
+    if quick:
+        run = _quick(problem, grasp, seed)
+        if run is not None:
+            return run
+        width = 1
     contacts = len(grasp)
     rng = np.random.default_rng([seed, 1])  # independent of the initialiser's draws from `seed`
     entry = problem.entry_level()
-    strands, begin_level = [_Strand(grasp)], problem.top
-    objectives = {entry: problem.objective(entry)}
-    if quick:
-        first = beam_starts(problem, contacts, rng, 1, entry, objectives[entry])
-        if len(first):
-            strands, width, begin_level = [_Strand(first[0])], 1, entry
+    objectives = {entry: problem.objective(entry)}  # one look-up table per level, shared by the beam and its starts
+    if width == 1 and not quick:  # Alg. 1 from `start`, one strand from the top
+        strands, begin = [_Strand(grasp)], problem.top
+    else:
+        anchor = grasp
+        for lv in range(problem.top - 1, entry - 1, -1):
+            anchor = problem.extend(anchor, lv)
+        first = face_start(objectives[entry], contacts, int(anchor[0]))
+        strands, begin = [_Strand(anchor if first is None else first)], entry
+        strands += [_Strand(g) for g in beam_starts(problem, contacts, rng, width - 1, entry, objectives[entry])]
     widths = [1] * (problem.top - entry) + beam_widths(width, entry + 1)
-    for lv in range(begin_level, -1, -1):
-        # one look-up table for the whole beam on this level (on the entry level shared with its starts)
+    for lv in range(begin, -1, -1):
         objective = objectives.get(lv) or problem.objective(lv)
-        for strand in strands:
-            if lv < problem.top and strand.climb is not None:
+        if lv < begin:
+            for strand in strands:
                 strand.faces = problem.extend(strand.faces, lv)
-        if lv == entry:
-            strands += [_Strand(g) for g in beam_starts(problem, contacts, rng, width - 1, lv, objective)]
         for strand in strands:
             t0 = time.perf_counter()
             ev, cand = objective.evaluations, objective.candidates
-            begin = strand.faces
-            strand.climb = hill_climb(objective, s.neighborhood, begin)
+            origin = strand.faces
+            strand.climb = hill_climb(objective, s.neighborhood, origin)
             strand.faces = strand.climb.faces
             strand.levels.append(
-                _record(problem, lv, begin, strand.climb, objective.evaluations - ev, objective.candidates - cand, t0)
+                _record(problem, lv, origin, strand.climb, objective.evaluations - ev, objective.candidates - cand, t0)
             )
         strands = _keep(problem, strands, widths[problem.top - lv] if lv else 1)
-        if lv == 0:
-            best = strands[0]
-            # `start` stays the initialiser's; levels[0].start_faces shows where the kept grasp began
-            run = Run(seed, grasp.tolist(), best.faces, 0.0, 0.0, 0.0, levels=best.levels)
-            _finish(problem, run, best.levels[-1], best.faces)
-            return repair(problem, run, objective)
-    raise AssertionError("unreachable")
+    best = strands[0]
+    # `start` stays the initialiser's; levels[0].start_faces shows where the kept grasp began
+    run = Run(seed, grasp.tolist(), best.faces, 0.0, 0.0, 0.0, levels=best.levels)
+    _finish(problem, run, best.levels[-1], best.faces)
+    return repair(problem, run, objective)
+
+
+def _quick(problem: Problem, start: np.ndarray, seed: int) -> Run | None:
+    """A time budget's first run: a level-0 climb from the best of QUICK_SAMPLES random reachable
+    grasps (`sampled_start`), then the repair; None when sampling finds no force-closed grasp."""
+    objective = problem.objective(0)
+    t0 = time.perf_counter()
+    first = sampled_start(problem, objective, len(start), np.random.default_rng([seed, 2]))
+    if first is None:
+        return None
+    climb = hill_climb(objective, problem.strategies.neighborhood, first)
+    # the sampled chunk's exact hulls count as this level's work
+    record = _record(problem, 0, first, climb, objective.evaluations, objective.candidates, t0)
+    run = Run(seed, np.asarray(start).tolist(), climb.faces, 0.0, 0.0, 0.0, levels=[record])
+    _finish(problem, run, record, climb.faces)
+    return repair(problem, run, objective)
 
 
 def _keep(problem: Problem, strands: list[_Strand], width: int) -> list[_Strand]:
@@ -507,8 +579,8 @@ def run_budget(
 
     A task starts only while the time spent plus the mean time of the finished tasks fits the
     budget, so the call ends near the budget rather than a whole run after it; the first task
-    always runs. With `quick_first` the first task is a quick run (one strand from the best grasp
-    through a random face of the entry level, see `refine_beam`), so that a feasible answer exists
+    always runs. With `quick_first` the first task is a quick run (a level-0 climb from the best of
+    a chunk of random reachable grasps, see `refine_beam`), so that a feasible answer exists
     early; the others use the strategies' beam. Runs come back in the order they were started.
     """
     t0 = clock()

@@ -8,7 +8,7 @@
   8 default runs with a fixed 3-ring, and the default runs themselves (seeds 0..19); no fingertip
   model, as the sampling baseline has none. The table gives the median default run over the best.
 - ``anytime``: per mesh and seed, the best feasible Q against wall time for graspkit (the runs of
-  `graspkit run --time-budget`: a quick first descent, then default runs) and for random sampling (chunks of reachable grasps,
+  `graspkit run --time-budget`: a quick first run from a sampled chunk, then default runs) and for random sampling (chunks of reachable grasps,
   each chunk's best found exactly), both from the same prepared problem, for `BUDGET` seconds.
 
 Tasks produce rows of `experiments.COLUMNS`; `experiments` runs, resumes, summarises and plots them.

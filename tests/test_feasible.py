@@ -16,7 +16,7 @@ from graspkit import multilevel, result
 from graspkit.initialize import Random
 from graspkit.neighborhood import Adaptive, ring
 from graspkit.quality import FORCE_CLOSURE_TOL, L1, l1_quality
-from graspkit.reachability import Centroid, centroid_reach
+from graspkit.reachability import Centroid, centroid_reach, penalty
 from graspkit.search import HARD_OFFSET, LevelObjective, level_quality, product
 from graspkit.shapes import bean, write_off
 
@@ -261,13 +261,73 @@ def test_best_known_experiment_on_a_small_mesh(small_mesh, tmp_path):
             assert float(r["reachability"]) == pytest.approx(reach, abs=1e-12)
 
 
-def test_quick_run_starts_on_the_entry_level_from_a_face_anchored_grasp(bean_hierarchy):
+def test_quick_run_climbs_on_level_0_from_the_best_sampled_grasp(bean_hierarchy):
+    p = problem_for(bean_hierarchy, reach=0.2)
+    start = multilevel.starts_for(p, 3, 4)[0]
+    run = multilevel.run_one(p, start, 4, 1, True)
+    assert [lv.level for lv in run.levels] == [0]
+    sampled = multilevel.sampled_start(p, p.objective(0), 3, np.random.default_rng([4, 2]))
+    assert run.levels[0].start_faces == sampled.tolist()
+    q, r = recomputed(bean_hierarchy, run.faces)
+    assert run.quality == pytest.approx(q, abs=1e-9) and run.reachability == pytest.approx(r)
+    assert run.feasible and run.quality >= recomputed(bean_hierarchy, sampled)[0] - 1e-12
+
+
+def test_sampled_start_is_the_exact_best_of_its_draws(bean_hierarchy, monkeypatch):
+    p = problem_for(bean_hierarchy, reach=0.3)
+    objective = p.objective(0)
+    drawn = []
+    best = objective.best
+    monkeypatch.setattr(objective, "best", lambda rows, anchor: (drawn.append(rows.copy()), best(rows, anchor))[1])
+    got = multilevel.sampled_start(p, objective, 3, np.random.default_rng(7), size=300)
+    rows = drawn[0]
+    assert len(rows) == 300
+    assert np.all(np.sort(rows, axis=1)[:, 1:] != np.sort(rows, axis=1)[:, :-1])  # distinct faces
+    level = bean_hierarchy.levels[0]
+    assert np.all(centroid_reach(level.midpoints[rows]) <= 0.3)
+    q = l1_quality(level.midpoints[rows], level.normals[rows], bean_hierarchy.center)  # every hull, directly
+    assert recomputed(bean_hierarchy, got)[0] == pytest.approx(q.max(), abs=1e-9)
+
+
+def test_sampled_start_respects_allowed_faces_and_returns_none_without_closure(bean_hierarchy):
+    allowed = [np.zeros(lv.n_faces, dtype=bool) for lv in bean_hierarchy.levels]
+    allowed[0][::3] = True
+    s = multilevel.Strategies(L1(), Centroid(), Adaptive(), Random(), reach=0.3)
+    p = multilevel.Problem(bean_hierarchy, s, allowed=allowed)
+    got = multilevel.sampled_start(p, p.objective(0), 3, np.random.default_rng(1), size=200)
+    assert got is not None and allowed[0][got].all()
+    tiny = problem_for(bean_hierarchy, reach=1e-6)  # no three distinct faces fit: nothing to draw
+    assert multilevel.sampled_start(tiny, tiny.objective(0), 3, np.random.default_rng(1), size=50) is None
+
+
+def test_face_start_is_the_exhaustive_best_through_its_face(bean_hierarchy):
+    p = problem_for(bean_hierarchy, reach=0.3)
+    lv = p.top
+    objective = p.objective(lv)
+    level = bean_hierarchy.levels[lv]
+    for face in (0, 17, 42):
+        got = multilevel.face_start(objective, 3, face)
+        d = np.linalg.norm(level.midpoints - level.midpoints[face], axis=1)
+        others = [f for f in np.argsort(d, kind="stable").tolist() if f != face]
+        near = max(n for n in range(2, len(others) + 1) if n * (n - 1) // 2 <= multilevel.BEAM_START_ROWS)
+        rows = np.array([(face, a, b) for i, a in enumerate(others[:near]) for b in others[:near][i + 1 :]])
+        q = l1_quality(level.midpoints[rows], level.normals[rows], bean_hierarchy.center)
+        q = np.where(q > FORCE_CLOSURE_TOL, q, np.minimum(q, 0.0))
+        theta = q - penalty(centroid_reach(level.midpoints[rows]), 0.3, 4.0)
+        assert face in got.tolist()
+        mine = theta[[sorted(r) == sorted(got.tolist()) for r in rows.tolist()]]
+        assert mine[0] == pytest.approx(theta.max(), abs=1e-9)
+
+
+def test_beam_starts_on_the_entry_level_from_the_initialisers_first_face(bean_hierarchy):
     p = problem_for(bean_hierarchy, reach=0.2)
     entry = p.entry_level()
     start = multilevel.starts_for(p, 3, 4)[0]
-    run = multilevel.run_one(p, start, 4, 1, True)
+    run = multilevel.run_one(p, start, 4)
     assert [lv.level for lv in run.levels] == list(range(entry, -1, -1))
-    anchored = multilevel.beam_starts(p, 3, np.random.default_rng([4, 1]), 1, entry)[0]
-    assert run.levels[0].start_faces == anchored.tolist()
-    q, r = recomputed(bean_hierarchy, run.faces)
-    assert run.quality == pytest.approx(q, abs=1e-9) and run.reachability == pytest.approx(r)
+    anchor = start
+    for lv in range(p.top - 1, entry - 1, -1):
+        anchor = p.extend(anchor, lv)
+    first = multilevel.face_start(p.objective(entry), 3, int(anchor[0]))
+    others = multilevel.beam_starts(p, 3, np.random.default_rng([4, 1]), 2, entry)
+    assert run.levels[0].start_faces in [first.tolist(), *others.tolist()]
