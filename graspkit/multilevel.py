@@ -312,7 +312,7 @@ def sampled_start(
     A time budget's first answer at the cost of one chunk of random sampling: on meshes where a
     full run is slow (thin parts, long climbs) it gives an answer long before the first run ends.
     """
-    ids = np.arange(objective.level.n_faces) if objective.allowed is None else np.flatnonzero(objective.allowed)
+    ids = _allowed_ids(objective)
     if len(ids) < contacts:
         return None
     kept: list[np.ndarray] = []
@@ -354,9 +354,9 @@ def refine_beam(
     the random grasp itself, which starts far from force closure) and `beam_starts` through
     `beam - 1` random faces (drawn from `seed`); every level refines each kept grasp, and the best
     distinct ones (feasible first, then theta) go down. `beam` defaults to the strategies'; with 1
-    this is Alg. 1 from `start` plus the repair. `quick` (the
-    first run of a time budget): a level-0 climb from the best of a chunk of random reachable
-    grasps (`sampled_start`), or, if that finds none force-closed, a single strand.
+    this is Alg. 1 from `start` plus the repair. `quick` (the first run of a time budget): a level-0
+    climb from the best of a chunk of random reachable grasps (`sampled_start`), or, if that finds
+    none force-closed, the single strand from `face_start` on the entry level.
     """
     s = problem.strategies
     width = s.beam if beam is None else beam

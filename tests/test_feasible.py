@@ -331,3 +331,18 @@ def test_beam_starts_on_the_entry_level_from_the_initialisers_first_face(bean_hi
     first = multilevel.face_start(p.objective(entry), 3, int(anchor[0]))
     others = multilevel.beam_starts(p, 3, np.random.default_rng([4, 1]), 2, entry)
     assert run.levels[0].start_faces in [first.tolist(), *others.tolist()]
+
+
+def test_quick_run_falls_back_to_one_face_anchored_strand(bean_hierarchy, monkeypatch):
+    p = problem_for(bean_hierarchy, reach=0.2)
+    monkeypatch.setattr(multilevel, "sampled_start", lambda *a, **k: None)
+    entry = p.entry_level()
+    start = multilevel.starts_for(p, 3, 4)[0]
+    run = multilevel.run_one(p, start, 4, 1, True)
+    assert [lv.level for lv in run.levels] == list(range(entry, -1, -1))
+    anchor = start
+    for lv in range(p.top - 1, entry - 1, -1):
+        anchor = p.extend(anchor, lv)
+    assert run.levels[0].start_faces == multilevel.face_start(p.objective(entry), 3, int(anchor[0])).tolist()
+    q, r = recomputed(bean_hierarchy, run.faces)
+    assert run.quality == pytest.approx(q, abs=1e-9) and run.reachability == pytest.approx(r)
