@@ -1,7 +1,7 @@
 """graspkit's default run (beyond Sec. V): the best feasible Q against wall time, per mesh and seed,
-for graspkit (the runs of `graspkit run --time-budget`: a quick first descent, then default runs)
-and for random sampling (chunks of reachable grasps, each chunk's best found exactly), both from
-the same prepared problem, for `BUDGET` seconds."""
+for graspkit (the runs of `graspkit run --time-budget`: a quick first run from a sampled chunk, then
+default runs) and for random sampling (chunks of reachable grasps, each chunk's best found
+exactly), both from the same prepared problem, for `BUDGET` seconds."""
 
 from __future__ import annotations
 
