@@ -9,6 +9,7 @@ process kept crashing past ``retries``, becomes a ``crashed`` row; nothing else 
 from __future__ import annotations
 
 import contextlib
+import os
 import sys
 import time
 import uuid
@@ -67,7 +68,11 @@ def _announce(client: Any, log: Log | None) -> None:
 
 def execute(client: Any, specs: Sequence[Spec], retries: int = 2, progress: Progress | None = None,
             on_row: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:  # fmt: skip
-    """Run every spec on `client`; its summary rows in the order of `specs`."""
+    """Run every spec on `client`; its summary rows in the order of `specs`.
+
+    Larger files go first (Dask `priority`): longest tasks first keeps the workers busy to the end
+    instead of leaving one large mesh running alone on one worker.
+    """
     from distributed import as_completed
 
     from graspkit.batch import task
@@ -75,7 +80,7 @@ def execute(client: Any, specs: Sequence[Spec], retries: int = 2, progress: Prog
     futures = {}
     for i, spec in enumerate(specs):
         fut = client.submit(task.run, spec, key=f"graspkit-{spec.name}-{uuid.uuid4().hex[:12]}", pure=False,
-                            retries=retries)  # fmt: skip
+                            retries=retries, priority=_size(spec.path))  # fmt: skip
         futures[fut] = i
     rows: list[dict[str, Any] | None] = [None] * len(specs)
     for fut in as_completed(futures):
@@ -87,6 +92,14 @@ def execute(client: Any, specs: Sequence[Spec], retries: int = 2, progress: Prog
         if progress is not None:
             progress.update(rows[i])  # type: ignore[arg-type]
     return [r for r in rows if r is not None]
+
+
+def _size(path: str) -> int:
+    """The file's size in bytes (0 if it cannot be read: the task reports why)."""
+    try:
+        return os.path.getsize(path)
+    except OSError:
+        return 0
 
 
 def _row(fut: Any, spec: Spec) -> dict[str, Any]:
