@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
-from graspkit import cache, multilevel
+from graspkit import cache, multilevel, restarts
 from graspkit import mesh as meshmod
 from graspkit.hierarchy import Hierarchy
 from graspkit.initialize import Random
@@ -113,7 +113,7 @@ def restart_times(hierarchy: Hierarchy, n: int) -> tuple[float, float]:
     out = []
     for workers in (1, 2):
         t0 = time.perf_counter()
-        multilevel.run_all(problem, tasks, workers)
+        restarts.run_all(problem, tasks, workers)
         out.append(time.perf_counter() - t0)
     return out[0], out[1]
 

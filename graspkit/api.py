@@ -285,7 +285,7 @@ def synthesize(
     budget), `log` receives notes and warnings. Bad input or a failing strategy is a
     GraspkitError naming the mesh (or option) and the problem.
     """
-    from graspkit import multilevel
+    from graspkit import restarts
 
     settings = (settings or Settings()).replace(**changes) if changes else (settings or Settings())
     source = default_mesh() if source is None else source
@@ -309,10 +309,10 @@ def synthesize(
             for note in (*prep.model.notes, *prep.hierarchy.notes, *cached):
                 log(f"graspkit: note: {note}")
         if s.time_budget is not None:
-            workers = s.workers or multilevel.default_workers(1 << 30)
-            runs = multilevel.run_budget(prep.problem, prep.tasks, s.time_budget, workers, step)
+            workers = s.workers or restarts.default_workers(1 << 30)
+            runs = restarts.run_budget(prep.problem, prep.tasks, s.time_budget, workers, step)
         else:
-            runs = multilevel.run_all(prep.problem, tasks, s.workers or multilevel.default_workers(len(tasks)), step)
+            runs = restarts.run_all(prep.problem, tasks, s.workers or restarts.default_workers(len(tasks)), step)
     except GraspkitError as exc:
         raise _named(exc, prep) from exc
     except Exception as exc:  # a strategy (often a plugin) failed mid-search

@@ -12,7 +12,7 @@ import pytest
 
 from graspkit import hierarchy as hier
 from graspkit import mesh as meshmod
-from graspkit import multilevel, result
+from graspkit import multilevel, restarts, result
 from graspkit.initialize import Random
 from graspkit.neighborhood import Adaptive, ring
 from graspkit.quality import FORCE_CLOSURE_TOL, L1, l1_quality
@@ -191,20 +191,20 @@ def test_time_budget_runs_what_fits_on_a_counting_clock(bean_hierarchy):
     (start after 0, 3, 6, 9 readings; a fifth would end at 13)."""
     p = problem_for(bean_hierarchy, beam=1)
     ticks = iter(range(10_000))
-    runs = multilevel.run_budget(
+    runs = restarts.run_budget(
         p, lambda i: [(multilevel.starts_for(p, 3, 7 + i)[0], 7 + i)], 10.0, clock=lambda: float(next(ticks))
     )
     assert [r.seed for r in runs] == [7, 8, 9, 10]
     late = iter([0.0] + [100.0] * 10)  # the first run already overran the budget: no second
     assert (
-        len(multilevel.run_budget(p, lambda i: [(multilevel.starts_for(p, 3, i)[0], i)], 0.5, clock=lambda: next(late)))
+        len(restarts.run_budget(p, lambda i: [(multilevel.starts_for(p, 3, i)[0], i)], 0.5, clock=lambda: next(late)))
         == 1
     )
 
 
 def test_time_budget_on_two_workers_keeps_start_order(bean_hierarchy):
     p = problem_for(bean_hierarchy, beam=1)
-    runs = multilevel.run_budget(p, lambda i: [(multilevel.starts_for(p, 3, i)[0], i)], 2.0, workers=2)
+    runs = restarts.run_budget(p, lambda i: [(multilevel.starts_for(p, 3, i)[0], i)], 2.0, workers=2)
     assert [r.seed for r in runs] == list(range(len(runs))) and len(runs) >= 2
 
 

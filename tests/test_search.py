@@ -7,7 +7,7 @@ import pytest
 
 from graspkit import hierarchy as hier
 from graspkit import mesh as meshmod
-from graspkit import multilevel
+from graspkit import multilevel, restarts
 from graspkit.initialize import Random
 from graspkit.matching import FaceMatcher
 from graspkit.neighborhood import Adaptive, Ring, ring
@@ -159,8 +159,8 @@ def test_two_workers_return_the_runs_of_one_in_order(small_hierarchy):
     s = multilevel.Strategies(L1(), Centroid(), Adaptive(), Random())
     p = multilevel.Problem(small_hierarchy, s)
     tasks = [(multilevel.starts_for(p, 3, seed)[0], seed) for seed in range(4)]
-    one = multilevel.run_all(p, tasks, 1)
-    two = multilevel.run_all(p, tasks, 2)
+    one = restarts.run_all(p, tasks, 1)
+    two = restarts.run_all(p, tasks, 2)
     assert [r.seed for r in two] == [0, 1, 2, 3]
     assert [r.faces.tolist() for r in one] == [r.faces.tolist() for r in two]
     assert [r.objective for r in one] == [r.objective for r in two]

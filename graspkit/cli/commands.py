@@ -341,7 +341,7 @@ def experiment(
     """Run (or resume from OUT/NAME.csv) one of the paper's experiments of Sec. V, or one of graspkit's
     own (feasibility, best-known, anytime; --runs: seeds per setting), and plot it."""
     from graspkit import mesh as meshmod
-    from graspkit import multilevel
+    from graspkit.restarts import default_workers
     from graspkit.study import experiments
 
     try:
@@ -367,7 +367,7 @@ def experiment(
         for m in meshes:
             meshmod.load(str(m))  # fail before any work on a bad mesh
         cfg = experiments.Config(runs=runs, seed=seed, levels=lv, top_faces=top_faces, samples=samples, contacts=ms, restarts=restarts,
-                                 workers=workers or multilevel.default_workers(2))  # fmt: skip
+                                 workers=workers or default_workers(2))  # fmt: skip
         summary = experiments.run_experiment(name, [str(m) for m in meshes], cfg, out, progress=not quiet)
     except GraspkitError as exc:
         fail(str(exc))

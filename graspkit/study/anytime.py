@@ -26,7 +26,7 @@ class Anytime(Experiment):
         return [(f"r={r}", "anytime", {"reach": r, "samples": CHUNK, "levels": cfg.steps}) for r in (0.5, 0.133)]
 
     def execute(self, task: Task) -> list[dict[str, Any]]:
-        from graspkit import multilevel
+        from graspkit import multilevel, restarts
         from graspkit.study.baselines import best_exact, draw_reachable
 
         p = task.params
@@ -45,7 +45,7 @@ class Anytime(Experiment):
             return [(start, seed * 1000 + i) for start in multilevel.starts_for(problem, 3, seed * 1000 + i)]
 
         t0 = time.perf_counter()  # as `graspkit run --time-budget`: the same runner, on a warmed problem
-        multilevel.run_budget(problem, tasks, BUDGET, 1, record, time.perf_counter)
+        restarts.run_budget(problem, tasks, BUDGET, 1, record, time.perf_counter)
         level0 = problem.hierarchy.levels[0]
         evaluator = problem.objective(0).quality
         rng = np.random.default_rng(seed)

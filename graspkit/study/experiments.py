@@ -101,7 +101,7 @@ def run_experiment(name: str, meshes: list[str], cfg: Config, out: str, progress
         else:
             import multiprocessing as mp
 
-            from graspkit.multilevel import prepare_worker
+            from graspkit.restarts import prepare_worker
 
             ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else None)
             with ProcessPoolExecutor(workers, mp_context=ctx, initializer=prepare_worker) as pool:

@@ -213,7 +213,7 @@ class Session:
 
         `progress(done, total, run)` is called after each run.
         """
-        from graspkit import multilevel
+        from graspkit import multilevel, restarts
 
         s = self.settings
         t0 = time.perf_counter()
@@ -233,7 +233,7 @@ class Session:
             if progress is not None:
                 progress(len(done), len(tasks), run)
 
-        runs = multilevel.run_all(problem, tasks, 1, step)
+        runs = restarts.run_all(problem, tasks, 1, step)
         timings = {
             "load_s": float(self.loading.get("load_s", 0.0)),
             "hierarchy_s": float(self.loading.get("hierarchy_s", 0.0)),
