@@ -15,14 +15,47 @@ enough to decide the candidate, so most candidates cost a handful of 6x6 solves.
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
+from typing import Any
+
 import numpy as np
-from numba import njit
 
 # fast-math without the no-NaN / no-inf assumptions: the kernels use infinities as sentinels
 _FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
+_SOURCES: dict[str, tuple[Callable[..., Any], dict[str, Any]]] = {}
+_COMPILED: dict[str, Any] = {}
 
-@njit(cache=True, nogil=True, fastmath=_FAST)
+
+def _kernel(**options: Any) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """A numba kernel compiled when first called: importing numba costs about 0.15 s, and
+    commands that never bound a grasp (`graspkit plugins`, `--help`) should not pay it."""
+
+    def register(fn: Callable[..., Any]) -> Callable[..., Any]:
+        _SOURCES[fn.__name__] = (fn, options)
+
+        @functools.wraps(fn)
+        def call(*args: Any) -> Any:
+            if not _COMPILED:
+                _compile()
+            return _COMPILED[fn.__name__](*args)
+
+        return call
+
+    return register
+
+
+def _compile() -> None:
+    """Turn every kernel into a numba dispatcher (cached on disk), and make the module's globals
+    the dispatchers, so kernels calling kernels are compiled against each other."""
+    from numba import njit
+
+    for name, (fn, options) in _SOURCES.items():
+        _COMPILED[name] = globals()[name] = njit(cache=True, nogil=True, **options)(fn)
+
+
+@_kernel(fastmath=_FAST)
 def _solve6(a: np.ndarray, x: np.ndarray) -> bool:
     """Solve a x = 1 in place by Gaussian elimination with partial pivoting; False if singular."""
     n = 6
@@ -58,7 +91,7 @@ def _solve6(a: np.ndarray, x: np.ndarray) -> bool:
     return True
 
 
-@njit(cache=True, nogil=True, fastmath=_FAST)
+@_kernel(fastmath=_FAST)
 def transferred_facet_bounds(
     wrenches: np.ndarray, rows: np.ndarray, first: np.ndarray, then: np.ndarray, decide: np.ndarray
 ) -> np.ndarray:
@@ -114,7 +147,7 @@ def transferred_facet_bounds(
     return out
 
 
-@njit(cache=True, nogil=True)
+@_kernel()
 def gathered_support_bound(support: np.ndarray, index: np.ndarray) -> np.ndarray:
     """min over directions d of max over slots s of support[index[p, s], d], for every row p."""
     n_rows, m = index.shape
@@ -134,7 +167,7 @@ def gathered_support_bound(support: np.ndarray, index: np.ndarray) -> np.ndarray
     return out
 
 
-@njit(cache=True, nogil=True)
+@_kernel()
 def separated(wrench_sets: np.ndarray, tol: float, iterations: int = 64) -> np.ndarray:
     """True where a direction u with max_w u . w < -tol proves the origin outside the hull.
 

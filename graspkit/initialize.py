@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import itertools
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from graspkit.errors import GraspkitError
-from graspkit.hierarchy import Level
 from graspkit.plugin import Option
 from graspkit.quality import FORCE_CLOSURE_TOL
+
+if TYPE_CHECKING:
+    from graspkit.hierarchy import Level
 
 
 class Random:
