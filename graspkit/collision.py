@@ -371,11 +371,39 @@ class Feasibility:
     cached: bool = False  # the masks came from the on-disk cache
     _model: ObjectModel | None = None
 
+    _spheres: tuple[np.ndarray, np.ndarray] | None = None  # level-0 triangles' centroids and bounding radii
+
     @property
     def model(self) -> ObjectModel:
+        """The fcl model of the whole level 0 (built on first use)."""
         if self._model is None:
             self._model = ObjectModel(*self.level0)
         return self._model
+
+    def local_model(self, points: np.ndarray, inward_normals: np.ndarray) -> ObjectModel:
+        """An fcl model of just the level-0 triangles that can matter to fingertips at these contacts.
+
+        A shrunk fingertip is `shrink` from its own contact face, so no triangle farther than the
+        fingertip radius from its axis can be nearer than that face or touch it: fcl's distances
+        and collisions against these triangles equal those against the whole mesh, and building
+        their model costs a fraction of the whole one's.
+        """
+        vertices, faces = self.level0
+        if self._spheres is None:
+            corners = vertices[faces]
+            centroids = corners.mean(axis=1)
+            self._spheres = (centroids, np.linalg.norm(corners - centroids[:, None], axis=2).max(axis=1))
+        centroids, radii = self._spheres
+        tips, backs = fingertip_segments(points, inward_normals, self.finger)
+        reach = self.finger.radius * (1.0 + 1e-9) + 1e-12
+        near = np.zeros(len(faces), dtype=bool)
+        for tip, back in zip(tips, backs, strict=True):
+            d = segment_distance(centroids, centroids, tip[None], back[None])
+            near |= d - radii <= reach
+        if near.mean() > 0.5 or self._model is not None:
+            return self.model
+        used, inverse = np.unique(faces[near], return_inverse=True)
+        return ObjectModel(vertices[used], inverse.reshape(-1, 3))
 
     @property
     def infeasible_per_level(self) -> list[int]:
@@ -417,7 +445,8 @@ def grasp_report(feas: Feasibility, hierarchy: Hierarchy, faces: np.ndarray, sca
     """Per-contact clearance (input units) and fingertip separation of a level-0 grasp."""
     lv0 = hierarchy.levels[0]
     faces = np.asarray(faces, dtype=np.int64)
-    clear = feas.model.clearance(lv0.midpoints[faces], lv0.normals[faces], feas.finger)
+    points, normals = lv0.midpoints[faces], lv0.normals[faces]
+    clear = feas.local_model(points, normals).clearance(points, normals, feas.finger)
     gap = float(feas.grasp_filter.gap(0, faces[None])[0])
     return {
         "clearance": (clear * scale).tolist(),

@@ -347,3 +347,26 @@ def test_final_grasps_on_concave_meshes_pass_an_independent_fcl_check(shared_mes
             except AssertionError:
                 failed += 1
         assert failed > 0
+
+
+@pytest.mark.parametrize("finger", [col.Fingertip(0.05), col.Fingertip(0.3), col.Fingertip(0.12, 0.3)])
+@pytest.mark.parametrize("shape", ["bean", "star"])
+def test_clearances_on_the_local_triangles_equal_the_whole_mesh(shape, finger):
+    m = meshmod.prepare(*(bean(3) if shape == "bean" else star(2)))
+    h = hier.build(m, steps=0)
+    lv0 = h.levels[0]
+    full = col.ObjectModel(lv0.vertices, lv0.faces)
+    feas = col.level_masks(h, finger, allowed=col.level_masks(h, finger).allowed)  # masks known: no whole model
+    rng = np.random.default_rng(5)
+    collided = cleared = 0
+    for _ in range(25):
+        faces = rng.choice(lv0.n_faces, size=3, replace=False)
+        p, n = lv0.midpoints[faces], lv0.normals[faces]
+        local = feas.local_model(p, n)
+        want = full.clearance(p, n, finger)
+        assert local is not feas._model and len(local._faces) < lv0.n_faces
+        assert np.allclose(local.clearance(p, n, finger), want, rtol=0, atol=1e-12)
+        collided, cleared = collided + int((want < 0).sum()), cleared + int((want > 0).sum())
+    assert cleared > 0
+    if shape == "star" and finger.radius >= 0.3:
+        assert collided > 0  # the penetration depths were compared too
