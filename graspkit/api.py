@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from graspkit import __version__
 from graspkit.errors import GraspkitError
 from graspkit.settings import Settings, flag, strategy_name
 
@@ -287,7 +288,7 @@ def synthesize(
     """
     from graspkit import restarts
 
-    settings = (settings or Settings()).replace(**changes) if changes else (settings or Settings())
+    settings = (settings or Settings()).replace(**changes)
     source = default_mesh() if source is None else source
     prep = prepare(source, settings, log, name)
     s = settings
@@ -442,8 +443,8 @@ def sample(
     t2 = time.perf_counter()
     params = {"method": "sample", "contacts": s.contacts, "mu": s.mu, "cone_edges": s.cone_edges, "reach": s.reach,
               "alpha": s.alpha, "levels": 0, "samples": samples, "batches": batches, "quality": "l1",
-              "reachability": "centroid", "seed": s.seed, "restarts": batches, "exhaustive": s.exhaustive}  # fmt: skip
-    params["version"] = s.params()["version"]
+              "reachability": "centroid", "seed": s.seed, "restarts": batches, "exhaustive": s.exhaustive,
+              "version": __version__}  # fmt: skip
     doc = result.build(path, model, hierarchy, runs, params, {"load_s": loaded["load_s"] + loaded["hierarchy_s"], "search_s": t2 - t1},
                        collision={"enabled": False})  # fmt: skip
     by_seed = {e["batch"] + s.seed: e for e in extra}
@@ -488,7 +489,7 @@ def close(
     params = {"method": "close", "approach": approach, "contacts": s.contacts, "mu": s.mu, "cone_edges": s.cone_edges,
               "reach": s.reach, "alpha": s.alpha, "levels": s.levels, "top_faces": s.top_faces,
               "init": strategy_name(s.init), "options": used, "quality": "l1", "reachability": "centroid",
-              "seed": s.seed, "restarts": s.restarts, "version": s.params()["version"]}  # fmt: skip
+              "seed": s.seed, "restarts": s.restarts, "version": __version__}  # fmt: skip
     doc = result.build(path, model, hierarchy, runs, params,
                        {"load_s": loading["load_s"] + loading["hierarchy_s"], "search_s": t2 - t1},
                        collision={"enabled": False})  # fmt: skip

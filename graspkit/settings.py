@@ -51,7 +51,9 @@ class Settings:
     finger_length: float = 0.0  #: capsule length behind the fingertip, input units (0: a sphere)
 
     def replace(self, **changes: Any) -> Settings:
-        """A copy with `changes`; unknown names are a GraspkitError."""
+        """A copy with `changes` (this object when there are none); unknown names are a GraspkitError."""
+        if not changes:
+            return self
         known = {f.name for f in fields(self)}
         for name in changes:
             if name not in known:
@@ -160,7 +162,7 @@ def strategy_name(strategy: Any) -> str:
 
 def flag(name: str) -> str:
     """The command-line flag of a setting."""
-    return "--" + {"init": "init", "fingertip": "no-collision", "cache": "no-cache"}.get(name, name).replace("_", "-")
+    return "--" + {"fingertip": "no-collision", "cache": "no-cache"}.get(name, name).replace("_", "-")
 
 
 __all__ = ["OBJECTIVES", "Settings", "flag", "strategy_name"]

@@ -196,7 +196,7 @@ def test_every_experiment_is_a_module_behind_the_interface():
     modules = set()
     for name, exp in experiments.EXPERIMENTS.items():
         assert isinstance(exp, Experiment) and exp.name == name and exp.reproduces
-        assert type(exp).execute is not None and exp.settings(Config())
+        assert exp.settings(Config())
         modules.add(type(exp).__module__)
     assert len(modules) == len(experiments.EXPERIMENTS)  # one module per experiment
 

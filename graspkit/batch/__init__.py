@@ -60,7 +60,7 @@ def batch(
     from graspkit.batch import inputs as inputs_mod
     from graspkit.batch.task import Spec
 
-    base = (settings or Settings()).replace(**changes) if changes else (settings or Settings())
+    base = (settings or Settings()).replace(**changes)
     base.check()
     for label, value, ok in (("--timeout", timeout, timeout is None or (isinstance(timeout, int | float) and timeout > 0)),
                              ("--retries", retries, isinstance(retries, int) and retries >= 0),

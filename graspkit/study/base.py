@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from graspkit.study.store import _group, _stats
+from graspkit.study.store import _group, _num, _stats
 
 #: one compared setting: (name in the CSV, task kind, parameters)
 Setting = tuple[str, str, dict[str, Any]]
@@ -78,8 +78,25 @@ class Experiment:
         """The rows of one task (multilevel runs of the paper's Alg. 1 by default)."""
         return multilevel_rows(task)
 
+    def groups(self, rows: list[dict[str, str]]) -> list[dict[str, Any]]:
+        """The summary's groups: per mesh, setting and method, statistics of Q, R, work and time."""
+        out = []
+        for (mesh, setting, method), g in _group(rows, "mesh", "setting", "method").items():
+            reachable = [r for r in g if r["reachable"] == "1"]
+            entry = {
+                "mesh": mesh, "setting": setting, "method": method, "runs": len(g),
+                "reachable_share": len(reachable) / len(g), "force_closed_share": float(_num(g, "force_closed").mean()),
+                "quality": _stats(_num(g, "quality")), "quality_reachable": _stats(_num(reachable, "quality")),
+                "reachability": _stats(_num(g, "reachability")), "evaluations": _stats(_num(g, "evaluations")),
+                "candidates": _stats(_num(g, "candidates")), "seconds": _stats(_num(g, "seconds")),
+            }  # fmt: skip
+            if method == "sampling":
+                entry["draws"] = _stats(_num(g, "draws"))
+            out.append(entry)
+        return out
+
     def summarize(self, rows: list[dict[str, str]], summary: dict[str, Any]) -> None:
-        """Add this experiment's extras to the generic per-group summary."""
+        """Add this experiment's extras to the summary."""
 
     def plot(self, rows: list[dict[str, str]], meshes: list[str], save: Save) -> None:
         """Draw this experiment's figures (meshes in display order)."""

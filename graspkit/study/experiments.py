@@ -33,7 +33,7 @@ from graspkit.study.neighborhood import Neighborhood
 from graspkit.study.neighbors import Neighbors
 from graspkit.study.plots import _save
 from graspkit.study.sampling import Sampling
-from graspkit.study.store import Progress, _group, _num, _stats, _write_rows, read_rows
+from graspkit.study.store import Progress, _write_rows, read_rows
 
 #: every experiment by name: the paper's (Sec. V-A..V-G), then graspkit's default run's
 EXPERIMENTS: dict[str, Experiment] = {
@@ -120,22 +120,10 @@ def run_experiment(name: str, meshes: list[str], cfg: Config, out: str, progress
 
 def summarize(name: str, rows: list[dict[str, str]], cfg: Config) -> dict[str, Any]:
     """Per mesh, setting and method: statistics of Q, R, evaluations and time; the experiment's extras."""
-    summary: dict[str, Any] = {"experiment": name, "rows": len(rows), "config": cfg.__dict__, "groups": []}
-    for (mesh, setting, method), g in _group(rows, "mesh", "setting", "method").items():
-        if name == "neighbors":
-            break
-        reachable = [r for r in g if r["reachable"] == "1"]
-        entry = {
-            "mesh": mesh, "setting": setting, "method": method, "runs": len(g),
-            "reachable_share": len(reachable) / len(g), "force_closed_share": float(_num(g, "force_closed").mean()),
-            "quality": _stats(_num(g, "quality")), "quality_reachable": _stats(_num(reachable, "quality")),
-            "reachability": _stats(_num(g, "reachability")), "evaluations": _stats(_num(g, "evaluations")),
-            "candidates": _stats(_num(g, "candidates")), "seconds": _stats(_num(g, "seconds")),
-        }  # fmt: skip
-        if method == "sampling":
-            entry["draws"] = _stats(_num(g, "draws"))
-        summary["groups"].append(entry)
-    experiment(name).summarize(rows, summary)
+    exp = experiment(name)
+    summary: dict[str, Any] = {"experiment": name, "rows": len(rows), "config": cfg.__dict__,
+                               "groups": exp.groups(rows)}  # fmt: skip
+    exp.summarize(rows, summary)
     return summary
 
 

@@ -33,8 +33,9 @@ class Neighbors(Experiment):
                          "nb_mean": float(sizes.mean())})  # fmt: skip
         return rows
 
-    def summarize(self, rows: list[dict[str, str]], summary: dict[str, Any]) -> None:
-        summary["groups"] = [
+    def groups(self, rows: list[dict[str, str]]) -> list[dict[str, Any]]:
+        """One group per mesh and level: the ring-1 size statistics."""
+        return [
             {"mesh": r["mesh"], "level": int(r["level"]), "faces": int(r["n_faces"]),
              **{k: float(r[f"nb_{k}"]) for k in ("min", "q1", "median", "q3", "max", "mean")}}
             for r in rows
