@@ -179,6 +179,23 @@ def test_every_transferred_facet_part_is_a_valid_bound():
     assert np.all(stopped >= full - 1e-12) and np.all(np.maximum(stopped, 0.0) >= exact - 1e-9)
 
 
+def test_the_facet_order_a_batch_learns_changes_no_decision():
+    """The kernel walks first the facet that decided the previous candidate; a candidate's bound
+    when undecided, and whether it is decided, must be what they are for it alone."""
+    for seed in range(1, 4):
+        lvl, rng = _sphere_level(seed=seed)
+        anchor = np.array([0, 1, 2])
+        while lvl.evaluate(anchor[None])[0] == 0.0:
+            anchor = rng.choice(60, 3, replace=False)
+        rows = np.array([rng.choice(60, 3, replace=False) for _ in range(400)])
+        alone = np.array([lvl.refine(r[None], anchor)[0] for r in rows])
+        assert np.array_equal(lvl.refine(rows, anchor), alone)
+        decide = alone + rng.choice([-1e-6, 1e-6], len(rows))  # about half decided, at their last facet
+        batch = lvl.refine(rows, anchor, decide=decide)
+        assert np.array_equal(batch < decide, alone < decide)
+        assert np.array_equal(batch[batch >= decide], alone[batch >= decide])
+
+
 def test_learned_facets_of_a_grasp_bound_it_exactly_and_others_validly():
     lvl, rng = _sphere_level(seed=8)
     rows = np.array([rng.choice(60, 3, replace=False) for _ in range(300)])
