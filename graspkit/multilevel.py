@@ -10,7 +10,7 @@ Two objectives (`Strategies.objective`):
   every level, runs ranked by theta. Sec. V's experiments use it.
 - ``"feasible"`` (default): a run keeps the `beam` best distinct grasps per level (the best grasps
   through the start's first face and through random faces of a level fine enough for the reach
-  bound), halving the beam on each level down; on level 0
+  bound), each carried to level 0 (grasps that meet merge); on level 0
   a grasp that is not force-closed and reachable gets a repair climb under the hard objective
   (only force-closed grasps, every reachable one above every unreachable one), and the run returns
   the best feasible grasp it met on level 0. Runs are ranked feasible first, then by theta.
@@ -57,7 +57,7 @@ class Strategies:
     alpha: float = 4.0
     exhaustive: bool = False
     objective: str = "feasible"  # or "paper": Alg. 1 and Eq. (2) as published (module docstring)
-    beam: int = 3  # grasps kept on the beam's first level by the "feasible" objective, halved per level down
+    beam: int = 3  # grasps the "feasible" objective keeps on every level from its entry level down to level 0
 
 
 @dataclass
@@ -379,15 +379,6 @@ def sampled_start(
     return rows[i] if i >= 0 and theta > FORCE_CLOSURE_TOL else None
 
 
-def beam_widths(beam: int, levels: int) -> list[int]:
-    """Grasps kept per level from the beam's first level down: `beam`, then halved (rounding up)
-    on each level down to 1 (3: 3, 2, 1, ...; 4: 4, 2, 1, ...)."""
-    out = [max(1, beam)]
-    while len(out) < levels:
-        out.append(max(1, (out[-1] + 1) // 2) if out[-1] > 1 else 1)
-    return out
-
-
 def refine_beam(
     problem: Problem, start: np.ndarray, seed: int = 0, beam: int | None = None, quick: bool = False
 ) -> Run:
@@ -396,8 +387,9 @@ def refine_beam(
     The beam starts on the entry level with `face_start` through the first face of `start` (the
     initialiser's grasp carried down to the entry level; cheaper and no worse than climbing from
     the random grasp itself, which starts far from force closure) and `beam_starts` through
-    `beam - 1` random faces (drawn from `seed`); every level refines each kept grasp, and the best
-    distinct ones (feasible first, then theta) go down. `beam` defaults to the strategies'; with 1
+    `beam - 1` random faces (drawn from `seed`); every level refines each kept grasp and every
+    distinct one goes down (two strands that reach the same grasp merge), so the run compares its
+    strands on level 0, where a coarse level's ranking of them often misleads. `beam` defaults to the strategies'; with 1
     this is Alg. 1 from `start` plus the repair. `quick` (the first run of a time budget): a level-0
     climb from the best of a chunk of random reachable grasps (`sampled_start`), or, if that finds
     none force-closed, the single strand from `face_start` on the entry level.
@@ -423,7 +415,6 @@ def refine_beam(
         first = face_start(objectives[entry], contacts, int(anchor[0]))
         strands, begin = [_Strand(anchor if first is None else first)], entry
         strands += [_Strand(g) for g in beam_starts(problem, contacts, rng, width - 1, entry, objectives[entry])]
-    widths = [1] * (problem.top - entry) + beam_widths(width, entry + 1)
     for lv in range(begin, -1, -1):
         objective = objectives.get(lv) or problem.objective(lv)
         if lv < begin:
@@ -438,7 +429,7 @@ def refine_beam(
             strand.levels.append(
                 _record(problem, lv, origin, strand.climb, objective.evaluations - ev, objective.candidates - cand, t0)
             )
-        strands = _keep(problem, strands, widths[problem.top - lv] if lv else 1)
+        strands = _keep(problem, strands, width if lv else 1)
     best = strands[0]
     # `start` stays the initialiser's; levels[0].start_faces shows where the kept grasp began
     run = Run(seed, grasp.tolist(), best.faces, 0.0, 0.0, 0.0, levels=best.levels)

@@ -41,7 +41,7 @@ class Settings:
     seed: int = 0  #: seed of the first run; run i uses seed + i
     restarts: int = 1  #: independent starts, all reported best first
     objective: str = "feasible"  #: "feasible" (beam, repair, feasible first) or "paper" (Alg. 1)
-    beam: int = 3  #: "feasible": grasps kept on the beam's first level, halved per level down
+    beam: int = 3  #: "feasible": grasps the run carries from its entry level down to level 0
     time_budget: float | None = None  #: seconds of anytime search; replaces `restarts`
     workers: int = 0  #: processes for the runs (0: one per core)
     exhaustive: bool = False  #: evaluate every candidate exactly (same grasps, slower)

@@ -138,10 +138,36 @@ def test_default_run_returns_the_best_feasible_grasp_it_met(bean_hierarchy):
             assert run.quality == pytest.approx(q, abs=1e-9) and run.reachability == pytest.approx(r)
 
 
-def test_beam_widths_halve_down_to_one():
-    assert multilevel.beam_widths(3, 5) == [3, 2, 1, 1, 1]
-    assert multilevel.beam_widths(4, 3) == [4, 2, 1]
-    assert multilevel.beam_widths(1, 2) == [1, 1]
+def _descend(problem, grasp, entry):
+    """One strand by hand: a climb on `entry`, then extend and climb on every level down to 0."""
+    for lv in range(entry, -1, -1):
+        if lv < entry:
+            grasp = problem.extend(grasp, lv)
+        climb = problem.refine(grasp, lv)[0]
+        grasp = climb.faces
+    return climb
+
+
+def test_the_beam_compares_its_strands_on_level_0():
+    """Every strand is carried to level 0 (a coarse level's ranking of strands often misleads), so
+    the run is at least as good as the best of its strands descended one by one. (At r = 0.33 on
+    this hierarchy a beam halved on the way down, 3-2-1-1, kept the wrong strand on 18 of 20 seeds.)"""
+    h = hier.build(meshmod.prepare(*bean(3)), steps=3, top_faces=60)
+    for reach in (0.5, 0.33):
+        problem = problem_for(h, reach=reach)
+        entry = problem.entry_level()
+        for seed in range(8):
+            start = multilevel.starts_for(problem, 3, seed)[0]
+            anchor = start
+            for lv in range(problem.top - 1, entry - 1, -1):
+                anchor = problem.extend(anchor, lv)
+            objective = problem.objective(entry)
+            strands = [multilevel.face_start(objective, 3, int(anchor[0]))]
+            strands += list(multilevel.beam_starts(problem, 3, np.random.default_rng([seed, 1]), 2, entry, objective))
+            ends = [_descend(problem, g, entry) for g in strands]
+            feasible = [c.quality for c in ends if problem.feasible(c.quality, c.reachability)]
+            run = multilevel.run_one(problem, start, seed)
+            assert run.feasible and run.quality >= max(feasible) - 1e-12, (reach, seed)
 
 
 def test_beam_of_one_is_alg1_plus_repair(bean_hierarchy):

@@ -57,7 +57,7 @@ Objective = Annotated[
 Beam = Annotated[
     int,
     typer.Option(
-        "--beam", min=1, max=64, help="'feasible' objective: grasps kept on the beam's first level, halved per level."
+        "--beam", min=1, max=64, help="'feasible' objective: grasps the run carries from its entry level to level 0."
     ),
 ]
 TimeBudget = Annotated[
