@@ -28,6 +28,15 @@ evaluation of such a grasp is Q = 0 as well. Cheaper necessary conditions prune 
 of a face's k cone edges is its normal (force) and normal wrench (n, (p - z) x n), so if normals
 cannot be separated the cone edges cannot either, and if a deterministic subset of the rows
 cannot be separated neither can all of them. Neither shortcut ever turns a proof into a non-proof.
+
+Before any LP, a cheaper certificate settles the usual case, a closed or nearly closed surface
+whose normals point every way: weights lambda >= 0 summing to 1 with sum_i lambda_i v_i = s bound
+the LP's value, since for every feasible (u, t), t <= -u . s <= |u|_inf |s|_1 <= |s|_1 (LP
+duality: the value is the least |s|_1 over the convex hull of the rows). Wolfe's min-norm-point
+algorithm finds such weights on at most d + 1 rows in a few dozen matrix-vector products; when
+|s|_1, recomputed from the rows with a bound on its rounding error, is <= PROOF_MARGIN, no LP could
+have found a proof and none is run (nor is SciPy's optimizer imported). Any other outcome falls
+through to the LPs, so the certificate only ever skips LPs whose answer is "no proof".
 """
 
 from __future__ import annotations
@@ -43,8 +52,12 @@ from graspkit.quality import FORCE_CLOSURE_TOL, primitive_wrenches
 #: Euclidean distance from the origin that a separating direction must keep every wrench (or
 #: force) at before it counts as a proof: ten times the force-closure tolerance
 PROOF_MARGIN = 10.0 * FORCE_CLOSURE_TOL
-#: rows of the subset LP that screens out meshes with no chance of a proof (closed ones, at once)
+#: rows of the subset LP that screens out meshes with no chance of a proof
 SCREEN_ROWS = 256
+#: most major iterations of Wolfe's algorithm in `hull_certificate` before the LPs decide
+CERTIFICATE_ITERATIONS = 200
+#: try `hull_certificate` before the LPs (False: the LPs alone, to test that both agree)
+CERTIFY = True
 
 
 @dataclass(frozen=True)
@@ -108,13 +121,90 @@ def separating_direction(vectors: np.ndarray) -> tuple[np.ndarray, float, float]
     a_ub = np.hstack([v, np.ones((n, 1))])
     c = np.zeros(d + 1)
     c[-1] = -1.0
-    from scipy.optimize import linprog  # imported here: closed meshes never get this far
+    from scipy.optimize import linprog  # imported here: `hull_certificate` settles closed meshes
 
     res = linprog(c, A_ub=a_ub, b_ub=np.zeros(n), bounds=[(-1.0, 1.0)] * d + [(None, 1.0)], method="highs")
     if res.status != 0 or res.x is None or -res.fun <= 0.0:
         return None
     u = res.x[:d] / np.linalg.norm(res.x[:d])
     return u, separation_margin(v, u), float(-res.fun)
+
+
+def _min_norm_weights(v: np.ndarray, stop: float, iterations: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """Wolfe's min-norm-point algorithm on the convex hull of the rows of v (N, d), stopped as
+    soon as the current point x has |x|_1 <= stop: (row indices, weights > 0 summing to 1), or
+    None when the hull's least-norm point is farther (or the iterations or the arithmetic give out).
+    """
+    norms = np.einsum("ij,ij->i", v, v)
+    scale = float(norms.max())
+    if scale == 0.0:
+        return np.zeros(1, dtype=np.int64), np.ones(1)
+    support = [int(np.argmin(norms))]
+    lam = np.ones(1)
+    x = v[support[0]].copy()
+    for _ in range(iterations):
+        if np.abs(x).sum() <= stop:
+            return np.asarray(support, dtype=np.int64), lam
+        dots = v @ x
+        j = int(np.argmin(dots))
+        if float(x @ x) - float(dots[j]) <= 1e-12 * scale or j in support:
+            return None  # x is (numerically) the least-norm point of the hull, and it is not the origin
+        support.append(j)
+        lam = np.append(lam, 0.0)
+        while True:  # minor cycle: the affine minimiser of the support, or a step towards it
+            p = v[support]
+            k = len(support)
+            a = np.ones((k + 1, k + 1))
+            a[:k, :k] = p @ p.T
+            a[k, k] = 0.0
+            b = np.zeros(k + 1)
+            b[k] = 1.0
+            try:
+                mu = np.linalg.solve(a, b)[:k]
+            except np.linalg.LinAlgError:
+                return None
+            if not np.all(np.isfinite(mu)):
+                return None
+            if mu.min() > 0.0:
+                lam = mu
+                break
+            drop = mu <= 0.0
+            gap = lam[drop] - mu[drop]
+            step = float(np.min(np.where(gap > 0.0, lam[drop] / np.where(gap > 0.0, gap, 1.0), 0.0)))
+            lam = lam + step * (mu - lam)
+            keep = lam > 1e-15
+            keep[np.flatnonzero(drop)[np.argmin(lam[drop])]] = False  # the weight that reached 0
+            if not keep.any():
+                return None
+            support = [s for s, kept in zip(support, keep, strict=True) if kept]
+            lam = lam[keep] / lam[keep].sum()
+        x = lam @ v[support]
+    return None
+
+
+def hull_certificate(vectors: np.ndarray, margin: float = PROOF_MARGIN) -> tuple[np.ndarray, np.ndarray] | None:
+    """Weights on rows of `vectors` (N, d) proving that no direction u with |u|_inf <= 1 separates
+    them from the origin by more than `margin` (module docstring): (row indices, weights >= 0
+    summing to 1) with |sum_i w_i v_i|_1 plus its worst rounding error <= margin, checked here
+    from the rows themselves, or None when none was found (which proves nothing either way).
+    """
+    v = np.asarray(vectors, dtype=np.float64)
+    if v.ndim != 2 or not len(v) or not np.isfinite(v).all():
+        return None
+    found = _min_norm_weights(v, 0.25 * margin, CERTIFICATE_ITERATIONS)
+    if found is None:
+        return None
+    rows, weights = found
+    weights = np.maximum(weights, 0.0)
+    total = float(weights.sum())
+    if total <= 0.0:
+        return None
+    terms = weights[:, None] * v[rows]
+    residual = float(np.abs(terms.sum(axis=0)).sum()) / total
+    rounding = 4.0 * (len(rows) + 2) * np.finfo(np.float64).eps * float(np.abs(terms).sum()) / total
+    if residual + rounding > margin:
+        return None
+    return rows, weights / total
 
 
 def _separable(vectors: Callable[[], np.ndarray], necessary: np.ndarray) -> tuple[np.ndarray, float] | None:
@@ -124,8 +214,11 @@ def _separable(vectors: Callable[[], np.ndarray], necessary: np.ndarray) -> tupl
     vectors are. A direction with Euclidean margin t > PROOF_MARGIN, scaled to |u|_inf = 1, has an
     LP value >= t on every subset of the rows, so screening a subset of `necessary`, then all of
     it, by LP value loses no proof; only the final answer needs the recomputed margin. `vectors`
-    is called only when both screens pass.
+    is called only when both screens pass. A `hull_certificate` for `necessary` (value <= PROOF_MARGIN
+    on all of it, so the second screen would fail) ends the search before any LP.
     """
+    if CERTIFY and hull_certificate(necessary) is not None:
+        return None
     for rows in (necessary[:: max(1, len(necessary) // SCREEN_ROWS)], necessary):
         found = separating_direction(rows)
         if found is None or found[2] <= PROOF_MARGIN:

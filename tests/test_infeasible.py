@@ -168,3 +168,81 @@ def test_cli_cap_exits_0_with_the_reason_in_the_json(tmp_path):
     assert doc["infeasible"]["proof"] == "force half-space" and doc["infeasible"]["faces"] > 0
     assert doc["evaluations"] <= 3 * len(doc["runs"][0]["levels"])
     assert "infeasible: no force-closed grasp exists" in res.stdout
+
+
+# --------------------------------------------------------------------------- the LP-free certificate
+
+
+def _both_ways(monkeypatch, *args):
+    """prove_no_force_closure with the hull certificate and with the LPs alone."""
+    monkeypatch.setattr(infeasibility, "CERTIFY", True)
+    fast = prove_no_force_closure(*args)
+    monkeypatch.setattr(infeasibility, "CERTIFY", False)
+    slow = prove_no_force_closure(*args)
+    monkeypatch.setattr(infeasibility, "CERTIFY", True)
+    return fast, slow
+
+
+def test_hull_certificate_bounds_the_lp_value():
+    rng = np.random.default_rng(3)
+    for d in (3, 6):
+        for _ in range(40):
+            v = rng.normal(size=(int(rng.integers(2, 200)), d)) + rng.uniform(0, 2) * rng.normal(size=d)
+            cert = infeasibility.hull_certificate(v)
+            found = separating_direction(v)
+            if cert is not None:  # weights on rows, summing to 1, whose combination is ~ the origin
+                rows, w = cert
+                assert np.all(w >= 0) and abs(w.sum() - 1) < 1e-12 and len(rows) <= d + 1
+                assert np.abs(w @ v[rows]).sum() <= PROOF_MARGIN
+                assert found is None or found[2] <= PROOF_MARGIN  # so no LP finds a proof
+            if found is not None and found[2] > PROOF_MARGIN:
+                assert cert is None
+
+
+@pytest.mark.parametrize("shape", [icosphere(2), box((1.0, 0.6, 0.4), 3)], ids=["sphere", "box"])
+def test_closed_shapes_are_settled_by_the_certificate_without_an_lp(shape, monkeypatch):
+    level = hier.make_level(*shape)
+    center = shape[0].mean(axis=0)
+    assert infeasibility.hull_certificate(level.normals) is not None
+    wrenches = np.concatenate([level.normals, np.cross(level.midpoints - center, level.normals)], axis=1)
+    assert infeasibility.hull_certificate(wrenches) is not None
+
+    def no_lp(_):
+        raise AssertionError("an LP ran on a closed shape")
+
+    monkeypatch.setattr(infeasibility, "separating_direction", no_lp)
+    assert prove_no_force_closure(level.midpoints, level.normals, center, mu=1.0, edges=8) is None
+
+
+def test_sets_without_grasps_are_still_proven_and_agree_with_the_lps(monkeypatch):
+    rng = np.random.default_rng(4)
+    proven = 0
+    for trial in range(150):
+        n_rows = int(rng.integers(3, 150))
+        spread = rng.uniform(0.0, np.pi)  # normals within `spread` of -z: from a flat patch to a sphere
+        tilt, turn = spread * np.sqrt(rng.random(n_rows)), 2 * np.pi * rng.random(n_rows)
+        normals = np.stack([np.sin(tilt) * np.cos(turn), np.sin(tilt) * np.sin(turn), -np.cos(tilt)], axis=1)
+        points = -normals * rng.uniform(0.5, 1.5, (n_rows, 1)) if trial % 2 else rng.normal(size=(n_rows, 3))
+        mu, edges = float(rng.choice([0.2, 0.5, 1.0, 2.0])), int(rng.choice([4, 8]))
+        fast, slow = _both_ways(monkeypatch, points, normals, np.zeros(3), mu, edges)
+        assert (fast is None) == (slow is None)
+        if fast is not None:
+            proven += 1
+            assert fast.to_dict() == slow.to_dict()
+    assert proven > 20
+    for shape in (spherical_cap(), spherical_cap(40.0, 2)):  # open caps: proven, as before
+        level = hier.make_level(*shape)
+        fast, slow = _both_ways(monkeypatch, level.midpoints, level.normals, shape[0].mean(axis=0), 1.0, 8)
+        assert fast is not None and fast.to_dict() == slow.to_dict()
+
+
+def test_a_closed_mesh_run_imports_no_optimizer(tmp_path):
+    mesh = tmp_path / "sphere.off"
+    write_off(str(mesh), *icosphere(2))
+    probe = (
+        "import sys, graspkit; graspkit.synthesize(sys.argv[1], workers=1, cache=False);"
+        "print('scipy.optimize' in sys.modules)"
+    )
+    res = subprocess.run([sys.executable, "-c", probe, str(mesh)], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == "False"
