@@ -232,12 +232,15 @@ def entries(group: str) -> dict[str, Entry]:
 
 
 _SCANNED: dict[tuple[Any, ...], dict[str, list[Any]]] = {}
+#: `_installed`'s answers for the scan in `_SCANNED` (entries keep their loaded factories)
+_INSTALLED: dict[str, dict[str, Entry]] = {}
 
 
 def _entry_points() -> dict[str, list[Any]]:
     """Every installed ``graspkit.*`` entry point by group. Scanning the installed distributions
-    costs tens of milliseconds, so the scan is kept until `sys.path` or one of its directories
-    changes (a plugin installed or put on the path meanwhile is seen)."""
+    costs tens of milliseconds, so the scan (one pass over the distributions for all groups) is
+    kept until `sys.path` or one of its directories changes (a plugin installed or put on the
+    path meanwhile is seen)."""
     import os
     import sys
 
@@ -249,14 +252,16 @@ def _entry_points() -> dict[str, list[Any]]:
 
     key = tuple((p, stamp(p)) for p in sys.path)
     if key not in _SCANNED:
-        found = {f"graspkit.{g}": list(metadata.entry_points(group=f"graspkit.{g}")) for g in GROUPS}
+        every = metadata.entry_points()
+        found = {f"graspkit.{g}": list(every.select(group=f"graspkit.{g}")) for g in GROUPS}
         _SCANNED.clear()
+        _INSTALLED.clear()
         _SCANNED[key] = found
     return _SCANNED[key]
 
 
 def _installed(group: str) -> dict[str, Entry]:
-    """The strategies of a group registered by entry points, by name.
+    """The strategies of a group registered by entry points, by name (built once per scan).
 
     graspkit's own names cannot be taken over: another distribution registering one is ignored
     (and listed as such). Two other distributions registering the same name are a clash: the
@@ -264,10 +269,19 @@ def _installed(group: str) -> dict[str, Entry]:
     """
     if group not in GROUPS:
         raise KeyError(group)
+    points = _entry_points().get(f"graspkit.{group}", ())
+    if group in _INSTALLED:
+        return _INSTALLED[group]
     found: dict[str, Entry] = {}
-    for ep in _entry_points().get(f"graspkit.{group}", ()):
+    dists: dict[int, tuple[str, str]] = {}  # reading a distribution's METADATA once, not per entry point
+    for ep in points:
         dist = getattr(ep, "dist", None)
-        name, version = (dist.name, dist.version) if dist else ("?", "?")
+        if dist is None:
+            name, version = "?", "?"
+        elif id(dist) in dists:
+            name, version = dists[id(dist)]
+        else:
+            name, version = dists.setdefault(id(dist), (dist.name, dist.version))
         entry = Entry(group, ep.name, ep.value, name, version, ep)
         old = found.get(ep.name)
         if old is None:
@@ -279,6 +293,7 @@ def _installed(group: str) -> dict[str, Entry]:
         else:  # graspkit's own arrives after a plugin's: it wins
             entry.shadows = [old.source, *old.shadows]
             found[ep.name] = entry
+    _INSTALLED[group] = found
     return found
 
 
