@@ -62,6 +62,8 @@ DEFAULT_RADIUS = 0.05
 DEFAULT_TOLERANCE = 0.05
 #: a coarse face is feasible when at least this fraction of its level-0 area is feasible
 COARSE_FRACTION = 0.5
+#: most contacts left open by the prefilter that get an fcl model of only the triangles near them
+LOCAL_QUERIES = 2000
 
 
 @dataclass(frozen=True)
@@ -174,7 +176,7 @@ def coarse_feasible(
     from scipy.spatial import cKDTree
 
     n = len(coarse_features)
-    _, rep = cKDTree(coarse_features).query(level0_features, k=1)
+    _, rep = cKDTree(coarse_features).query(level0_features, k=1, workers=-1)  # exact on every core
     ok = np.asarray(level0_feasible, dtype=bool)
     total = np.bincount(rep, weights=level0_area, minlength=n)
     good = np.bincount(rep, weights=level0_area * ok, minlength=n)
@@ -264,21 +266,77 @@ def _rotation_to(u: np.ndarray) -> np.ndarray:
     return np.eye(3) + k + k @ k / (1.0 + c)
 
 
+def near_faces(
+    centroids: np.ndarray, radii: np.ndarray, tips: np.ndarray, backs: np.ndarray, reach: float
+) -> np.ndarray:
+    """(F,) True for the triangles (centroids, bounding radii about them) that may come within
+    `reach` of a fingertip axis [tip, back]: every triangle point within `reach` of an axis is in.
+
+    A shrunk fingertip is `shrink` from its own contact face, so with `reach` the fingertip
+    radius no other triangle can be nearer than that face or touch it: fcl's collisions and
+    distances against these triangles equal those against the whole mesh.
+    """
+    near = np.zeros(len(centroids), dtype=bool)
+    if len(tips) <= 8:
+        for tip, back in zip(tips, backs, strict=True):
+            near |= segment_distance(centroids, centroids, tip[None], back[None]) - radii <= reach
+        return near
+    from scipy.spatial import cKDTree
+
+    mid, half = 0.5 * (tips + backs), 0.5 * np.linalg.norm(backs - tips, axis=1)
+    slack = float(radii.max()) * (1.0 + 1e-9) + 1e-12
+    for i, rows in enumerate(cKDTree(centroids).query_ball_point(mid, half + reach + slack)):
+        rows = np.asarray(rows, dtype=np.int64)
+        if len(rows):
+            d = segment_distance(centroids[rows], centroids[rows], tips[i][None], backs[i][None])
+            near[rows[d - radii[rows] <= reach]] = True
+    return near
+
+
 class ObjectModel:
-    """The level-0 mesh as an fcl BVH, queried by fingertips placed at contacts."""
+    """The level-0 mesh as an fcl BVH (built when first queried), queried by fingertips placed at contacts."""
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray) -> None:
         import fcl
 
         self._fcl = fcl
-        bvh = fcl.BVHModel()
-        bvh.beginModel(len(vertices), len(faces))
-        bvh.addSubModel(np.ascontiguousarray(vertices, dtype=np.float64), np.ascontiguousarray(faces, dtype=np.int32))
-        bvh.endModel()
-        self.object = fcl.CollisionObject(bvh, fcl.Transform())
         self._vertices, self._faces = np.asarray(vertices), np.asarray(faces)
+        self._object: Any = None
         self._scene: Any = None
         self.fcl_queries = 0  # fcl queries made by the last `collides`
+
+    @property
+    def built(self) -> bool:
+        """Whether the BVH of the whole mesh exists (queries after the first cost no build)."""
+        return self._object is not None
+
+    @property
+    def object(self) -> Any:
+        """The fcl collision object of the whole mesh."""
+        if self._object is None:
+            fcl = self._fcl
+            bvh = fcl.BVHModel()
+            bvh.beginModel(len(self._vertices), len(self._faces))
+            bvh.addSubModel(
+                np.ascontiguousarray(self._vertices, dtype=np.float64),
+                np.ascontiguousarray(self._faces, dtype=np.int32),
+            )
+            bvh.endModel()
+            self._object = fcl.CollisionObject(bvh, fcl.Transform())
+        return self._object
+
+    def local(self, points: np.ndarray, inward_normals: np.ndarray, finger: Fingertip) -> ObjectModel:
+        """A model of just the triangles that can matter to fingertips at these contacts
+        (`near_faces`: same collisions and distances), or this one when most of them can."""
+        corners = self._vertices[self._faces]
+        centroids = corners.mean(axis=1)
+        radii = np.linalg.norm(corners - centroids[:, None], axis=2).max(axis=1)
+        tips, backs = fingertip_segments(points, inward_normals, finger)
+        near = near_faces(centroids, radii, tips, backs, finger.radius * (1.0 + 1e-9) + 1e-12)
+        if self.built or near.mean() > 0.5:
+            return self
+        used, inverse = np.unique(self._faces[near], return_inverse=True)
+        return ObjectModel(self._vertices[used], inverse.reshape(-1, 3))
 
     def _fingertip(self, finger: Fingertip) -> Any:
         fcl = self._fcl
@@ -304,8 +362,9 @@ class ObjectModel:
     def distances(self, query: np.ndarray) -> np.ndarray:
         """Exact unsigned distances of points (Q, 3) to the mesh (Open3D's raycasting scene, float32)."""
         if self._scene is None:
-            import open3d as o3d
+            from graspkit.hierarchy import import_open3d
 
+            o3d = import_open3d()
             self._scene = o3d.t.geometry.RaycastingScene()
             self._scene.add_triangles(self._vertices.astype(np.float32), self._faces.astype(np.uint32))
         q = np.ascontiguousarray(query, dtype=np.float32)
@@ -330,7 +389,11 @@ class ObjectModel:
             out[decided] = hit[decided]
             todo = np.flatnonzero(~decided)
         self.fcl_queries = len(todo)
-        out[todo] = self._fcl_collides(points[todo], inward_normals[todo], finger)
+        if len(todo):
+            # the few contacts the prefilter leaves open need only the triangles near them
+            local = prefilter and not self.built and len(todo) <= LOCAL_QUERIES
+            model = self.local(points[todo], inward_normals[todo], finger) if local else self
+            out[todo] = model._fcl_collides(points[todo], inward_normals[todo], finger)
         return out
 
     def _fcl_collides(self, points: np.ndarray, inward_normals: np.ndarray, finger: Fingertip) -> np.ndarray:
@@ -395,12 +458,8 @@ class Feasibility:
             self._spheres = (centroids, np.linalg.norm(corners - centroids[:, None], axis=2).max(axis=1))
         centroids, radii = self._spheres
         tips, backs = fingertip_segments(points, inward_normals, self.finger)
-        reach = self.finger.radius * (1.0 + 1e-9) + 1e-12
-        near = np.zeros(len(faces), dtype=bool)
-        for tip, back in zip(tips, backs, strict=True):
-            d = segment_distance(centroids, centroids, tip[None], back[None])
-            near |= d - radii <= reach
-        if near.mean() > 0.5 or self._model is not None:
+        near = near_faces(centroids, radii, tips, backs, self.finger.radius * (1.0 + 1e-9) + 1e-12)
+        if near.mean() > 0.5 or (self._model is not None and self._model.built):
             return self.model
         used, inverse = np.unique(faces[near], return_inverse=True)
         return ObjectModel(vertices[used], inverse.reshape(-1, 3))

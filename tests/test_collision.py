@@ -370,3 +370,26 @@ def test_clearances_on_the_local_triangles_equal_the_whole_mesh(shape, finger):
     assert cleared > 0
     if shape == "star" and finger.radius >= 0.3:
         assert collided > 0  # the penetration depths were compared too
+
+
+@pytest.mark.parametrize("finger", [col.Fingertip(0.05), col.Fingertip(0.3), col.Fingertip(0.12, 0.3)])
+def test_collisions_on_the_local_triangles_equal_the_whole_mesh(finger):
+    m = meshmod.prepare(*star(2))
+    model = col.ObjectModel(m.vertices, m.faces)
+    rng = np.random.default_rng(6)
+    hits = 0
+    for count in (3, 20):  # a loop over few fingertips, a k-d tree for more
+        for _ in range(10):
+            faces = rng.choice(len(m.faces), size=count, replace=False)
+            p, n = m.midpoints[faces], m.inward_normals[faces]
+            local = model.local(p, n, finger)
+            want = model._fcl_collides(p, n, finger)
+            if local is not model:
+                assert len(local._faces) < len(m.faces) and not local.built
+            assert np.array_equal(local._fcl_collides(p, n, finger), want)
+            hits += int(want.sum())
+    assert hits > 0 or finger.radius < 0.1
+    assert model.built  # the whole mesh's BVH was built for the comparison only
+    fresh = col.ObjectModel(m.vertices, m.faces)
+    assert np.array_equal(fresh.collides(m.midpoints, m.inward_normals, finger),
+                          model.collides(m.midpoints, m.inward_normals, finger, prefilter=False))  # fmt: skip

@@ -1,0 +1,79 @@
+"""What a command imports (issue 16, target 1): lazily only what it uses. Nothing is timed here."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from graspkit.shapes import icosphere, write_off
+
+
+def modules_after(code: str, *args: str) -> dict:
+    """Run `code` in a fresh interpreter, then report which of some heavy modules it imported."""
+    probe = (
+        f"import sys, json\n{code}\n"
+        "print(json.dumps({m: m in sys.modules for m in ('open3d', 'dash', 'plotly', 'scipy.optimize', "
+        "'numba', 'numpy', 'fcl')}))"
+    )
+    res = subprocess.run([sys.executable, "-c", probe, *args], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def test_open3d_comes_without_its_plotly_front_end_until_it_is_used():
+    code = (
+        "from graspkit.hierarchy import import_open3d\n"
+        "o3d = import_open3d()\n"
+        "assert 'dash' not in sys.modules and 'plotly' not in sys.modules\n"
+        "assert import_open3d() is o3d and sys.modules['open3d'] is o3d\n"
+        "fig = o3d.visualization.get_plotly_fig([o3d.geometry.TriangleMesh.create_sphere()])\n"
+        "assert type(fig).__name__ == 'Figure'\n"
+        "assert callable(o3d.visualization.draw_plotly)  # Open3D's function, as without the stand-in\n"
+        "assert callable(sys.modules['open3d.visualization.draw_plotly'].get_mesh_object)  # the real module\n"
+    )
+    seen = modules_after(code)
+    assert seen["open3d"] and seen["plotly"]
+
+
+def test_decimation_imports_no_plotting_package():
+    code = (
+        "import numpy as np\n"
+        "from graspkit import hierarchy\n"
+        "from graspkit.shapes import icosphere\n"
+        "v, f = icosphere(2)\n"
+        "hierarchy.decimate(v, f, 40)\n"
+    )
+    seen = modules_after(code)
+    assert seen["open3d"] and not seen["dash"] and not seen["plotly"]
+
+
+@pytest.mark.parametrize("command", [["--help"], ["plugins"]])
+def test_help_and_plugins_import_no_numerics_beyond_numpy(command):
+    code = (
+        "sys.argv = ['graspkit', *sys.argv[1:]]\n"
+        "from graspkit.cli import main\n"
+        "try:\n    main()\nexcept SystemExit:\n    pass\n"
+    )
+    seen = modules_after(code, *command)
+    assert not seen["open3d"] and not seen["numba"] and not seen["scipy.optimize"] and not seen["fcl"]
+    if command == ["--help"]:
+        assert not seen["numpy"]
+
+
+def test_a_cached_run_imports_neither_open3d_nor_the_optimizer(tmp_path):
+    mesh, cache = tmp_path / "sphere.off", tmp_path / "cache"
+    write_off(str(mesh), *icosphere(3))
+    code = (
+        "import os\n"
+        f"os.environ['GRASPKIT_CACHE'] = {str(cache)!r}\n"
+        "sys.argv = ['graspkit', 'run', *sys.argv[1:]]\n"
+        "from graspkit.cli import main\n"
+        "try:\n    main()\nexcept SystemExit as exc:\n    assert not exc.code, exc.code\n"
+    )
+    first = modules_after(code, str(mesh), "-q", "--workers", "1")
+    assert first["open3d"] and not first["dash"]  # decimated and fingertip-checked, without plotly
+    again = modules_after(code, str(mesh), "-q", "--workers", "1")
+    assert not again["open3d"] and not again["scipy.optimize"] and again["fcl"]  # fcl: the clearances
