@@ -100,24 +100,25 @@ def _load(target: Path, entry_key: str) -> tuple[meshmod.Mesh, hier.Hierarchy]:
         payload = {name: z[name] for name in z.files if name != "meta"}
         if meta.get("checksum") != checksum(payload):
             raise InvalidEntry("its payload does not match its checksum")
-        _check_indices(payload, int(meta["levels"]))
-        mesh = meshmod.Mesh(
-            z["vertices"],
-            z["faces"],
-            bool(meta["closed"]),
-            z["centroid"],
-            float(meta["scale"]),
-            tuple(meta["notes"]),
-            z["source_faces"],
-        )
-        levels = []
-        for i in range(int(meta["levels"])):
-            v, f = z[f"v{i}"], z[f"f{i}"]
-            n = len(f)
-            adjacency = sp.csr_matrix((np.ones(len(z[f"ix{i}"])), z[f"ix{i}"], z[f"ip{i}"]), shape=(n, n))
-            levels.append(hier.Level(v, f, v[f].mean(axis=1), -meshmod.face_normals(v, f), adjacency))
-        nearest = tuple(z[f"nn{i}"] for i in range(int(meta["levels"]) - 1))
-        return mesh, hier.Hierarchy(tuple(levels), z["center"], tuple(meta["hierarchy_notes"]), nearest)
+    z = payload  # every array read (and decompressed) once
+    _check_indices(z, int(meta["levels"]))
+    mesh = meshmod.Mesh(
+        z["vertices"],
+        z["faces"],
+        bool(meta["closed"]),
+        z["centroid"],
+        float(meta["scale"]),
+        tuple(meta["notes"]),
+        z["source_faces"],
+    )
+    levels = []
+    for i in range(int(meta["levels"])):
+        v, f = z[f"v{i}"], z[f"f{i}"]
+        n = len(f)
+        adjacency = sp.csr_matrix((np.ones(len(z[f"ix{i}"])), z[f"ix{i}"], z[f"ip{i}"]), shape=(n, n))
+        levels.append(hier.Level(v, f, v[f].mean(axis=1), -meshmod.face_normals(v, f), adjacency))
+    nearest = tuple(z[f"nn{i}"] for i in range(int(meta["levels"]) - 1))
+    return mesh, hier.Hierarchy(tuple(levels), z["center"], tuple(meta["hierarchy_notes"]), nearest)
 
 
 def _check_indices(z: dict[str, np.ndarray], levels: int) -> None:

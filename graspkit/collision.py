@@ -144,6 +144,17 @@ def segment_distance(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndar
     return np.linalg.norm(gap, axis=-1)
 
 
+def point_segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distances of points (N, 3) to the segment [a, b] (a point when a == b): (N,)."""
+    d = b - a
+    rel = points - a
+    length2 = float(d @ d)
+    if length2 > 0.0:
+        t = np.clip(rel @ (d / length2), 0.0, 1.0)
+        rel = rel - t[:, None] * d
+    return np.sqrt(np.einsum("ij,ij->i", rel, rel))
+
+
 def pairwise_gap(tips: np.ndarray, backs: np.ndarray, rows: np.ndarray, radius: float) -> np.ndarray:
     """Smallest surface separation between the fingertips of each grasp, (P, m) rows -> (P,).
 
@@ -279,7 +290,7 @@ def near_faces(
     near = np.zeros(len(centroids), dtype=bool)
     if len(tips) <= 8:
         for tip, back in zip(tips, backs, strict=True):
-            near |= segment_distance(centroids, centroids, tip[None], back[None]) - radii <= reach
+            near |= point_segment_distance(centroids, tip, back) - radii <= reach
         return near
     from scipy.spatial import cKDTree
 

@@ -393,3 +393,11 @@ def test_collisions_on_the_local_triangles_equal_the_whole_mesh(finger):
     fresh = col.ObjectModel(m.vertices, m.faces)
     assert np.array_equal(fresh.collides(m.midpoints, m.inward_normals, finger),
                           model.collides(m.midpoints, m.inward_normals, finger, prefilter=False))  # fmt: skip
+
+
+def test_point_segment_distance_matches_the_segment_distance():
+    rng = np.random.default_rng(7)
+    pts = rng.normal(size=(500, 3))
+    for a, b in [(rng.normal(size=3), rng.normal(size=3)), (np.ones(3), np.ones(3))]:
+        want = col.segment_distance(pts, pts, a[None], b[None])
+        assert np.allclose(col.point_segment_distance(pts, a, b), want, rtol=0, atol=1e-12)
