@@ -90,19 +90,22 @@ def _arrays(source: Any, label: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 def mesh_and_hierarchy(
-    source: Any, settings: Settings, name: str | None = None
+    source: Any, settings: Settings, name: str | None = None, on_mesh: Callable[[Mesh], None] | None = None
 ) -> tuple[str, Mesh, Hierarchy, dict[str, Any]]:
-    """(label, mesh, hierarchy, loading info) for a source; files go through the on-disk cache."""
+    """(label, mesh, hierarchy, loading info) for a source; files go through the on-disk cache.
+    `on_mesh(mesh)` is called before a hierarchy is built (not when it comes from the cache)."""
     from graspkit import hierarchy as hier
     from graspkit.cache import load_hierarchy
 
     if isinstance(source, str | os.PathLike):
         path = str(source)
-        model, hierarchy, loading = load_hierarchy(path, settings.levels, settings.top_faces, settings.cache)
+        model, hierarchy, loading = load_hierarchy(path, settings.levels, settings.top_faces, settings.cache, on_mesh)
         return path, model, hierarchy, loading
     t0 = time.perf_counter()
     model = load(source, name)
     t1 = time.perf_counter()
+    if on_mesh is not None:
+        on_mesh(model)
     hierarchy = hier.build(model, settings.levels, settings.top_faces)
     loading = {"load_s": t1 - t0, "hierarchy_s": time.perf_counter() - t1, "cache": "off"}
     return name or "<arrays>", model, hierarchy, loading
@@ -155,17 +158,9 @@ def strategies(settings: Settings) -> tuple[Strategies, dict[str, dict[str, Any]
     )
 
 
-def fingertip_masks(
-    path: str, model: Mesh, hierarchy: Hierarchy, settings: Settings, cache_key: str | None = None
-) -> Feasibility | None:
-    """The fingertip model of `settings` (input units) and its per-level masks; None when off.
-
-    With the `cache_key` of the hierarchy's cache entry, the masks are read from and stored beside
-    it, keyed by the fingertip model as well, so a cached run skips the fcl checks.
-    """
-    if not settings.fingertip:
-        return None
-    from graspkit import cache, collision
+def _finger(model: Mesh, settings: Settings) -> Any:
+    """The fingertip of `settings` in the mesh's normalised units; GraspkitError if it is too large."""
+    from graspkit import collision
 
     radius, length = settings.finger_radius, settings.finger_length
     r = collision.DEFAULT_RADIUS if radius is None else radius / model.scale
@@ -175,16 +170,82 @@ def fingertip_masks(
             f"a fingertip of radius {r * model.scale:.4g} and length {length:.4g} is larger than the object "
             f"(radius {model.scale:.4g}; limits: radius 1x, length 10x the object's radius)",
         )
-    finger = collision.Fingertip(r, length / model.scale)
+    return collision.Fingertip(r, length / model.scale)
+
+
+#: level-0 faces from which a first run checks level 0's fingertips in a child process while it
+#: builds the hierarchy (smaller meshes check in a fraction of the fork's cost)
+OVERLAP_FACES = 20_000
+
+
+class _EarlyFingertip:
+    """`mesh_and_hierarchy`'s `on_mesh`: starts the level-0 fingertip check (`collision.Level0Check`)
+    beside the hierarchy's build, when the run may use a second core (`--workers` other than 1)."""
+
+    def __init__(self, settings: Settings) -> None:
+        self.settings = settings
+        self.check: Any = None
+
+    def __call__(self, model: Mesh) -> None:
+        from graspkit import collision
+
+        if len(model.faces) < OVERLAP_FACES:
+            return
+        try:
+            finger = _finger(model, self.settings)
+        except GraspkitError:
+            return  # reported by fingertip_masks, after the hierarchy, as without the overlap
+        try:
+            self.check = collision.Level0Check(model.vertices, model.faces, finger)
+        except (OSError, ValueError):  # no fork here (platform, resources): checked in-process later
+            self.check = None
+
+    def result(self, hierarchy: Hierarchy, finger: Any) -> tuple[np.ndarray, float] | None:
+        check, self.check = self.check, None
+        return None if check is None else check.result(hierarchy.levels[0], finger)
+
+    def close(self) -> None:
+        if self.check is not None:
+            self.check.close()
+            self.check = None
+
+    @staticmethod
+    def wanted(settings: Settings) -> bool:
+        import multiprocessing as mp
+
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+        return settings.fingertip and settings.workers != 1 and cores > 1 and "fork" in mp.get_all_start_methods()
+
+
+def fingertip_masks(
+    path: str,
+    model: Mesh,
+    hierarchy: Hierarchy,
+    settings: Settings,
+    cache_key: str | None = None,
+    early: _EarlyFingertip | None = None,
+) -> Feasibility | None:
+    """The fingertip model of `settings` (input units) and its per-level masks; None when off.
+
+    With the `cache_key` of the hierarchy's cache entry, the masks are read from and stored beside
+    it, keyed by the fingertip model as well, so a cached run skips the fcl checks. `early`: a
+    level-0 check started while the hierarchy was built, used when it checked these contacts.
+    """
+    if not settings.fingertip:
+        return None
+    from graspkit import cache, collision
+
+    finger = _finger(model, settings)
     known = None if cache_key is None else cache.load_masks(cache_key, finger, hierarchy)
-    feas = collision.level_masks(hierarchy, finger, allowed=known)
+    level0 = early.result(hierarchy, finger) if early is not None and known is None else None
+    feas = collision.level_masks(hierarchy, finger, allowed=known, level0=level0)
     if cache_key is not None and known is None:
         cache.save_masks(cache_key, finger, feas.allowed)
     for lv, ok in enumerate(feas.allowed):
         if not ok.any() or (lv == 0 and ok.sum() < settings.contacts):
             raise GraspkitError(
                 path,
-                f"a fingertip of radius {r * model.scale:.4g} (length {length:.4g}) fits on "
+                f"a fingertip of radius {finger.radius * model.scale:.4g} (length {settings.finger_length:.4g}) fits on "
                 f"{int(ok.sum())} of {len(ok)} faces of level {lv}: too large for this object "
                 "(try a smaller --finger-radius or --no-collision)",
             )
@@ -260,9 +321,14 @@ def prepare(source: Any, settings: Settings, log: Log | None = None, name: str |
     """Everything before the search: checked settings, strategies, hierarchy, fingertip, problem."""
     settings.check()
     strat, used = strategies(settings)
-    path, model, hierarchy, loading = mesh_and_hierarchy(source, settings, name)
-    check_work(path, hierarchy, settings.contacts, settings.neighborhood, log)
-    feas = fingertip_masks(path, model, hierarchy, settings, loading.get("key"))
+    early = _EarlyFingertip(settings) if _EarlyFingertip.wanted(settings) else None
+    try:
+        path, model, hierarchy, loading = mesh_and_hierarchy(source, settings, name, on_mesh=early)
+        check_work(path, hierarchy, settings.contacts, settings.neighborhood, log)
+        feas = fingertip_masks(path, model, hierarchy, settings, loading.get("key"), early)
+    finally:
+        if early is not None:
+            early.close()
     return Prepared(path, model, hierarchy, loading, feas, problem(hierarchy, strat, feas), used, settings)
 
 

@@ -13,6 +13,7 @@ import json
 import os
 import stat
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -142,13 +143,18 @@ def _check_indices(z: dict[str, np.ndarray], levels: int) -> None:
 
 
 def load_hierarchy(
-    path: str | os.PathLike, steps: int, top_faces: int, use_cache: bool = True
+    path: str | os.PathLike,
+    steps: int,
+    top_faces: int,
+    use_cache: bool = True,
+    on_mesh: Callable[[meshmod.Mesh], None] | None = None,
 ) -> tuple[meshmod.Mesh, hier.Hierarchy, dict[str, float | str]]:
     """Mesh and hierarchy for a file, from the cache when possible.
 
     Also returns {"load_s", "hierarchy_s", "cache"}, the cache status being hit, miss, off,
     unwritable (built but not stored) or rebuilt (an entry that did not prove itself was replaced;
-    "cache_note" says why).
+    "cache_note" says why). `on_mesh(mesh)` is called when the hierarchy is to be built, before
+    it is (e.g. to start work that needs only the mesh meanwhile).
     """
     t0 = time.perf_counter()
     target, note = None, None
@@ -169,6 +175,8 @@ def load_hierarchy(
                 note = f"cache entry {target} rebuilt: unreadable ({type(exc).__name__})"
     model = meshmod.load(path)
     t1 = time.perf_counter()
+    if on_mesh is not None:
+        on_mesh(model)
     hierarchy = hier.build(model, steps, top_faces)
     t2 = time.perf_counter()
     status = "off" if not use_cache else ("rebuilt" if note else "miss")

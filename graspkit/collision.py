@@ -47,6 +47,7 @@ restricted to allowed faces, every level-0 contact the search returns passed the
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -54,7 +55,7 @@ from typing import Any
 import numpy as np
 
 from graspkit.hierarchy import Hierarchy, Level
-from graspkit.mesh import face_areas
+from graspkit.mesh import face_areas, face_normals
 
 #: default fingertip radius in normalised units (the farthest vertex is at distance 1)
 DEFAULT_RADIUS = 0.05
@@ -480,15 +481,87 @@ class Feasibility:
         return [int((~a).sum()) for a in self.allowed]
 
 
+def _level0_child(send: Any, vertices: np.ndarray, faces: np.ndarray, finger: Fingertip) -> None:
+    """`Level0Check`'s child: the level-0 verdicts and their seconds down the pipe (None on failure)."""
+    import time
+
+    try:
+        if sys.platform.startswith("linux"):  # a SIGTERM when the parent dies: no orphan holding its pipe
+            import ctypes
+            import signal
+
+            try:
+                ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+            except (OSError, AttributeError):
+                pass
+        t0 = time.perf_counter()
+        points, normals = level0_contacts(vertices, faces)
+        ok = ~ObjectModel(vertices, faces).collides(points, normals, finger)
+        send.send((ok, time.perf_counter() - t0))
+    except Exception:
+        send.send(None)
+    finally:
+        send.close()
+
+
+def level0_contacts(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Level 0's contacts as `hierarchy.make_level` derives them: face midpoints, inward normals."""
+    return vertices[faces].mean(axis=1), -face_normals(vertices, faces)
+
+
+class Level0Check:
+    """The level-0 fingertip check of a mesh, run in a forked child process while this one builds
+    the hierarchy (decimation and the level-0 check each take about half a second on a large
+    mesh). `result(level)` returns the verdicts for `level`, or None when the child failed or
+    checked other contacts, and the caller checks in-process as before: same verdicts either way.
+    """
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, finger: Fingertip) -> None:
+        import multiprocessing as mp
+
+        from graspkit.hierarchy import import_open3d
+
+        import_open3d()  # imported once, here: the hierarchy's decimation needs it next, the child inherits it
+        self.finger = finger
+        self.points, self.normals = level0_contacts(vertices, faces)
+        ctx = mp.get_context("fork")
+        self._recv, send = ctx.Pipe(duplex=False)
+        self._proc = ctx.Process(target=_level0_child, args=(send, vertices, faces, finger), daemon=True)
+        self._proc.start()
+        send.close()
+
+    def result(self, level: Level, finger: Fingertip) -> tuple[np.ndarray, float] | None:
+        """(level-0 verdicts, seconds) if the child checked exactly these contacts with this finger."""
+        try:
+            out = self._recv.recv()  # EOFError if the child died without an answer
+        except (EOFError, OSError):
+            out = None
+        self.close()
+        if out is None or finger != self.finger:
+            return None
+        if not (np.array_equal(self.points, level.midpoints) and np.array_equal(self.normals, level.normals)):
+            return None
+        return out
+
+    def close(self) -> None:
+        """Stop the child (if still running) and release the pipe."""
+        if self._proc.is_alive():
+            self._proc.terminate()
+        self._proc.join()
+        self._recv.close()
+
+
 def level_masks(
     hierarchy: Hierarchy,
     finger: Fingertip,
     model: ObjectModel | None = None,
     clock: Callable[[], float] | None = None,
     allowed: list[np.ndarray] | None = None,
+    level0: tuple[np.ndarray, float] | None = None,
 ) -> Feasibility:
     """Check every level-0 face with fcl once, derive the coarse levels' masks, build the filter;
-    with `allowed` (masks computed before, e.g. cached) only the filter is built."""
+    with `allowed` (masks computed before, e.g. cached) only the filter is built; with `level0`
+    ((verdicts, seconds), e.g. from a `Level0Check`) the level-0 check is not repeated."""
     import time
 
     clock = clock or time.perf_counter
@@ -498,10 +571,13 @@ def level_masks(
         return Feasibility(
             finger, allowed, PairFilter(hierarchy, finger), (lv0.vertices, lv0.faces), zeros, True, model
         )
-    t0 = clock()
-    model = model or ObjectModel(lv0.vertices, lv0.faces)
-    ok0 = ~model.collides(lv0.midpoints, lv0.normals, finger)
-    seconds = [clock() - t0]
+    if level0 is not None:
+        ok0, seconds = np.asarray(level0[0], dtype=bool), [float(level0[1])]
+    else:
+        t0 = clock()
+        model = model or ObjectModel(lv0.vertices, lv0.faces)
+        ok0 = ~model.collides(lv0.midpoints, lv0.normals, finger)
+        seconds = [clock() - t0]
     allowed = [ok0]
     area0 = face_areas(lv0.vertices, lv0.faces)
     for lv in hierarchy.levels[1:]:

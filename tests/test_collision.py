@@ -401,3 +401,47 @@ def test_point_segment_distance_matches_the_segment_distance():
     for a, b in [(rng.normal(size=3), rng.normal(size=3)), (np.ones(3), np.ones(3))]:
         want = col.segment_distance(pts, pts, a[None], b[None])
         assert np.allclose(col.point_segment_distance(pts, a, b), want, rtol=0, atol=1e-12)
+
+
+def _untimed(x):
+    """A result document without its timings (anything in seconds) and the worker count."""
+    if isinstance(x, dict):
+        return {k: _untimed(v) for k, v in x.items() if "second" not in k and k not in ("timings", "workers")}
+    return [_untimed(v) for v in x] if isinstance(x, list) else x
+
+
+def _same_result(a, b):
+    assert _untimed(a.doc) == _untimed(b.doc)
+
+
+def test_level0_check_beside_the_hierarchy_gives_the_same_masks_and_result(tmp_path, monkeypatch):
+    import graspkit
+    from graspkit import api
+
+    path = tmp_path / "bean.off"
+    write_off(str(path), *bean(3))
+    used = []
+    inner = col.Level0Check.result
+
+    def spy(self, level, finger):
+        out = inner(self, level, finger)
+        used.append(out is not None)
+        return out
+
+    monkeypatch.setattr(col.Level0Check, "result", spy)
+    monkeypatch.setattr(api, "OVERLAP_FACES", 0)
+    common = dict(levels=2, top_faces=100, cache=False, finger_radius=0.05)
+    alone = graspkit.synthesize(str(path), workers=1, **common)
+    assert used == []  # --workers 1: one process
+    beside = graspkit.synthesize(str(path), workers=2, **common)
+    assert used == [True]
+    _same_result(alone, beside)
+
+    def broken(send, *args):
+        send.send(None)
+        send.close()
+
+    monkeypatch.setattr(col, "_level0_child", broken)
+    fallback = graspkit.synthesize(str(path), workers=2, **common)  # the child failed: checked in-process
+    assert used == [True, False]
+    _same_result(alone, fallback)
