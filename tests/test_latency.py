@@ -16,7 +16,7 @@ def modules_after(code: str, *args: str) -> dict:
     probe = (
         f"import sys, json\n{code}\n"
         "print(json.dumps({m: m in sys.modules for m in ('open3d', 'dash', 'plotly', 'scipy.optimize', "
-        "'numba', 'numpy', 'fcl')}))"
+        "'numba', 'numpy', 'fcl', 'pydantic')}))"
     )
     res = subprocess.run([sys.executable, "-c", probe, *args], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
@@ -59,6 +59,7 @@ def test_help_and_plugins_import_no_numerics_beyond_numpy(command):
     )
     seen = modules_after(code, *command)
     assert not seen["open3d"] and not seen["numba"] and not seen["scipy.optimize"] and not seen["fcl"]
+    assert not seen["pydantic"]  # typer's converters are built when a value needs converting
     if command == ["--help"]:
         assert not seen["numpy"]
 
@@ -77,3 +78,21 @@ def test_a_cached_run_imports_neither_open3d_nor_the_optimizer(tmp_path):
     assert first["open3d"] and not first["dash"]  # decimated and fingertip-checked, without plotly
     again = modules_after(code, str(mesh), "-q", "--workers", "1")
     assert not again["open3d"] and not again["scipy.optimize"] and again["fcl"]  # fcl: the clearances
+
+
+def test_option_values_are_converted_and_refused_as_before(tmp_path):
+    def cli(*args):
+        return subprocess.run([sys.executable, "-m", "graspkit", *args], capture_output=True, text=True, timeout=300)
+
+    for args, words in ((["--contacts", "x"], "Input should be a valid integer"),
+                        (["--reach", "-3"], "greater than or equal to 0")):  # fmt: skip
+        bad = cli("run", *args)
+        assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
+        assert f"graspkit: error: Invalid value for '{args[0]}'" in bad.stderr and words in bad.stderr
+    mesh, out = tmp_path / "sphere.off", tmp_path / "r.json"
+    write_off(str(mesh), *icosphere(2))
+    ok = cli("run", str(mesh), "-m", "3", "--reach", "0.6", "--seed", "4", "--no-cache", "-q", "--workers", "1",
+             "--json", str(out))  # fmt: skip
+    assert ok.returncode == 0, ok.stderr
+    params = json.loads(out.read_text())["params"]
+    assert (params["contacts"], params["reach"], params["seed"]) == (3, 0.6, 4)

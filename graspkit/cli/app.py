@@ -3,9 +3,51 @@
 from __future__ import annotations
 
 import sys
+from dataclasses import dataclass, field
 from typing import Any
 
 import typer
+
+
+def _defer_typer_adapters() -> None:
+    """Let typer build a parameter's converter when a value needs converting, not before.
+
+    typer (0.25 and later) builds a pydantic TypeAdapter for every parameter it processes, even
+    when the value is None and nothing is converted (the --help flag of every command), and the
+    first one imports pydantic (0.1-0.2 s): `graspkit plugins` paid that for nothing. The
+    converter typer would build is built on first use instead, so every value is converted,
+    and every bad value reported, exactly as before. A typer without these internals is left
+    as it is.
+    """
+    try:
+        from typer import core as typer_core
+        from typer._coercion import RuntimeParam
+    except ImportError:
+        return
+    build = getattr(typer_core, "build_runtime_param", None)
+    if build is None or getattr(build, "deferred", False) or not hasattr(RuntimeParam, "_coerce_value"):
+        return
+
+    @dataclass(frozen=True)
+    class Deferred(RuntimeParam):  # type: ignore[misc]
+        descriptor: Any = None
+        built: list[Any] = field(default_factory=list)
+
+        def _coerce_value(self, value: Any, param: Any, ctx: Any) -> Any:
+            if not self.built:
+                self.built.append(build(self.descriptor))
+            return self.built[0]._coerce_value(value, param=param, ctx=ctx)
+
+    def deferred(descriptor: Any) -> Any:
+        return Deferred(
+            parameter_info=descriptor.parameter_info, annotation=descriptor.annotation, descriptor=descriptor
+        )
+
+    deferred.deferred = True  # type: ignore[attr-defined]
+    typer_core.build_runtime_param = deferred
+
+
+_defer_typer_adapters()
 
 app = typer.Typer(
     add_completion=False,
