@@ -197,7 +197,7 @@ class _EarlyFingertip:
             return  # reported by fingertip_masks, after the hierarchy, as without the overlap
         try:
             self.check = collision.Level0Check(model.vertices, model.faces, finger)
-        except (OSError, ValueError):  # no fork here (platform, resources): checked in-process later
+        except Exception:  # no child here (resources, a daemonic process): checked in-process later
             self.check = None
 
     def result(self, hierarchy: Hierarchy, finger: Any) -> tuple[np.ndarray, float] | None:
@@ -214,7 +214,13 @@ class _EarlyFingertip:
         import multiprocessing as mp
 
         cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
-        return settings.fingertip and settings.workers != 1 and cores > 1 and "fork" in mp.get_all_start_methods()
+        return (
+            settings.fingertip
+            and settings.workers != 1
+            and cores > 1
+            and "fork" in mp.get_all_start_methods()
+            and not mp.current_process().daemon  # a daemonic process may not have children
+        )
 
 
 def fingertip_masks(

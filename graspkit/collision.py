@@ -63,6 +63,8 @@ DEFAULT_RADIUS = 0.05
 DEFAULT_TOLERANCE = 0.05
 #: a coarse face is feasible when at least this fraction of its level-0 area is feasible
 COARSE_FRACTION = 0.5
+#: seconds a `Level0Check` waits for its child beyond the hierarchy's build before checking in-process
+LEVEL0_WAIT = 300.0
 #: most contacts left open by the prefilter that get an fcl model of only the triangles near them
 LOCAL_QUERIES = 2000
 
@@ -532,8 +534,18 @@ class Level0Check:
 
     def result(self, level: Level, finger: Fingertip) -> tuple[np.ndarray, float] | None:
         """(level-0 verdicts, seconds) if the child checked exactly these contacts with this finger."""
+        import time
+
+        out = None
+        deadline = time.monotonic() + LEVEL0_WAIT
         try:
-            out = self._recv.recv()  # EOFError if the child died without an answer
+            while True:  # a child that died, or hangs, is replaced by the in-process check
+                if self._recv.poll(0.5):
+                    out = self._recv.recv()
+                    break
+                if not self._proc.is_alive() or time.monotonic() > deadline:
+                    out = self._recv.recv() if self._recv.poll(0) else None
+                    break
         except (EOFError, OSError):
             out = None
         self.close()

@@ -441,7 +441,19 @@ def test_level0_check_beside_the_hierarchy_gives_the_same_masks_and_result(tmp_p
         send.send(None)
         send.close()
 
-    monkeypatch.setattr(col, "_level0_child", broken)
-    fallback = graspkit.synthesize(str(path), workers=2, **common)  # the child failed: checked in-process
-    assert used == [True, False]
-    _same_result(alone, fallback)
+    def dies(send, *args):
+        import os
+
+        os._exit(3)
+
+    def hangs(send, *args):
+        import time
+
+        time.sleep(60)
+
+    monkeypatch.setattr(col, "LEVEL0_WAIT", 0.5)
+    for child in (broken, dies, hangs):  # each time checked in-process instead, to the same result
+        monkeypatch.setattr(col, "_level0_child", child)
+        fallback = graspkit.synthesize(str(path), workers=2, **common)
+        assert used[-1] is False
+        _same_result(alone, fallback)
