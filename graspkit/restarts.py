@@ -9,7 +9,6 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -71,6 +70,8 @@ def run_all(
     problem.warm()  # forked workers inherit the per-level data and the compiled kernels
     ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else None)
     out: list[Run] = []
+    from concurrent.futures import ProcessPoolExecutor  # imported by the runs that use workers
+
     with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=(problem,)) as pool:
         for run in pool.map(_run_task, tasks):
             out.append(run)
@@ -129,6 +130,8 @@ def run_budget(
     problem.warm()
     ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else None)
     done: list[tuple[int, Run]] = []
+    from concurrent.futures import ProcessPoolExecutor  # imported by the runs that use workers
+
     with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=(problem,)) as pool:
         running: dict[Any, tuple[int, float]] = {}
         started = 0
