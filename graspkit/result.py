@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 import os
 import sys
@@ -100,6 +101,8 @@ def build(
     """
     order = ranked(runs, feasible_first=params.get("objective", "feasible") != "paper")
     reach = float(params["reach"])
+    if annotate is not None:  # the best grasp is also runs[0]'s, and restarts may meet one grasp twice
+        annotate = _memo(annotate)
     return {
         "schema": SCHEMA,
         "mesh": {
@@ -118,6 +121,19 @@ def build(
         "infeasible": order[0].infeasible,
         **({} if collision is None else {"collision": collision}),
     }
+
+
+def _memo(annotate: Annotate) -> Annotate:
+    """`annotate`, computed once per grasp (a fresh copy each call)."""
+    seen: dict[tuple[int, ...], dict[str, Any]] = {}
+
+    def once(faces: np.ndarray) -> dict[str, Any]:
+        key = tuple(np.asarray(faces).tolist())
+        if key not in seen:
+            seen[key] = annotate(faces)
+        return copy.deepcopy(seen[key])
+
+    return once
 
 
 def write_json(doc: dict[str, Any], target: str) -> None:

@@ -457,3 +457,23 @@ def test_level0_check_beside_the_hierarchy_gives_the_same_masks_and_result(tmp_p
         fallback = graspkit.synthesize(str(path), workers=2, **common)
         assert used[-1] is False
         _same_result(alone, fallback)
+
+
+def test_each_reported_grasp_is_annotated_once(tmp_path, monkeypatch):
+    import graspkit
+
+    path = tmp_path / "bean.off"
+    write_off(str(path), *bean(2))
+    calls = []
+    inner = col.grasp_report
+
+    def counted(feas, hierarchy, faces, scale):
+        calls.append(tuple(faces.tolist()))
+        return inner(feas, hierarchy, faces, scale)
+
+    monkeypatch.setattr(col, "grasp_report", counted)
+    res = graspkit.synthesize(str(path), levels=1, restarts=2, workers=1, cache=False, finger_radius=0.1)
+    grasps = [tuple(np.asarray(r["grasp"]["faces"]).tolist()) for r in res.doc["runs"]]
+    assert len(calls) == len(set(calls)) == len(set(grasps))  # doc["grasp"] is runs[0]'s: no second check
+    assert res.doc["grasp"] == res.doc["runs"][0]["grasp"] and res.doc["grasp"] is not res.doc["runs"][0]["grasp"]
+    assert res.doc["grasp"]["clearance"] is not res.doc["runs"][0]["grasp"]["clearance"]
