@@ -8,8 +8,8 @@ import sys
 def main() -> None:
     """Import the command line (typer, numpy, ...) under a KeyboardInterrupt guard, then run it."""
     try:
-        from graspkit.cli import main as cli_main
+        from graspkit.cli.app import run_program
     except KeyboardInterrupt:
         sys.stderr.write("graspkit: interrupted\n")
         sys.exit(130)
-    cli_main()
+    run_program()

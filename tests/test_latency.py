@@ -96,3 +96,26 @@ def test_option_values_are_converted_and_refused_as_before(tmp_path):
     assert ok.returncode == 0, ok.stderr
     params = json.loads(out.read_text())["params"]
     assert (params["contacts"], params["reach"], params["seed"]) == (3, 0.6, 4)
+
+
+@pytest.mark.parametrize(("code", "rc", "err"), [("None", 0, ""), ("3", 3, ""), ("'boom'", 1, "boom")])
+def test_the_program_exits_with_mains_code_after_the_exit_handlers(code, rc, err, tmp_path):
+    flag = tmp_path / "handler-ran"
+    probe = (
+        "import atexit, sys, threading, time\n"
+        "import graspkit.cli\n"
+        "app = sys.modules['graspkit.cli.app']  # the module (graspkit.cli.app is also the Typer object)\n"
+        "def fake():\n"
+        f"    atexit.register(lambda: open({str(flag)!r}, 'w').write('yes'))\n"
+        "    threading.Thread(target=lambda: (time.sleep(0.2), print('thread done', flush=True))).start()\n"
+        "    print('written', end='')\n"
+        f"    raise SystemExit({code})\n"
+        "app.main = fake\n"
+        "app.run_program()\n"
+        "print('not reached')\n"
+    )
+    res = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
+    assert res.returncode == rc
+    assert res.stdout.startswith("written") and "thread done" in res.stdout and "not reached" not in res.stdout
+    assert res.stderr.strip() == err
+    assert flag.read_text() == "yes"

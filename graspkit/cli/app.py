@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import atexit
+import os
 import sys
+import threading
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -93,6 +96,37 @@ def _click_exceptions() -> tuple[tuple[type[Exception], ...], tuple[type[BaseExc
     except ImportError:
         pass
     return tuple(usage), tuple(abort)
+
+
+def run_program() -> None:
+    """The `graspkit` program: `main`, then the process ends without tearing the interpreter down.
+
+    Tearing down what a run imported (numba and its compiled kernels, SciPy, fcl, ...) took about
+    0.5 s after every command had finished. Instead the exit handlers run (threads joined, atexit
+    callbacks, e.g. multiprocessing's), the standard streams are flushed and the process exits
+    with `main`'s code, as `sys.exit` would have. Only for the program itself: `main` called from
+    Python still raises SystemExit.
+    """
+    try:
+        main()
+        code: Any = 0
+    except SystemExit as exc:
+        code = exc.code
+    shutdown = getattr(threading, "_shutdown", None)  # what the interpreter does first at exit
+    if shutdown is not None:
+        shutdown()
+    atexit._run_exitfuncs()
+    if code is None:
+        code = 0
+    elif not isinstance(code, int):  # sys.exit("message"): the message on stderr, exit code 1
+        sys.stderr.write(f"{code}\n")
+        code = 1
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe or stream: nothing more can be said
+            pass
+    os._exit(code & 0xFF if code >= 0 else 1)
 
 
 def main() -> None:
