@@ -98,14 +98,16 @@ def test_option_values_are_converted_and_refused_as_before(tmp_path):
     assert (params["contacts"], params["reach"], params["seed"]) == (3, 0.6, 4)
 
 
+@pytest.mark.parametrize("fast", [True, False])
 @pytest.mark.parametrize(("code", "rc", "err"), [("None", 0, ""), ("3", 3, ""), ("'boom'", 1, "boom")])
-def test_the_program_exits_with_mains_code_after_the_exit_handlers(code, rc, err, tmp_path):
+def test_the_program_exits_with_mains_code_after_the_exit_handlers(code, rc, err, fast, tmp_path):
     flag = tmp_path / "handler-ran"
     probe = (
         "import atexit, sys, threading, time\n"
         "import graspkit.cli\n"
         "app = sys.modules['graspkit.cli.app']  # the module (graspkit.cli.app is also the Typer object)\n"
         "def fake():\n"
+        f"    {'app.fast_exit()' if fast else 'pass'}\n"
         f"    atexit.register(lambda: open({str(flag)!r}, 'w').write('yes'))\n"
         "    threading.Thread(target=lambda: (time.sleep(0.2), print('thread done', flush=True))).start()\n"
         "    print('written', end='')\n"

@@ -98,8 +98,19 @@ def _click_exceptions() -> tuple[tuple[type[Exception], ...], tuple[type[BaseExc
     return tuple(usage), tuple(abort)
 
 
+#: set by a command whose process may end without the interpreter's teardown (`run_program`)
+_FAST_EXIT = [False]
+
+
+def fast_exit() -> None:
+    """Let `run_program` end this command's process at once: for commands that only compute and
+    write files (no windows, renderers or clusters whose own clean-up may race a quick exit)."""
+    _FAST_EXIT[0] = True
+
+
 def run_program() -> None:
-    """The `graspkit` program: `main`, then the process ends without tearing the interpreter down.
+    """The `graspkit` program: `main`, then, for a command that allowed it (`fast_exit`), the
+    process ends without tearing the interpreter down.
 
     Tearing down what a run imported (numba and its compiled kernels, SciPy, fcl, ...) took about
     0.5 s after every command had finished. Instead the exit handlers run (threads joined, atexit
@@ -111,7 +122,11 @@ def run_program() -> None:
         main()
         code: Any = 0
     except SystemExit as exc:
+        if not _FAST_EXIT[0]:
+            raise
         code = exc.code
+    if not _FAST_EXIT[0]:
+        return
     shutdown = getattr(threading, "_shutdown", None)  # what the interpreter does first at exit
     if shutdown is not None:
         shutdown()

@@ -9,7 +9,7 @@ from typing import Annotated, Any
 
 import typer
 
-from graspkit.cli.app import app, interrupted
+from graspkit.cli.app import app, fast_exit, interrupted
 from graspkit.cli.options import (
     Alpha,
     Beam,
@@ -88,6 +88,9 @@ def run(
     """Synthesise a force-closed, reachable fingertip grasp on MESH."""
     from graspkit import api
     from graspkit.files import check_output
+
+    if report_dir is None:  # a report renders in a child process: that command ends as usual
+        fast_exit()
 
     path = str(mesh) if mesh is not None else api.default_mesh()
     log = (lambda msg: None) if quiet else echo_err
@@ -212,6 +215,8 @@ def plugins(
 ) -> None:
     """List every registered strategy per group (renderers too), with its package, version and description."""
     from graspkit.plugin import registry
+
+    fast_exit()
 
     for line in registry.listing(verbose):
         typer.echo(line)
