@@ -47,6 +47,7 @@ restricted to allowed faces, every level-0 contact the search returns passed the
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -54,7 +55,7 @@ from typing import Any
 import numpy as np
 
 from graspkit.hierarchy import Hierarchy, Level
-from graspkit.mesh import face_areas
+from graspkit.mesh import face_areas, face_normals
 
 #: default fingertip radius in normalised units (the farthest vertex is at distance 1)
 DEFAULT_RADIUS = 0.05
@@ -62,6 +63,10 @@ DEFAULT_RADIUS = 0.05
 DEFAULT_TOLERANCE = 0.05
 #: a coarse face is feasible when at least this fraction of its level-0 area is feasible
 COARSE_FRACTION = 0.5
+#: seconds a `Level0Check` waits for its child beyond the hierarchy's build before checking in-process
+LEVEL0_WAIT = 300.0
+#: most contacts left open by the prefilter that get an fcl model of only the triangles near them
+LOCAL_QUERIES = 2000
 
 
 @dataclass(frozen=True)
@@ -142,6 +147,17 @@ def segment_distance(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndar
     return np.linalg.norm(gap, axis=-1)
 
 
+def point_segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distances of points (N, 3) to the segment [a, b] (a point when a == b): (N,)."""
+    d = b - a
+    rel = points - a
+    length2 = float(d @ d)
+    if length2 > 0.0:
+        t = np.clip(rel @ (d / length2), 0.0, 1.0)
+        rel = rel - t[:, None] * d
+    return np.sqrt(np.einsum("ij,ij->i", rel, rel))
+
+
 def pairwise_gap(tips: np.ndarray, backs: np.ndarray, rows: np.ndarray, radius: float) -> np.ndarray:
     """Smallest surface separation between the fingertips of each grasp, (P, m) rows -> (P,).
 
@@ -174,7 +190,7 @@ def coarse_feasible(
     from scipy.spatial import cKDTree
 
     n = len(coarse_features)
-    _, rep = cKDTree(coarse_features).query(level0_features, k=1)
+    _, rep = cKDTree(coarse_features).query(level0_features, k=1, workers=-1)  # exact on every core
     ok = np.asarray(level0_feasible, dtype=bool)
     total = np.bincount(rep, weights=level0_area, minlength=n)
     good = np.bincount(rep, weights=level0_area * ok, minlength=n)
@@ -264,21 +280,77 @@ def _rotation_to(u: np.ndarray) -> np.ndarray:
     return np.eye(3) + k + k @ k / (1.0 + c)
 
 
+def near_faces(
+    centroids: np.ndarray, radii: np.ndarray, tips: np.ndarray, backs: np.ndarray, reach: float
+) -> np.ndarray:
+    """(F,) True for the triangles (centroids, bounding radii about them) that may come within
+    `reach` of a fingertip axis [tip, back]: every triangle point within `reach` of an axis is in.
+
+    A shrunk fingertip is `shrink` from its own contact face, so with `reach` the fingertip
+    radius no other triangle can be nearer than that face or touch it: fcl's collisions and
+    distances against these triangles equal those against the whole mesh.
+    """
+    near = np.zeros(len(centroids), dtype=bool)
+    if len(tips) <= 8:
+        for tip, back in zip(tips, backs, strict=True):
+            near |= point_segment_distance(centroids, tip, back) - radii <= reach
+        return near
+    from scipy.spatial import cKDTree
+
+    mid, half = 0.5 * (tips + backs), 0.5 * np.linalg.norm(backs - tips, axis=1)
+    slack = float(radii.max()) * (1.0 + 1e-9) + 1e-12
+    for i, rows in enumerate(cKDTree(centroids).query_ball_point(mid, half + reach + slack)):
+        rows = np.asarray(rows, dtype=np.int64)
+        if len(rows):
+            d = segment_distance(centroids[rows], centroids[rows], tips[i][None], backs[i][None])
+            near[rows[d - radii[rows] <= reach]] = True
+    return near
+
+
 class ObjectModel:
-    """The level-0 mesh as an fcl BVH, queried by fingertips placed at contacts."""
+    """The level-0 mesh as an fcl BVH (built when first queried), queried by fingertips placed at contacts."""
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray) -> None:
         import fcl
 
         self._fcl = fcl
-        bvh = fcl.BVHModel()
-        bvh.beginModel(len(vertices), len(faces))
-        bvh.addSubModel(np.ascontiguousarray(vertices, dtype=np.float64), np.ascontiguousarray(faces, dtype=np.int32))
-        bvh.endModel()
-        self.object = fcl.CollisionObject(bvh, fcl.Transform())
         self._vertices, self._faces = np.asarray(vertices), np.asarray(faces)
+        self._object: Any = None
         self._scene: Any = None
         self.fcl_queries = 0  # fcl queries made by the last `collides`
+
+    @property
+    def built(self) -> bool:
+        """Whether the BVH of the whole mesh exists (queries after the first cost no build)."""
+        return self._object is not None
+
+    @property
+    def object(self) -> Any:
+        """The fcl collision object of the whole mesh."""
+        if self._object is None:
+            fcl = self._fcl
+            bvh = fcl.BVHModel()
+            bvh.beginModel(len(self._vertices), len(self._faces))
+            bvh.addSubModel(
+                np.ascontiguousarray(self._vertices, dtype=np.float64),
+                np.ascontiguousarray(self._faces, dtype=np.int32),
+            )
+            bvh.endModel()
+            self._object = fcl.CollisionObject(bvh, fcl.Transform())
+        return self._object
+
+    def local(self, points: np.ndarray, inward_normals: np.ndarray, finger: Fingertip) -> ObjectModel:
+        """A model of just the triangles that can matter to fingertips at these contacts
+        (`near_faces`: same collisions and distances), or this one when most of them can."""
+        corners = self._vertices[self._faces]
+        centroids = corners.mean(axis=1)
+        radii = np.linalg.norm(corners - centroids[:, None], axis=2).max(axis=1)
+        tips, backs = fingertip_segments(points, inward_normals, finger)
+        near = near_faces(centroids, radii, tips, backs, finger.radius * (1.0 + 1e-9) + 1e-12)
+        if self.built or near.mean() > 0.5:
+            return self
+        used, inverse = np.unique(self._faces[near], return_inverse=True)
+        return ObjectModel(self._vertices[used], inverse.reshape(-1, 3))
 
     def _fingertip(self, finger: Fingertip) -> Any:
         fcl = self._fcl
@@ -304,8 +376,9 @@ class ObjectModel:
     def distances(self, query: np.ndarray) -> np.ndarray:
         """Exact unsigned distances of points (Q, 3) to the mesh (Open3D's raycasting scene, float32)."""
         if self._scene is None:
-            import open3d as o3d
+            from graspkit.hierarchy import import_open3d
 
+            o3d = import_open3d()
             self._scene = o3d.t.geometry.RaycastingScene()
             self._scene.add_triangles(self._vertices.astype(np.float32), self._faces.astype(np.uint32))
         q = np.ascontiguousarray(query, dtype=np.float32)
@@ -330,7 +403,11 @@ class ObjectModel:
             out[decided] = hit[decided]
             todo = np.flatnonzero(~decided)
         self.fcl_queries = len(todo)
-        out[todo] = self._fcl_collides(points[todo], inward_normals[todo], finger)
+        if len(todo):
+            # the few contacts the prefilter leaves open need only the triangles near them
+            local = prefilter and not self.built and len(todo) <= LOCAL_QUERIES
+            model = self.local(points[todo], inward_normals[todo], finger) if local else self
+            out[todo] = model._fcl_collides(points[todo], inward_normals[todo], finger)
         return out
 
     def _fcl_collides(self, points: np.ndarray, inward_normals: np.ndarray, finger: Fingertip) -> np.ndarray:
@@ -395,12 +472,8 @@ class Feasibility:
             self._spheres = (centroids, np.linalg.norm(corners - centroids[:, None], axis=2).max(axis=1))
         centroids, radii = self._spheres
         tips, backs = fingertip_segments(points, inward_normals, self.finger)
-        reach = self.finger.radius * (1.0 + 1e-9) + 1e-12
-        near = np.zeros(len(faces), dtype=bool)
-        for tip, back in zip(tips, backs, strict=True):
-            d = segment_distance(centroids, centroids, tip[None], back[None])
-            near |= d - radii <= reach
-        if near.mean() > 0.5 or self._model is not None:
+        near = near_faces(centroids, radii, tips, backs, self.finger.radius * (1.0 + 1e-9) + 1e-12)
+        if near.mean() > 0.5 or (self._model is not None and self._model.built):
             return self.model
         used, inverse = np.unique(faces[near], return_inverse=True)
         return ObjectModel(vertices[used], inverse.reshape(-1, 3))
@@ -410,15 +483,97 @@ class Feasibility:
         return [int((~a).sum()) for a in self.allowed]
 
 
+def _level0_child(send: Any, vertices: np.ndarray, faces: np.ndarray, finger: Fingertip) -> None:
+    """`Level0Check`'s child: the level-0 verdicts and their seconds down the pipe (None on failure)."""
+    import time
+
+    try:
+        if sys.platform.startswith("linux"):  # a SIGTERM when the parent dies: no orphan holding its pipe
+            import ctypes
+            import signal
+
+            try:
+                ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+            except (OSError, AttributeError):
+                pass
+        t0 = time.perf_counter()
+        points, normals = level0_contacts(vertices, faces)
+        ok = ~ObjectModel(vertices, faces).collides(points, normals, finger)
+        send.send((ok, time.perf_counter() - t0))
+    except Exception:
+        send.send(None)
+    finally:
+        send.close()
+
+
+def level0_contacts(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Level 0's contacts as `hierarchy.make_level` derives them: face midpoints, inward normals."""
+    return vertices[faces].mean(axis=1), -face_normals(vertices, faces)
+
+
+class Level0Check:
+    """The level-0 fingertip check of a mesh, run in a forked child process while this one builds
+    the hierarchy (decimation and the level-0 check each take about half a second on a large
+    mesh). `result(level)` returns the verdicts for `level`, or None when the child failed or
+    checked other contacts, and the caller checks in-process as before: same verdicts either way.
+    """
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, finger: Fingertip) -> None:
+        import multiprocessing as mp
+
+        from graspkit.hierarchy import import_open3d
+
+        import_open3d()  # imported once, here: the hierarchy's decimation needs it next, the child inherits it
+        self.finger = finger
+        self.points, self.normals = level0_contacts(vertices, faces)
+        ctx = mp.get_context("fork")
+        self._recv, send = ctx.Pipe(duplex=False)
+        self._proc = ctx.Process(target=_level0_child, args=(send, vertices, faces, finger), daemon=True)
+        self._proc.start()
+        send.close()
+
+    def result(self, level: Level, finger: Fingertip) -> tuple[np.ndarray, float] | None:
+        """(level-0 verdicts, seconds) if the child checked exactly these contacts with this finger."""
+        import time
+
+        out = None
+        deadline = time.monotonic() + LEVEL0_WAIT
+        try:
+            while True:  # a child that died, or hangs, is replaced by the in-process check
+                if self._recv.poll(0.5):
+                    out = self._recv.recv()
+                    break
+                if not self._proc.is_alive() or time.monotonic() > deadline:
+                    out = self._recv.recv() if self._recv.poll(0) else None
+                    break
+        except (EOFError, OSError):
+            out = None
+        self.close()
+        if out is None or finger != self.finger:
+            return None
+        if not (np.array_equal(self.points, level.midpoints) and np.array_equal(self.normals, level.normals)):
+            return None
+        return out
+
+    def close(self) -> None:
+        """Stop the child (if still running) and release the pipe."""
+        if self._proc.is_alive():
+            self._proc.terminate()
+        self._proc.join()
+        self._recv.close()
+
+
 def level_masks(
     hierarchy: Hierarchy,
     finger: Fingertip,
     model: ObjectModel | None = None,
     clock: Callable[[], float] | None = None,
     allowed: list[np.ndarray] | None = None,
+    level0: tuple[np.ndarray, float] | None = None,
 ) -> Feasibility:
     """Check every level-0 face with fcl once, derive the coarse levels' masks, build the filter;
-    with `allowed` (masks computed before, e.g. cached) only the filter is built."""
+    with `allowed` (masks computed before, e.g. cached) only the filter is built; with `level0`
+    ((verdicts, seconds), e.g. from a `Level0Check`) the level-0 check is not repeated."""
     import time
 
     clock = clock or time.perf_counter
@@ -428,10 +583,13 @@ def level_masks(
         return Feasibility(
             finger, allowed, PairFilter(hierarchy, finger), (lv0.vertices, lv0.faces), zeros, True, model
         )
-    t0 = clock()
-    model = model or ObjectModel(lv0.vertices, lv0.faces)
-    ok0 = ~model.collides(lv0.midpoints, lv0.normals, finger)
-    seconds = [clock() - t0]
+    if level0 is not None:
+        ok0, seconds = np.asarray(level0[0], dtype=bool), [float(level0[1])]
+    else:
+        t0 = clock()
+        model = model or ObjectModel(lv0.vertices, lv0.faces)
+        ok0 = ~model.collides(lv0.midpoints, lv0.normals, finger)
+        seconds = [clock() - t0]
     allowed = [ok0]
     area0 = face_areas(lv0.vertices, lv0.faces)
     for lv in hierarchy.levels[1:]:

@@ -370,3 +370,110 @@ def test_clearances_on_the_local_triangles_equal_the_whole_mesh(shape, finger):
     assert cleared > 0
     if shape == "star" and finger.radius >= 0.3:
         assert collided > 0  # the penetration depths were compared too
+
+
+@pytest.mark.parametrize("finger", [col.Fingertip(0.05), col.Fingertip(0.3), col.Fingertip(0.12, 0.3)])
+def test_collisions_on_the_local_triangles_equal_the_whole_mesh(finger):
+    m = meshmod.prepare(*star(2))
+    model = col.ObjectModel(m.vertices, m.faces)
+    rng = np.random.default_rng(6)
+    hits = 0
+    for count in (3, 20):  # a loop over few fingertips, a k-d tree for more
+        for _ in range(10):
+            faces = rng.choice(len(m.faces), size=count, replace=False)
+            p, n = m.midpoints[faces], m.inward_normals[faces]
+            local = model.local(p, n, finger)
+            want = model._fcl_collides(p, n, finger)
+            if local is not model:
+                assert len(local._faces) < len(m.faces) and not local.built
+            assert np.array_equal(local._fcl_collides(p, n, finger), want)
+            hits += int(want.sum())
+    assert hits > 0 or finger.radius < 0.1
+    assert model.built  # the whole mesh's BVH was built for the comparison only
+    fresh = col.ObjectModel(m.vertices, m.faces)
+    assert np.array_equal(fresh.collides(m.midpoints, m.inward_normals, finger),
+                          model.collides(m.midpoints, m.inward_normals, finger, prefilter=False))  # fmt: skip
+
+
+def test_point_segment_distance_matches_the_segment_distance():
+    rng = np.random.default_rng(7)
+    pts = rng.normal(size=(500, 3))
+    for a, b in [(rng.normal(size=3), rng.normal(size=3)), (np.ones(3), np.ones(3))]:
+        want = col.segment_distance(pts, pts, a[None], b[None])
+        assert np.allclose(col.point_segment_distance(pts, a, b), want, rtol=0, atol=1e-12)
+
+
+def _untimed(x):
+    """A result document without its timings (anything in seconds) and the worker count."""
+    if isinstance(x, dict):
+        return {k: _untimed(v) for k, v in x.items() if "second" not in k and k not in ("timings", "workers")}
+    return [_untimed(v) for v in x] if isinstance(x, list) else x
+
+
+def _same_result(a, b):
+    assert _untimed(a.doc) == _untimed(b.doc)
+
+
+def test_level0_check_beside_the_hierarchy_gives_the_same_masks_and_result(tmp_path, monkeypatch):
+    import graspkit
+    from graspkit import api
+
+    path = tmp_path / "bean.off"
+    write_off(str(path), *bean(3))
+    used = []
+    inner = col.Level0Check.result
+
+    def spy(self, level, finger):
+        out = inner(self, level, finger)
+        used.append(out is not None)
+        return out
+
+    monkeypatch.setattr(col.Level0Check, "result", spy)
+    monkeypatch.setattr(api, "OVERLAP_FACES", 0)
+    common = dict(levels=2, top_faces=100, cache=False, finger_radius=0.05)
+    alone = graspkit.synthesize(str(path), workers=1, **common)
+    assert used == []  # --workers 1: one process
+    beside = graspkit.synthesize(str(path), workers=2, **common)
+    assert used == [True]
+    _same_result(alone, beside)
+
+    def broken(send, *args):
+        send.send(None)
+        send.close()
+
+    def dies(send, *args):
+        import os
+
+        os._exit(3)
+
+    def hangs(send, *args):
+        import time
+
+        time.sleep(60)
+
+    monkeypatch.setattr(col, "LEVEL0_WAIT", 0.5)
+    for child in (broken, dies, hangs):  # each time checked in-process instead, to the same result
+        monkeypatch.setattr(col, "_level0_child", child)
+        fallback = graspkit.synthesize(str(path), workers=2, **common)
+        assert used[-1] is False
+        _same_result(alone, fallback)
+
+
+def test_each_reported_grasp_is_annotated_once(tmp_path, monkeypatch):
+    import graspkit
+
+    path = tmp_path / "bean.off"
+    write_off(str(path), *bean(2))
+    calls = []
+    inner = col.grasp_report
+
+    def counted(feas, hierarchy, faces, scale):
+        calls.append(tuple(faces.tolist()))
+        return inner(feas, hierarchy, faces, scale)
+
+    monkeypatch.setattr(col, "grasp_report", counted)
+    res = graspkit.synthesize(str(path), levels=1, restarts=2, workers=1, cache=False, finger_radius=0.1)
+    grasps = [tuple(np.asarray(r["grasp"]["faces"]).tolist()) for r in res.doc["runs"]]
+    assert len(calls) == len(set(calls)) == len(set(grasps))  # doc["grasp"] is runs[0]'s: no second check
+    assert res.doc["grasp"] == res.doc["runs"][0]["grasp"] and res.doc["grasp"] is not res.doc["runs"][0]["grasp"]
+    assert res.doc["grasp"]["clearance"] is not res.doc["runs"][0]["grasp"]["clearance"]

@@ -2,10 +2,55 @@
 
 from __future__ import annotations
 
+import atexit
+import os
 import sys
+import threading
+from dataclasses import dataclass, field
 from typing import Any
 
 import typer
+
+
+def _defer_typer_adapters() -> None:
+    """Let typer build a parameter's converter when a value needs converting, not before.
+
+    typer (0.25 and later) builds a pydantic TypeAdapter for every parameter it processes, even
+    when the value is None and nothing is converted (the --help flag of every command), and the
+    first one imports pydantic (0.1-0.2 s): `graspkit plugins` paid that for nothing. The
+    converter typer would build is built on first use instead, so every value is converted,
+    and every bad value reported, exactly as before. A typer without these internals is left
+    as it is.
+    """
+    try:
+        from typer import core as typer_core
+        from typer._coercion import RuntimeParam
+    except ImportError:
+        return
+    build = getattr(typer_core, "build_runtime_param", None)
+    if build is None or getattr(build, "deferred", False) or not hasattr(RuntimeParam, "_coerce_value"):
+        return
+
+    @dataclass(frozen=True)
+    class Deferred(RuntimeParam):  # type: ignore[misc]
+        descriptor: Any = None
+        built: list[Any] = field(default_factory=list)
+
+        def _coerce_value(self, value: Any, param: Any, ctx: Any) -> Any:
+            if not self.built:
+                self.built.append(build(self.descriptor))
+            return self.built[0]._coerce_value(value, param=param, ctx=ctx)
+
+    def deferred(descriptor: Any) -> Any:
+        return Deferred(
+            parameter_info=descriptor.parameter_info, annotation=descriptor.annotation, descriptor=descriptor
+        )
+
+    deferred.deferred = True  # type: ignore[attr-defined]
+    typer_core.build_runtime_param = deferred
+
+
+_defer_typer_adapters()
 
 app = typer.Typer(
     add_completion=False,
@@ -51,6 +96,52 @@ def _click_exceptions() -> tuple[tuple[type[Exception], ...], tuple[type[BaseExc
     except ImportError:
         pass
     return tuple(usage), tuple(abort)
+
+
+#: set by a command whose process may end without the interpreter's teardown (`run_program`)
+_FAST_EXIT = [False]
+
+
+def fast_exit() -> None:
+    """Let `run_program` end this command's process at once: for commands that only compute and
+    write files (no windows, renderers or clusters whose own clean-up may race a quick exit)."""
+    _FAST_EXIT[0] = True
+
+
+def run_program() -> None:
+    """The `graspkit` program: `main`, then, for a command that allowed it (`fast_exit`), the
+    process ends without tearing the interpreter down.
+
+    Tearing down what a run imported (numba and its compiled kernels, SciPy, fcl, ...) took about
+    0.5 s after every command had finished. Instead the exit handlers run (threads joined, atexit
+    callbacks, e.g. multiprocessing's), the standard streams are flushed and the process exits
+    with `main`'s code, as `sys.exit` would have. Only for the program itself: `main` called from
+    Python still raises SystemExit.
+    """
+    try:
+        main()
+        code: Any = 0
+    except SystemExit as exc:
+        if not _FAST_EXIT[0]:
+            raise
+        code = exc.code
+    if not _FAST_EXIT[0]:
+        return
+    shutdown = getattr(threading, "_shutdown", None)  # what the interpreter does first at exit
+    if shutdown is not None:
+        shutdown()
+    atexit._run_exitfuncs()
+    if code is None:
+        code = 0
+    elif not isinstance(code, int):  # sys.exit("message"): the message on stderr, exit code 1
+        sys.stderr.write(f"{code}\n")
+        code = 1
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe or stream: nothing more can be said
+            pass
+    os._exit(code & 0xFF if code >= 0 else 1)
 
 
 def main() -> None:
