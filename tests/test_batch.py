@@ -114,8 +114,12 @@ def test_batch_isolates_failures_survives_a_killed_worker_and_resumes(dataset, c
     assert summary[0].startswith("name,path,content_hash,faces,status,error,Q,R,objective,force_closed,reachable")
     assert len(summary) == 1 + len(GOOD) + 2
 
-    # a rerun does nothing new: every mesh, the failures too, comes from the earlier outcome
+    # a rerun does nothing new: every mesh, the failures too, comes from the earlier outcome;
+    # it removes the temporary file of a writer that died, and not a live process's
+    dead_tmp, live_tmp = plant_temporary_files(out / "results")
     again = graspkit.batch([folder, manifest], out, **kw)
+    assert not dead_tmp.exists() and live_tmp.exists()
+    live_tmp.unlink()
     assert all(r["reused"] for r in again)
     assert {r["name"]: r["status"] for r in again} == {r["name"]: r["status"] for r in rows}
 
@@ -138,6 +142,67 @@ def test_batch_isolates_failures_survives_a_killed_worker_and_resumes(dataset, c
         batch_doc = json.loads((out / "results" / f"{got[name]['name']}.json").read_text())
         assert batch_doc["grasp"]["faces"] == ran["faces"]
         assert batch_doc["grasp"]["quality"] == pytest.approx(ran["quality"], abs=1e-12)
+
+
+def dead_pid() -> int:
+    proc = subprocess.Popen(["true"])
+    proc.wait()
+    return proc.pid
+
+
+def plant_temporary_files(folder: Path) -> tuple[Path, Path]:
+    """A temporary result file of a process that no longer exists, and one of this (live) process."""
+    dead = folder / f"{store.temp_prefix(dead_pid())}abc123.json"
+    live = folder / f"{store.temp_prefix()}def456.json"
+    for p in (dead, live):
+        p.write_text('{"partial": ')
+    return dead, live
+
+
+def test_sweep_removes_only_temporary_files_of_writers_that_are_gone(tmp_path):
+    st = store.Store(tmp_path / "out").create()
+    res = Path(st.results)
+    dead, live = plant_temporary_files(res)
+    old = time.time() - store.STALE_AFTER - 60
+    files = {
+        "dead": dead, "live": live,
+        "other-host-fresh": res / f"{store.TEMP_PREFIX}{os.getpid()}@elsewhere.example~aaaa.json",
+        "other-host-old": res / f"{store.TEMP_PREFIX}{os.getpid()}@elsewhere.example~bbbb.json",
+        "mkstemp-fresh": res / ".graspkit-k3j4h5g6.json", "mkstemp-old": Path(st.failures) / ".graspkit-z9y8x7w6.json",
+        "summary-dead": Path(st.out) / f"{store.temp_prefix(dead_pid())}cccc.csv",
+        "result-old": res / "m-12345678.json", "hidden-old": res / ".other-tool.json",
+    }  # fmt: skip
+    for name, p in files.items():
+        p.write_text("x")
+        if name.endswith("-old"):
+            os.utime(p, (old, old))
+    removed = st.sweep()
+    gone = {name for name, p in files.items() if not p.exists()}
+    assert gone == {"dead", "other-host-old", "mkstemp-old", "summary-dead"}
+    assert sorted(removed) == sorted(str(files[n]) for n in gone)
+    assert st.sweep(pid=os.getpid()) == [str(live)] and not live.exists()  # one (reaped) process's files
+
+
+def test_a_search_killed_mid_write_leaves_no_temporary_file(tmp_path, monkeypatch):
+    from graspkit.batch import task
+
+    mesh = tmp_path / "m.off"
+    shapes.write_off(str(mesh), *shapes.bean(2))
+    st = store.Store(tmp_path / "out").create()
+    marker = tmp_path / "writing"
+
+    def stuck_dumps(obj, *args, **kw):  # the result document's write never ends (the forked child)
+        if kw.get("indent") == 2:
+            marker.write_text("\n".join(sorted(os.listdir(st.results))))
+            time.sleep(600)
+        return json.dumps(obj, *args, **kw)
+
+    monkeypatch.setattr(task, "json", type("J", (), {"dumps": staticmethod(stuck_dumps), "loads": json.loads}))
+    row = task.run(task.Spec(str(mesh), "m", str(mesh), graspkit.Settings(**OPTS), st.out, timeout=15.0))
+    assert row["status"] == "timeout", row
+    assert marker.exists(), "the search did not reach the write before the timeout"
+    assert marker.read_text().startswith(store.TEMP_PREFIX)  # it was killed with a temporary file open
+    assert os.listdir(st.results) == []
 
 
 def test_changed_parameter_reruns_only_the_affected_meshes(dataset, client, tmp_path):

@@ -76,6 +76,7 @@ def batch(
     if os.path.exists(out) and not os.path.isdir(out):
         raise GraspkitError(out, "exists and is not a directory")
     st = store.Store(out).create()
+    st.sweep()  # temporary files of writers that died (a crashed or killed earlier run)
     limit = _bytes(memory_limit)
     cache = None if cache_dir is None else os.path.abspath(os.fspath(cache_dir))
     rows: list[dict[str, Any] | None] = []
@@ -102,6 +103,7 @@ def batch(
             rows[i] = row
     final = [r for r in rows if r is not None]
     st.write_summary(final)
+    st.sweep()  # a worker killed mid-write this run (its search retried elsewhere)
     if progress:
         say(table(final))
     if frame:

@@ -64,6 +64,7 @@ def run(spec: Spec) -> dict[str, Any]:
         os.close(rfd)
     if data:
         return json.loads(data)
+    store.Store(spec.out).sweep(pid=pid)  # killed mid-write: its temporary file (the child is reaped)
     seconds = time.perf_counter() - t0
     if how == "timeout":
         reason = f"{spec.path}: timed out after {spec.timeout:g} s (search process killed)"
