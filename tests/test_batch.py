@@ -222,6 +222,47 @@ def test_changed_parameter_reruns_only_the_affected_meshes(dataset, client, tmp_
     assert not any(r["reused"] for r in third.values())
 
 
+def needs(module: str):
+    """The optional `graspkit[parquet]` packages: skipped where not installed, required on CI."""
+    if os.environ.get("CI"):
+        return __import__(module)
+    return pytest.importorskip(module, reason="pip install graspkit[parquet]")
+
+
+def test_dataframe_and_parquet_summary(dataset, client, tmp_path):
+    import csv
+
+    pd = needs("pandas")
+    needs("pyarrow")
+    import pyarrow.parquet as pq
+
+    folder, _ = dataset
+    out = tmp_path / "out"
+    df = graspkit.batch(folder, out, client=client, frame=True, **OPTS)
+    assert isinstance(df, pd.DataFrame) and tuple(df.columns) == store.COLUMNS and len(df) == len(GOOD) + 1
+    rows = graspkit.batch(folder, out, client=client, **OPTS)  # the same rows, reused, as dicts
+    assert all(r["reused"] for r in rows)
+    assert df["name"].tolist() == [r["name"] for r in rows]
+    assert df["status"].tolist() == [r["status"] for r in rows] and sorted(df["status"]) == ["failed", *["ok"] * len(GOOD)]
+    ok = df[df["status"] == "ok"]
+    assert ok["Q"].tolist() == [r["Q"] for r in rows if r["status"] == "ok"]
+    assert pd.isna(df.loc[df["status"] == "failed", "Q"]).all()
+
+    table = pq.read_table(out / "summary.parquet")
+    assert tuple(table.column_names) == store.COLUMNS
+    parquet = table.to_pylist()
+    with open(out / "summary.csv", newline="") as fh:
+        text = list(csv.DictReader(fh))
+    assert [r["name"] for r in parquet] == [r["name"] for r in text] == [r["name"] for r in rows]
+    for p, c, r in zip(parquet, text, rows, strict=True):
+        assert p["status"] == c["status"] == r["status"] and p["key"] == c["key"] == r["key"]
+        assert p["reused"] is True and p["faces"] == r["faces"]
+        if r["status"] == "ok":
+            assert p["Q"] == r["Q"] and float(c["Q"]) == pytest.approx(r["Q"], rel=1e-5)
+        else:
+            assert p["Q"] is None and c["Q"] == "" and "bad.off" in p["error"]
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
