@@ -243,7 +243,8 @@ def test_dataframe_and_parquet_summary(dataset, client, tmp_path):
     rows = graspkit.batch(folder, out, client=client, **OPTS)  # the same rows, reused, as dicts
     assert all(r["reused"] for r in rows)
     assert df["name"].tolist() == [r["name"] for r in rows]
-    assert df["status"].tolist() == [r["status"] for r in rows] and sorted(df["status"]) == ["failed", *["ok"] * len(GOOD)]
+    assert df["status"].tolist() == [r["status"] for r in rows]
+    assert sorted(df["status"]) == ["failed", *["ok"] * len(GOOD)]
     ok = df[df["status"] == "ok"]
     assert ok["Q"].tolist() == [r["Q"] for r in rows if r["status"] == "ok"]
     assert pd.isna(df.loc[df["status"] == "failed", "Q"]).all()
