@@ -63,13 +63,16 @@ def shell_loop(paths: list[str], levels: int, cache: Path) -> float:
 
 
 def on_cluster(paths: list[str], levels: int, workers: int, out: Path, cache: Path) -> dict[str, float]:
-    """Wall time, task seconds and memory of one batch on a fresh LocalCluster of `workers`."""
+    """Wall time, task seconds and memory of one batch on a fresh LocalCluster of `workers`: the one
+    `graspkit batch --workers N` starts (`engine.connect`), started before the clock runs."""
     import psutil
-    from distributed import Client, LocalCluster
 
-    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None, silence_logs=50) as cluster, Client(cluster) as client:  # fmt: skip
+    from graspkit.batch import engine
+
+    t_start = time.perf_counter()
+    with engine.connect(workers=workers, dashboard=False) as client:
         client.wait_for_workers(workers)
+        started = time.perf_counter() - t_start
         t0 = time.perf_counter()
         rows = graspkit.batch(paths, out, client=client, cache_dir=cache, levels=levels)
         wall = time.perf_counter() - t0
@@ -77,10 +80,13 @@ def on_cluster(paths: list[str], levels: int, workers: int, out: Path, cache: Pa
     ok = [r for r in rows if r["status"] == "ok"]
     busy = sum(float(r["seconds"]) for r in rows if r.get("seconds") is not None)
     return {
+        "started": started,
         "wall": wall,
         "ok": len(ok),
         "failed": len(rows) - len(ok),
         "busy": busy,
+        "cpu": sum(float(r["cpu_seconds"]) for r in ok),
+        "ok_busy": sum(float(r["seconds"]) for r in ok),
         "overhead": (wall * workers - busy) / len(rows),
         "worker_mb": max(worker_mb.values()),
         "search_peak_mb": max(float(r["peak_mb"]) for r in ok),
@@ -129,10 +135,11 @@ def main() -> None:
     for w in (1, 2):
         r = on_cluster(paths, a.levels, w, root / f"out{w}", root / f"cache{w}")
         rates[w] = len(paths) / r["wall"] * 60
-        print(f"batch, {w} worker(s): {len(paths)} meshes ({r['ok']} ok, {r['failed']} failed) in {r['wall']:.1f}s = "
+        print(f"batch, {w} worker(s) (cluster started in {r['started']:.1f}s): {len(paths)} meshes ({r['ok']} ok, {r['failed']} failed) in {r['wall']:.1f}s = "
               f"{rates[w]:.1f} meshes/min; engine overhead {r['overhead']:.2f}s per task; worker process "
               f"{r['worker_mb']:.0f} MiB, search process peak {r['search_peak_mb']:.0f} MiB "
-              f"(median {r['search_median_mb']:.0f})", flush=True)  # fmt: skip
+              f"(median {r['search_median_mb']:.0f}); searches: {r['ok_busy']:.1f}s wall, {r['cpu']:.1f}s CPU "
+              f"({r['cpu'] / r['ok_busy']:.2f} CPU per wall)", flush=True)  # fmt: skip
     print(f"calibration at the end: {calibrate():.2f}x on 2 processes", flush=True)
     print(f"speed-up 2 over 1 worker: {rates[2] / rates[1]:.2f}x; 1 worker over the shell loop: "
           f"{rates[1] / loop_rate:.2f}x; load average {os.getloadavg()[0]:.1f} at the end")  # fmt: skip

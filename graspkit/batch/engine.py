@@ -21,6 +21,20 @@ from graspkit.batch.task import Spec
 
 Log = Callable[[str], None]
 
+#: Dask settings of the LocalCluster graspkit starts (its workers inherit them). Dask's defaults
+#: poll for a dashboard and for debugging: the worker's statistical profiler samples every 10 ms,
+#: every process checks its event loop every 20 ms and its memory every 100 ms. Idle, that took
+#: ~15% of a core on a 2-worker cluster (~2% with these), which a batch with one worker per core
+#: takes from the searches. The search process has its own memory watch (`task`), so the worker's
+#: own memory check can be slow. Apply them to a cluster you start yourself with
+#: ``dask.config.set(engine.QUIET)`` or the matching DASK_* environment variables.
+QUIET = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "500ms",
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.admin.system-monitor.interval": "2s",
+}
+
 
 @contextlib.contextmanager
 def connect(client: Any = None, scheduler: str | None = None, workers: int = 0, memory_limit: str | None = "auto",
@@ -44,7 +58,10 @@ def connect(client: Any = None, scheduler: str | None = None, workers: int = 0, 
     import os
 
     n = workers or os.cpu_count() or 1
-    with dask.config.set({"distributed.scheduler.allowed-failures": retries}):
+    # one thread per worker process for numba too (Dask's nanny already sets OMP/MKL/OPENBLAS to 1)
+    environ = {**dask.config.get("distributed.nanny.pre-spawn-environ", {}), "NUMBA_NUM_THREADS": 1}
+    with dask.config.set({**QUIET, "distributed.scheduler.allowed-failures": retries,
+                          "distributed.nanny.pre-spawn-environ": environ}):  # fmt: skip
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                                memory_limit=memory_limit or "auto", dashboard_address=":0" if dashboard else None,
                                silence_logs=40)  # fmt: skip
@@ -166,4 +183,4 @@ def slots_of(client: Any) -> Callable[[], int]:
     return slots
 
 
-__all__ = ["Progress", "connect", "execute", "slots_of"]
+__all__ = ["QUIET", "Progress", "connect", "execute", "slots_of"]

@@ -26,7 +26,7 @@ from graspkit.settings import Settings
 
 #: the summary's columns, in order
 COLUMNS = ("name", "path", "content_hash", "faces", "status", "error", "Q", "R", "objective", "force_closed",
-           "reachable", "evaluations", "seconds", "peak_mb", "worker", "reused", "key", "origin")  # fmt: skip
+           "reachable", "evaluations", "seconds", "cpu_seconds", "peak_mb", "worker", "reused", "key", "origin")  # fmt: skip
 #: statuses: a result was written / the input or a strategy was rejected / over --timeout /
 #: the search process or its worker died more often than the retries allow
 OK, FAILED, TIMEOUT, CRASHED = "ok", "failed", "timeout", "crashed"
@@ -248,7 +248,8 @@ def row_of_result(doc: dict[str, Any]) -> dict[str, Any]:
         "name": info["name"], "path": info["path"], "content_hash": info["content_hash"],
         "faces": doc["mesh"]["faces_per_level"][0], "status": OK, "error": "", "Q": g["quality"],
         "R": g["reachability"], "objective": g["objective"], "force_closed": g["force_closed"],
-        "reachable": g["reachable"], "evaluations": doc["evaluations"], "seconds": info["seconds"], "peak_mb": info.get("peak_mb"),
+        "reachable": g["reachable"], "evaluations": doc["evaluations"], "seconds": info["seconds"],
+        "cpu_seconds": info.get("cpu_seconds"), "peak_mb": info.get("peak_mb"),
         "worker": info["worker"], "reused": False, "key": info["key"], "origin": info.get("origin", ""),
     }  # fmt: skip
 

@@ -79,7 +79,7 @@ def compute(spec: Spec, worker: str) -> dict[str, Any]:
     """Hash, load, search and write the result of one mesh in this process; its summary row."""
     from graspkit import api
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     s = spec.settings.replace(workers=1)
     try:
         st = os.stat(spec.path)
@@ -96,6 +96,7 @@ def compute(spec: Spec, worker: str) -> dict[str, Any]:
         reason = _one_line(f"{spec.path}: {type(exc).__name__}: {exc}")
         return _failure(spec, worker, store.FAILED, reason, time.perf_counter() - t0, info)
     info["seconds"] = time.perf_counter() - t0
+    info["cpu_seconds"] = time.process_time() - c0  # all of this process's threads: > seconds if parallel
     info["peak_mb"] = _peak_mb()
     info["overrides"] = {k: v for k, v in store.params_of(s).items() if k != "version"}
     doc = res.doc
@@ -152,6 +153,7 @@ def _child(spec: Spec, worker: str, wfd: int) -> None:
     code = 0
     try:
         _die_with_parent()
+        single_threaded()
         if spec.cache_dir:
             os.environ["GRASPKIT_CACHE"] = spec.cache_dir
         row = compute(spec, worker)
@@ -163,6 +165,28 @@ def _child(spec: Spec, worker: str, wfd: int) -> None:
         code = 1
     finally:
         os._exit(code)
+
+
+def single_threaded() -> None:
+    """Limit this process's native thread pools to one thread: BLAS and OpenMP (threadpoolctl) and
+    Open3D's TBB (its raycasting distances, `o3d.utility.set_max_threads`). A batch runs one search
+    per worker and one worker per core, so threads on top only compete for the same cores (and
+    would make one worker look faster than it is). Called in the forked search process: the limits
+    work on libraries already loaded, and the Dask worker itself is left as it was."""
+    try:
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(1)
+    except Exception:  # noqa: BLE001 (only a limit)
+        pass
+    try:
+        import open3d
+
+        set_max = getattr(open3d.utility, "set_max_threads", None)  # not in every Open3D version
+        if set_max is not None:
+            set_max(1)
+    except Exception:  # noqa: BLE001
+        pass
 
 
 def _die_with_parent() -> None:
