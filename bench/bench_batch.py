@@ -2,11 +2,13 @@
 per mesh) against `batch` on a LocalCluster of 1 and 2 workers, the engine's per-task overhead
 and the peak memory per worker and per search process.
 
-    python bench/bench_batch.py [--meshes 40] [--loop 0] [--levels 3] [--out /tmp/bench-batch]
+    python bench/bench_batch.py [--meshes 40] [--loop 0] [--levels 3] [--out /tmp/bench-batch] [--no-plain]
 
 The meshes are generated shapes (beans, spheres, boxes of several sizes) plus the shared meshes
 ($GRASPKIT_SHARED/meshes) when available. Each configuration starts from an empty hierarchy
 cache. The shell loop runs the same meshes (or the first --loop), paying Python start per mesh.
+Unless --no-plain, the same searches also run from 1 and 2 plain forked processes without Dask:
+what the workload itself gets from a second core, against which batch's 2 over 1 is judged.
 """
 
 from __future__ import annotations
@@ -94,6 +96,56 @@ def on_cluster(paths: list[str], levels: int, workers: int, out: Path, cache: Pa
     }
 
 
+def _plain_worker(paths, levels, out, queue, results, start) -> None:  # type: ignore[no-untyped-def]
+    from graspkit.batch import store, task
+    from graspkit.settings import Settings
+
+    s = Settings().replace(levels=levels)
+    task._preload(s)  # warm, as a batch worker is before its first search
+    start.wait()
+    while (p := queue.get()) is not None:
+        results.put(task.run(task.Spec(p, store.result_name(p), p, s, out)))
+    results.put(None)
+
+
+def plain(paths: list[str], levels: int, procs: int, out: Path, cache: Path) -> dict[str, float]:
+    """The same searches (a forked, single-threaded search process per mesh, as a batch task runs
+    them) from `procs` warmed processes pulling larger files first from a queue, without Dask:
+    what this machine gives the workload itself on `procs` cores, warm-up not timed."""
+    import multiprocessing as mp
+
+    from graspkit.batch import store
+
+    os.environ["GRASPKIT_CACHE"] = str(cache)
+    st = store.Store(out).create()
+    ctx = mp.get_context("fork")
+    queue, results, start = ctx.Queue(), ctx.Queue(), ctx.Barrier(procs + 1)
+    for p in sorted(paths, key=lambda p: -os.path.getsize(p)):
+        queue.put(p)
+    for _ in range(procs):
+        queue.put(None)
+    workers = [ctx.Process(target=_plain_worker, args=(paths, levels, st.out, queue, results, start))
+               for _ in range(procs)]  # fmt: skip
+    for w in workers:
+        w.start()
+    start.wait()
+    t0 = time.perf_counter()
+    rows, ended = [], 0
+    while ended < procs:
+        row = results.get()
+        if row is None:
+            ended += 1
+        else:
+            rows.append(row)
+    wall = time.perf_counter() - t0
+    for w in workers:
+        w.join()
+    del os.environ["GRASPKIT_CACHE"]
+    ok = [r for r in rows if r["status"] == "ok"]
+    return {"wall": wall, "ok": len(ok), "busy": sum(float(r["seconds"]) for r in ok),
+            "cpu": sum(float(r["cpu_seconds"]) for r in ok)}  # fmt: skip
+
+
 def _spin(_: int) -> float:
     t0 = time.perf_counter()
     x = 0
@@ -119,6 +171,7 @@ def main() -> None:
     ap.add_argument("--loop", type=int, default=0, help="meshes for the shell loop (0: all, the same as batch)")
     ap.add_argument("--levels", type=int, default=3)
     ap.add_argument("--out", default="/tmp/bench-batch")
+    ap.add_argument("--no-plain", action="store_true", help="skip the same searches without Dask on 1 and 2 processes")
     a = ap.parse_args()
     root = Path(a.out)
     shutil.rmtree(root, ignore_errors=True)
@@ -140,6 +193,15 @@ def main() -> None:
               f"{r['worker_mb']:.0f} MiB, search process peak {r['search_peak_mb']:.0f} MiB "
               f"(median {r['search_median_mb']:.0f}); searches: {r['ok_busy']:.1f}s wall, {r['cpu']:.1f}s CPU "
               f"({r['cpu'] / r['ok_busy']:.2f} CPU per wall)", flush=True)  # fmt: skip
+    if not a.no_plain:
+        plain_rates = {}
+        for n in (1, 2):
+            r = plain(paths, a.levels, n, root / f"plain-out{n}", root / f"plain-cache{n}")
+            plain_rates[n] = len(paths) / r["wall"] * 60
+            print(f"without Dask, {n} process(es): {r['ok']} ok in {r['wall']:.1f}s = {plain_rates[n]:.1f} meshes/min; "
+                  f"searches {r['busy']:.1f}s wall, {r['cpu']:.1f}s CPU", flush=True)  # fmt: skip
+        print(f"without Dask, 2 over 1 process: {plain_rates[2] / plain_rates[1]:.2f}x (what the workload itself "
+              f"gets from the second core; batch's warm-up is timed, this one's is not)", flush=True)  # fmt: skip
     print(f"calibration at the end: {calibrate():.2f}x on 2 processes", flush=True)
     print(f"speed-up 2 over 1 worker: {rates[2] / rates[1]:.2f}x; 1 worker over the shell loop: "
           f"{rates[1] / loop_rate:.2f}x; load average {os.getloadavg()[0]:.1f} at the end")  # fmt: skip
