@@ -88,6 +88,9 @@ def on_cluster(paths: list[str], levels: int, workers: int, out: Path, cache: Pa
         "failed": len(rows) - len(ok),
         "busy": busy,
         "cpu": sum(float(r["cpu_seconds"]) for r in ok),
+        "per_worker": sorted(
+            sum(float(r["seconds"]) for r in ok if r["worker"] == w) for w in {r["worker"] for r in ok}
+        ),
         "ok_busy": sum(float(r["seconds"]) for r in ok),
         "overhead": (wall * workers - busy) / len(rows),
         "worker_mb": max(worker_mb.values()),
@@ -192,7 +195,8 @@ def main() -> None:
               f"{rates[w]:.1f} meshes/min; engine overhead {r['overhead']:.2f}s per task; worker process "
               f"{r['worker_mb']:.0f} MiB, search process peak {r['search_peak_mb']:.0f} MiB "
               f"(median {r['search_median_mb']:.0f}); searches: {r['ok_busy']:.1f}s wall, {r['cpu']:.1f}s CPU "
-              f"({r['cpu'] / r['ok_busy']:.2f} CPU per wall)", flush=True)  # fmt: skip
+              f"({r['cpu'] / r['ok_busy']:.2f} CPU per wall), per worker " + " / ".join(f"{x:.1f}s" for x in r["per_worker"]),
+              flush=True)  # fmt: skip
     if not a.no_plain:
         plain_rates = {}
         for n in (1, 2):
