@@ -378,6 +378,39 @@ def test_task_turns_a_plugin_exception_into_a_row_and_a_dead_search_into_a_retry
     assert ok["status"] == "ok" and not (tmp_path / "out" / "failures" / "m.json").exists()
 
 
+class RecordsThreads:
+    """Random starts; first writes the search process's thread limits to `path`."""
+
+    name = "records-threads"
+
+    def __init__(self, path):
+        self.path = path
+
+    def __call__(self, level, contacts, rng, objective):
+        import open3d
+        from threadpoolctl import threadpool_info
+
+        from graspkit.initialize import Random
+
+        pools = [p["num_threads"] for p in threadpool_info()]
+        Path(self.path).write_text(json.dumps({"open3d": open3d.utility.get_max_threads(), "pools": pools}))
+        return Random()(level, contacts, rng, objective)
+
+
+def test_the_search_process_is_single_threaded(tmp_path):
+    from graspkit.batch import task
+
+    mesh = tmp_path / "m.off"
+    shapes.write_off(str(mesh), *shapes.bean(2))
+    st = store.Store(tmp_path / "out").create()
+    record = tmp_path / "threads.json"
+    row = task.run(task.Spec(str(mesh), "m", str(mesh), graspkit.Settings(**OPTS, init=RecordsThreads(record)), st.out))
+    assert row["status"] == "ok", row
+    seen = json.loads(record.read_text())
+    assert seen["open3d"] == 1 and seen["pools"] and set(seen["pools"]) == {1}, seen
+    assert row["cpu_seconds"] > 0
+
+
 class KillsItsWorkerOn48Faces:
     """Random starts, but on a 48-face mesh it kills the Dask worker running it (every time)."""
 
