@@ -214,6 +214,12 @@ def test_feasibility_and_anytime_experiments(small, tmp_path, monkeypatch):
     monkeypatch.setattr(anytime, "BUDGET", 0.4)
     s = run_experiment("anytime", [small], cfg(runs=1), str(tmp_path), progress=False)
     assert s["plots"] == ["anytime-anytime.png"]
+
+    def strict(name: str) -> None:
+        raise AssertionError(f"{name} in anytime.json")
+
+    summary = json.loads((tmp_path / "anytime.json").read_text(), parse_constant=strict)  # NaN is not JSON
+    assert all(g["force_closed_share"] is None for g in summary["groups"])  # its rows carry no flag
     rows = read(tmp_path / "anytime.csv")
     for method in ("graspkit", "sampling"):
         for setting in ("r=0.5", "r=0.133"):

@@ -85,7 +85,7 @@ class Experiment:
             reachable = [r for r in g if r["reachable"] == "1"]
             entry = {
                 "mesh": mesh, "setting": setting, "method": method, "runs": len(g),
-                "reachable_share": len(reachable) / len(g), "force_closed_share": float(_num(g, "force_closed").mean()),
+                "reachable_share": len(reachable) / len(g), "force_closed_share": _share(_num(g, "force_closed")),
                 "quality": _stats(_num(g, "quality")), "quality_reachable": _stats(_num(reachable, "quality")),
                 "reachability": _stats(_num(g, "reachability")), "evaluations": _stats(_num(g, "evaluations")),
                 "candidates": _stats(_num(g, "candidates")), "seconds": _stats(_num(g, "seconds")),
@@ -100,6 +100,11 @@ class Experiment:
 
     def plot(self, rows: list[dict[str, str]], meshes: list[str], save: Save) -> None:
         """Draw this experiment's figures (meshes in display order)."""
+
+
+def _share(flags: np.ndarray) -> float | None:
+    """The mean of 0/1 flags; None (JSON null, not NaN) when the rows have none (anytime's)."""
+    return float(flags.mean()) if len(flags) else None
 
 
 # --------------------------------------------------------------------------- per-process caches
