@@ -22,7 +22,7 @@ import scipy.sparse as sp
 
 from graspkit import hierarchy as hier
 from graspkit import mesh as meshmod
-from graspkit.files import atomic_write
+from graspkit.files import atomic_write, sweep
 
 #: bump when mesh cleaning, normalisation or coarsening changes what they produce
 FORMAT = 4
@@ -86,6 +86,7 @@ def _save(target: Path, entry_key: str, mesh: meshmod.Mesh, hierarchy: hier.Hier
     }
     arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
     target.parent.mkdir(parents=True, exist_ok=True)
+    sweep([str(target.parent)])  # what writers killed mid-write left here (a crashed run)
     atomic_write(target, lambda fh: np.savez(fh, **arrays), "wb", private=True)
 
 

@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 import graspkit
-from graspkit import shapes
+from graspkit import files, shapes
 from graspkit.batch import inputs, store
 from graspkit.errors import GraspkitError
 from graspkit.result import Result
@@ -152,8 +152,8 @@ def dead_pid() -> int:
 
 def plant_temporary_files(folder: Path) -> tuple[Path, Path]:
     """A temporary result file of a process that no longer exists, and one of this (live) process."""
-    dead = folder / f"{store.temp_prefix(dead_pid())}abc123.json"
-    live = folder / f"{store.temp_prefix()}def456.json"
+    dead = folder / f"{files.temp_prefix(dead_pid())}abc123.json"
+    live = folder / f"{files.temp_prefix()}def456.json"
     for p in (dead, live):
         p.write_text('{"partial": ')
     return dead, live
@@ -163,23 +163,23 @@ def test_sweep_removes_only_temporary_files_of_writers_that_are_gone(tmp_path):
     st = store.Store(tmp_path / "out").create()
     res = Path(st.results)
     dead, live = plant_temporary_files(res)
-    old = time.time() - store.STALE_AFTER - 60
-    files = {
+    old = time.time() - files.STALE_AFTER - 60
+    planted = {
         "dead": dead, "live": live,
-        "other-host-fresh": res / f"{store.TEMP_PREFIX}{os.getpid()}@elsewhere.example~aaaa.json",
-        "other-host-old": res / f"{store.TEMP_PREFIX}{os.getpid()}@elsewhere.example~bbbb.json",
+        "other-host-fresh": res / f"{files.TEMP_PREFIX}{os.getpid()}@elsewhere.example~aaaa.json",
+        "other-host-old": res / f"{files.TEMP_PREFIX}{os.getpid()}@elsewhere.example~bbbb.json",
         "mkstemp-fresh": res / ".graspkit-k3j4h5g6.json", "mkstemp-old": Path(st.failures) / ".graspkit-z9y8x7w6.json",
-        "summary-dead": Path(st.out) / f"{store.temp_prefix(dead_pid())}cccc.csv",
+        "summary-dead": Path(st.out) / f"{files.temp_prefix(dead_pid())}cccc.csv",
         "result-old": res / "m-12345678.json", "hidden-old": res / ".other-tool.json",
     }  # fmt: skip
-    for name, p in files.items():
+    for name, p in planted.items():
         p.write_text("x")
         if name.endswith("-old"):
             os.utime(p, (old, old))
     removed = st.sweep()
-    gone = {name for name, p in files.items() if not p.exists()}
+    gone = {name for name, p in planted.items() if not p.exists()}
     assert gone == {"dead", "other-host-old", "mkstemp-old", "summary-dead"}
-    assert sorted(removed) == sorted(str(files[n]) for n in gone)
+    assert sorted(removed) == sorted(str(planted[n]) for n in gone)
     assert st.sweep(pid=os.getpid()) == [str(live)] and not live.exists()  # one (reaped) process's files
 
 
@@ -201,7 +201,7 @@ def test_a_search_killed_mid_write_leaves_no_temporary_file(tmp_path, monkeypatc
     row = task.run(task.Spec(str(mesh), "m", str(mesh), graspkit.Settings(**OPTS), st.out, timeout=15.0))
     assert row["status"] == "timeout", row
     assert marker.exists(), "the search did not reach the write before the timeout"
-    assert marker.read_text().startswith(store.TEMP_PREFIX)  # it was killed with a temporary file open
+    assert marker.read_text().startswith(files.TEMP_PREFIX)  # it was killed with a temporary file open
     assert os.listdir(st.results) == []
 
 

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 
-from graspkit import cache
+from graspkit import cache, files
 from graspkit.shapes import bean, write_off
 
 
@@ -112,3 +115,20 @@ def test_fingertip_masks_are_cached_per_finger_model(tmp_path, monkeypatch):
     again = graspkit.synthesize(path, **fast)
     assert again.doc["timings"]["collision_cache"] == "computed" and again.doc["grasp"] == first.doc["grasp"]
     assert cache.load_masks(info["key"], finger, h) is not None  # rewritten whole
+
+
+def test_a_crashed_writers_temporary_file_is_swept_from_the_cache(tmp_path, monkeypatch):
+    """A run killed while writing an entry leaves `.graspkit-<pid>@<host>~...`; the next write
+    in that directory removes it, and never a live process's."""
+    monkeypatch.setenv("GRASPKIT_CACHE", str(tmp_path / "c"))
+    (tmp_path / "c").mkdir()
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait()
+    dead = tmp_path / "c" / f"{files.temp_prefix(proc.pid)}abcd.npz"
+    live = tmp_path / "c" / f"{files.temp_prefix()}efgh.npz"
+    for p in (dead, live):
+        p.write_bytes(b"half an entry")
+    path = tmp_path / "b.off"
+    write_off(str(path), *bean(2))
+    assert cache.load_hierarchy(path, 1, 100)[2]["cache"] == "miss"
+    assert not dead.exists() and live.exists()

@@ -16,12 +16,10 @@ import io
 import json
 import os
 import re
-import socket
-import tempfile
-import time
-from collections.abc import Callable
 from typing import Any
 
+from graspkit import files
+from graspkit.files import atomic_write
 from graspkit.settings import Settings
 
 #: the summary's columns, in order
@@ -32,49 +30,6 @@ COLUMNS = ("name", "path", "content_hash", "faces", "status", "error", "Q", "R",
 OK, FAILED, TIMEOUT, CRASHED = "ok", "failed", "timeout", "crashed"
 #: failures a rerun repeats by default (the others are deterministic for the same key)
 TRANSIENT = (CRASHED,)
-#: seconds after which a temporary file that does not name a process of this host counts as abandoned
-STALE_AFTER = 3600.0
-TEMP_PREFIX = ".graspkit-"
-_TEMP = re.compile(r"\.graspkit-(\d+)@([^~/]+)~")
-
-
-def _host() -> str:
-    return re.sub(r"[^A-Za-z0-9.-]+", "_", socket.gethostname()) or "localhost"
-
-
-def temp_prefix(pid: int | None = None) -> str:
-    """The prefix of the temporary files process `pid` (this one) writes: ``.graspkit-<pid>@<host>~``."""
-    return f"{TEMP_PREFIX}{os.getpid() if pid is None else pid}@{_host()}~"
-
-
-def atomic_write(path: str | os.PathLike, write: Callable[[Any], None], mode: str = "w") -> None:
-    """Call `write(fh)` on a temporary file beside `path` named after this process, then rename it
-    into place (0666 minus the umask). An exception leaves the old file (or none) and no temporary
-    file; a killed process leaves one that `Store.sweep` recognises as its."""
-    target = os.fspath(path)
-    directory = os.path.dirname(os.path.abspath(target))
-    fd, tmp = tempfile.mkstemp(prefix=temp_prefix(), suffix=os.path.splitext(target)[1], dir=directory)
-    try:
-        with os.fdopen(fd, mode) as fh:
-            write(fh)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, target)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except (PermissionError, OverflowError):
-        return True
-    return True
 
 
 def result_name(path: str) -> str:
@@ -123,40 +78,8 @@ class Store:
         return self
 
     def sweep(self, pid: int | None = None, now: float | None = None) -> list[str]:
-        """Remove abandoned temporary files in DIR, results/ and failures/; the paths removed.
-
-        With `pid`: only that (dead) process's files. Else every file named after a process of
-        this host that no longer exists, and every other ``.graspkit-*`` file older than
-        `STALE_AFTER` seconds (another host's pids cannot be checked from here).
-        """
-        host, now = _host(), time.time() if now is None else now
-        removed = []
-        for d in (self.out, self.results, self.failures):
-            try:
-                names = os.listdir(d)
-            except OSError:
-                continue
-            for name in names:
-                if not name.startswith(TEMP_PREFIX):
-                    continue
-                path = os.path.join(d, name)
-                m = _TEMP.match(name)
-                if pid is not None:
-                    stale = m is not None and int(m.group(1)) == pid and m.group(2) == host
-                elif m is not None and m.group(2) == host:
-                    stale = not _alive(int(m.group(1)))
-                else:
-                    try:
-                        stale = now - os.lstat(path).st_mtime > STALE_AFTER
-                    except OSError:
-                        continue
-                if stale and os.path.isfile(path):
-                    try:
-                        os.unlink(path)
-                        removed.append(path)
-                    except OSError:
-                        pass
-        return removed
+        """Remove abandoned temporary files in DIR, results/ and failures/ (`files.sweep`)."""
+        return files.sweep((self.out, self.results, self.failures), pid, now)
 
     def result_path(self, name: str) -> str:
         return os.path.join(self.results, name + ".json")

@@ -22,6 +22,7 @@ from typing import Any
 
 from graspkit.batch import store
 from graspkit.errors import GraspkitError
+from graspkit.files import atomic_write
 from graspkit.settings import Settings
 
 
@@ -102,7 +103,7 @@ def compute(spec: Spec, worker: str) -> dict[str, Any]:
     doc = res.doc
     doc["batch"] = info
     st_ = store.Store(spec.out)
-    store.atomic_write(st_.result_path(spec.name), lambda fh: fh.write(json.dumps(doc, indent=2) + "\n"))
+    atomic_write(st_.result_path(spec.name), lambda fh: fh.write(json.dumps(doc, indent=2) + "\n"))
     st_.clear_failure(spec.name)
     return store.row_of_result(doc)
 
