@@ -4,7 +4,7 @@ Alg. 1 run the cost bound of issue 11 was set against (0.29-0.30 s on the 69k bu
     GRASPKIT_SHARED=../shared python bench/bench_kernel.py [--seeds 12] [--reach 0.5]
 
 The baseline is the kernel as it was before: the same transferred-facet bounds, every candidate's
-walk in the fixed order (most binding anchor facet first), defined below. Interleaved per seed in
+walk in the fixed order (most binding anchor facet first; `move_to_front=False`). Interleaved per seed in
 one process, CPU seconds, on the 69,451-face Stanford bunny without the fingertip model: an Alg. 1
 run (`--objective paper`) with the fixed-order walk and with today's, and a default run (today's
 walk), plus whether the Alg. 1 grasps are the same with both walks.
@@ -20,7 +20,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-from numba import njit
 
 from graspkit import bounds, cache, multilevel, quality
 from graspkit.initialize import Random
@@ -29,53 +28,12 @@ from graspkit.quality import L1
 from graspkit.reachability import Centroid
 
 
-@njit(nogil=True, fastmath={"nsz", "arcp", "contract", "afn", "reassoc"})
-def fixed_order_bounds(wrenches, rows, first, then, decide):  # noqa: ANN001, ANN201
-    """`bounds.transferred_facet_bounds` with every walk in the given facet order (the baseline)."""
-    n_rows, m = rows.shape
-    k = wrenches.shape[1]
-    n = m * k
-    out = np.empty(n_rows)
-    pts = np.empty((n, 6))
-    a = np.empty((6, 6))
-    x = np.empty(6)
-    n_first = first.shape[0]
-    for p in range(n_rows):
-        for s in range(m):
-            for e in range(k):
-                for c in range(6):
-                    pts[s * k + e, c] = wrenches[rows[p, s], e, c]
-        best = np.inf
-        for t in range(n_first + then.shape[0]):
-            for i in range(6):
-                j = first[t, i] if t < n_first else then[t - n_first, i]
-                for c in range(6):
-                    a[i, c] = pts[j, c]
-            if not SOLVE6(a, x):
-                continue
-            norm = 0.0
-            for c in range(6):
-                norm += x[c] * x[c]
-            norm = np.sqrt(norm)
-            hi = -np.inf
-            lo = np.inf
-            for j in range(n):
-                d = 0.0
-                for c in range(6):
-                    d += pts[j, c] * x[c]
-                hi = max(hi, d)
-                lo = min(lo, d)
-            value = min(hi, -lo) / norm
-            if value < best:
-                best = value
-                if best < decide[p]:
-                    break
-        out[p] = best
-    return out
+def fixed_order_bounds(*args: np.ndarray) -> np.ndarray:
+    """The kernel with every candidate's walk in the given facet order (the baseline)."""
+    return bounds.transferred_facet_bounds(*args, False)
 
 
 def main() -> None:
-    global SOLVE6
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=12)
     parser.add_argument("--reach", type=float, default=0.5)
@@ -84,8 +42,6 @@ def main() -> None:
     shared = os.environ.get("GRASPKIT_SHARED")
     if not shared:
         sys.exit("bench: set GRASPKIT_SHARED to the shared folder (it holds the meshes)")
-    bounds._compile()
-    SOLVE6 = bounds._COMPILED["_solve6"]
     today = quality.transferred_facet_bounds
     _, hierarchy, _ = cache.load_hierarchy(Path(shared) / "meshes" / args.mesh, 4, 100)
     problems = {}
@@ -125,8 +81,6 @@ def main() -> None:
     same = grasps[base] == grasps["Alg. 1, move-to-front"]
     print(f"Alg. 1 speed-up {ref / statistics.median(times['Alg. 1, move-to-front']):.2f}x, same grasps: {same}")
 
-
-SOLVE6 = None
 
 if __name__ == "__main__":
     main()

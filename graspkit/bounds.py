@@ -94,7 +94,12 @@ def _solve6(a: np.ndarray, x: np.ndarray) -> bool:
 
 @_kernel(fastmath=_FAST)
 def transferred_facet_bounds(
-    wrenches: np.ndarray, rows: np.ndarray, first: np.ndarray, then: np.ndarray, decide: np.ndarray
+    wrenches: np.ndarray,
+    rows: np.ndarray,
+    first: np.ndarray,
+    then: np.ndarray,
+    decide: np.ndarray,
+    move_to_front: bool = True,
 ) -> np.ndarray:
     """Upper bounds on Q for candidate grasps, from facets transferred to each.
 
@@ -102,6 +107,7 @@ def transferred_facet_bounds(
     slot order; first (T1, 6) then (T2, 6) the facets to walk, as flat indices slot * k + edge,
     most binding first; decide (P,) stop a candidate's walk once its bound is below this value.
     Any subset of facets gives a valid (if looser) bound; inf when no facet applies.
+    `move_to_front` False walks every candidate in the given order (the old walk, for benchmarks).
     """
     n_rows, m = rows.shape
     k = wrenches.shape[1]
@@ -145,6 +151,8 @@ def transferred_facet_bounds(
             if value < best:
                 best = value
                 if best < decide[p]:
+                    if not move_to_front:
+                        break
                     # move to front: the facet that decided this candidate is likely to decide
                     # the similar ones after it (about half the solves; the bound of an
                     # undecided candidate is the minimum over all facets, whatever the order)

@@ -18,25 +18,40 @@ from graspkit.multilevel import Problem, Run, run_one
 _WORKER: Problem | None = None
 
 
-def prepare_worker() -> None:
-    """Set up a worker process: BLAS limited to one thread (with one process per core, BLAS
-    threads on top only fight over the cores; this machine lost up to a fifth of its speed-up),
-    and, on Linux, a SIGTERM when the parent dies, so a killed `graspkit` leaves no workers
-    behind holding its pipes."""
-    import signal
-    import sys
-
+def single_threaded(open3d: bool = False) -> None:
+    """Limit this process's native thread pools to one thread: BLAS and OpenMP (threadpoolctl)
+    and, with `open3d`, Open3D's TBB (its raycasting distances). With one process per core,
+    threads on top only fight over the cores (this machine lost up to a fifth of its speed-up)
+    and make one process look faster than it is. The limits hold for libraries already loaded."""
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(1)
-    if sys.platform.startswith("linux"):
+    if open3d:
+        import open3d as o3d
+
+        set_max = getattr(o3d.utility, "set_max_threads", None)  # not in every Open3D version
+        if set_max is not None:
+            set_max(1)
+
+
+def die_with_parent(signum: int) -> None:
+    """Linux: get `signum` when the thread that forked this process dies, so a killed parent
+    leaves no children behind holding its pipes (elsewhere: nothing)."""
+    try:
         import ctypes
 
-        try:
-            libc = ctypes.CDLL(None, use_errno=True)
-            libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-        except (OSError, AttributeError):
-            pass
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signum)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+def prepare_worker() -> None:
+    """Set up a worker process: single-threaded, and a SIGTERM when the parent dies."""
+    import signal
+
+    single_threaded()
+    die_with_parent(signal.SIGTERM)
 
 
 def _init_worker(problem: Problem) -> None:

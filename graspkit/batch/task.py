@@ -153,8 +153,10 @@ def _child(spec: Spec, worker: str, wfd: int) -> None:
     """The forked search process: die with the parent, compute, send the row, exit without cleanup."""
     code = 0
     try:
-        _die_with_parent()
-        single_threaded()
+        from graspkit.restarts import die_with_parent, single_threaded
+
+        die_with_parent(signal.SIGKILL)  # a killed Dask worker takes its search with it
+        single_threaded(open3d=True)  # one search per worker and one worker per core
         if spec.cache_dir:
             os.environ["GRASPKIT_CACHE"] = spec.cache_dir
         row = compute(spec, worker)
@@ -166,39 +168,6 @@ def _child(spec: Spec, worker: str, wfd: int) -> None:
         code = 1
     finally:
         os._exit(code)
-
-
-def single_threaded() -> None:
-    """Limit this process's native thread pools to one thread: BLAS and OpenMP (threadpoolctl) and
-    Open3D's TBB (its raycasting distances, `o3d.utility.set_max_threads`). A batch runs one search
-    per worker and one worker per core, so threads on top only compete for the same cores (and
-    would make one worker look faster than it is). Called in the forked search process: the limits
-    work on libraries already loaded, and the Dask worker itself is left as it was."""
-    try:
-        from threadpoolctl import threadpool_limits
-
-        threadpool_limits(1)
-    except Exception:  # noqa: BLE001 (only a limit)
-        pass
-    try:
-        import open3d
-
-        set_max = getattr(open3d.utility, "set_max_threads", None)  # not in every Open3D version
-        if set_max is not None:
-            set_max(1)
-    except Exception:  # noqa: BLE001
-        pass
-
-
-def _die_with_parent() -> None:
-    """Linux: SIGKILL this process when the thread that forked it dies (a killed Dask worker)."""
-    try:
-        import ctypes
-
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
 
 
 def _wait(pid: int, rfd: int, spec: Spec, memory_limit: int | None) -> tuple[bytes, str]:
