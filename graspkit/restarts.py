@@ -47,11 +47,12 @@ def die_with_parent(signum: int) -> None:
 
 
 def prepare_worker() -> None:
-    """Set up a worker process: single-threaded, and a SIGTERM when the parent dies."""
+    """Set up a worker process: a SIGTERM when the parent dies (first: until it is set, a killed
+    parent would leave this process behind), and single-threaded."""
     import signal
 
-    single_threaded()
     die_with_parent(signal.SIGTERM)
+    single_threaded()
 
 
 def _init_worker(problem: Problem) -> None:
