@@ -15,7 +15,9 @@ class FaceMatcher:
     """A k-d tree (Open3D KDTreeFlann) over one level's 6D face features."""
 
     def __init__(self, features: np.ndarray) -> None:
-        import open3d as o3d
+        from graspkit.hierarchy import import_open3d
+
+        o3d = import_open3d()
 
         self._n = len(features)
         feature = o3d.pipelines.registration.Feature()

@@ -27,7 +27,9 @@ def single_threaded(open3d: bool = False) -> None:
 
     threadpool_limits(1)
     if open3d:
-        import open3d as o3d
+        from graspkit.hierarchy import import_open3d
+
+        o3d = import_open3d()
 
         set_max = getattr(o3d.utility, "set_max_threads", None)  # not in every Open3D version
         if set_max is not None:

@@ -257,11 +257,11 @@ def _preload(settings: Settings) -> None:
     coarsening or fingertip: that loads the compiled (numba) kernels but calls nothing of Open3D,
     whose OpenMP/TBB thread pools a forked child could not use.
     """
-    from graspkit import api, bounds, cache, collision, multilevel, quality, result, shapes  # noqa: F401
+    from graspkit import api, bounds, cache, collision, hierarchy, multilevel, quality, result, shapes  # noqa: F401
 
     if not _PRELOADED:
         try:
-            import open3d  # noqa: F401
+            hierarchy.import_open3d()
 
             api.synthesize(shapes.icosphere(1), levels=0, workers=1, fingertip=False, cache=False)
         except Exception:  # noqa: BLE001 (only a warm-up)
