@@ -153,6 +153,7 @@ def strategies(settings: Settings) -> tuple[Strategies, dict[str, dict[str, Any]
             exhaustive=settings.exhaustive,
             objective=settings.objective,
             beam=settings.beam,
+            beam_max=settings.beam_max,
         ),
         used,
     )

@@ -10,8 +10,11 @@ Two objectives (`Strategies.objective`):
   every level, runs ranked by theta. Sec. V's experiments use it.
 - ``"feasible"`` (default): a run keeps the `beam` best distinct grasps per level (the best grasps
   through the start's first face and through random faces of a level fine enough for the reach
-  bound), each carried to level 0 (grasps that meet merge); on level 0
-  a grasp that is not force-closed and reachable gets a repair climb under the hard objective
+  bound), each carried to level 0 (grasps that meet merge); while the best level-0 grasp has been
+  met by one strand only, more strands follow, one at a time from other random faces, up to
+  `beam_max` (a best met twice is likely what more starts would find too; one met once says the
+  starts disagree); on level 0 a grasp that is not force-closed and reachable gets a repair climb
+  under the hard objective
   (only force-closed grasps, every reachable one above every unreachable one), and the run returns
   the best feasible grasp it met on level 0. Runs are ranked feasible first, then by theta.
 """
@@ -20,7 +23,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -36,6 +39,8 @@ from graspkit.search import Climb, LevelObjective, hill_climb, level_quality, pr
 #: the objectives a run can optimise (see the module docstring)
 OBJECTIVES = ("feasible", "paper")
 #: most grasps a beam start is chosen from (grasps through one top-level face and faces near it)
+#: a strand whose level-0 theta is within this share of the best strand's confirms it (`confirmed`)
+CONFIRM_TOL = 0.01
 BEAM_START_ROWS = 500
 #: faces within 2r a face needs (median) on the level where the beam starts
 ENTRY_NEIGHBOURS = 12
@@ -58,6 +63,7 @@ class Strategies:
     exhaustive: bool = False
     objective: str = "feasible"  # or "paper": Alg. 1 and Eq. (2) as published (module docstring)
     beam: int = 3  # grasps the "feasible" objective keeps on every level from its entry level down to level 0
+    beam_max: int = 6  # most strands a "feasible" run starts: more follow the beam until its best is confirmed
 
 
 @dataclass
@@ -91,6 +97,7 @@ class Run:
     levels: list[LevelRecord] = field(default_factory=list)
     feasible: bool = False  # force-closed and reachable (R <= r) on level 0
     repaired: bool = False  # the grasp came from the repair climb or the best feasible grasp met
+    strands: int = 1  # strands the run started (the beam and the strands added until its best was confirmed)
     infeasible: dict[str, Any] | None = None  # Problem.infeasibility(): why no grasp is force-closed
 
     @property
@@ -294,6 +301,7 @@ class _Strand:
     faces: np.ndarray
     climb: Climb | None = None
     levels: list[LevelRecord] = field(default_factory=list)
+    count: int = 1  # strands that reached this grasp (others merged into it on the way down)
 
 
 def beam_starts(
@@ -389,7 +397,10 @@ def refine_beam(
     the random grasp itself, which starts far from force closure) and `beam_starts` through
     `beam - 1` random faces (drawn from `seed`); every level refines each kept grasp and every
     distinct one goes down (two strands that reach the same grasp merge), so the run compares its
-    strands on level 0, where a coarse level's ranking of them often misleads. `beam` defaults to the strategies'; with 1
+    strands on level 0, where a coarse level's ranking of them often misleads. Until two strands
+    end at (or within CONFIRM_TOL of) the best feasible grasp, one more strand is started from
+    another random face of the entry level, up to the strategies' `beam_max` strands in all
+    (`confirmed`; `Run.strands` says how many ran). `beam` defaults to the strategies'; with 1
     this is Alg. 1 from `start` plus the repair. `quick` (the first run of a time budget): a level-0
     climb from the best of a chunk of random reachable grasps (`sampled_start`), or, if that finds
     none force-closed, the single strand from `face_start` on the entry level.
@@ -415,11 +426,46 @@ def refine_beam(
         first = face_start(objectives[entry], contacts, int(anchor[0]))
         strands, begin = [_Strand(anchor if first is None else first)], entry
         strands += [_Strand(g) for g in beam_starts(problem, contacts, rng, width - 1, entry, objectives[entry])]
+    seen: dict[int, dict[tuple[int, ...], _Strand]] = {}
+    started, used = len(strands), [t.faces for t in strands]
+    strands = _descend(problem, strands, begin, objectives, seen)
+    if width > 1 and not quick:
+        extra = _extra_faces(objectives[entry], rng, used)
+        limit = max(width, s.beam_max)
+        while started < limit and not confirmed(problem, strands):
+            grasp_f = next((g for f in extra if (g := face_start(objectives[entry], contacts, f)) is not None), None)
+            if grasp_f is None:
+                break
+            started += 1
+            strands = _keep(problem, strands + _descend(problem, [_Strand(grasp_f)], entry, objectives, seen), started)
+    best = strands[0]
+    # `start` stays the initialiser's; levels[0].start_faces shows where the kept grasp began
+    run = Run(seed, grasp.tolist(), best.faces, 0.0, 0.0, 0.0, levels=best.levels, strands=started)
+    _finish(problem, run, best.levels[-1], best.faces)
+    return repair(problem, run, objectives[0])
+
+
+def _descend(
+    problem: Problem,
+    strands: list[_Strand],
+    begin: int,
+    objectives: dict[int, LevelObjective],
+    seen: dict[int, dict[tuple[int, ...], _Strand]],
+) -> list[_Strand]:
+    """Refine `strands` on level `begin`, then extend and refine each level down to level 0; the
+    distinct ones that reach level 0, best first. A strand whose grasp after a level's climb
+    another strand already had there (`seen`, per level) merges into it: the climbs are
+    deterministic, so it would follow that strand down."""
+    s = problem.strategies
     for lv in range(begin, -1, -1):
-        objective = objectives.get(lv) or problem.objective(lv)
+        if lv not in objectives:
+            objectives[lv] = problem.objective(lv)
+        objective = objectives[lv]
         if lv < begin:
             for strand in strands:
                 strand.faces = problem.extend(strand.faces, lv)
+        at = seen.setdefault(lv, {})
+        kept = []
         for strand in strands:
             t0 = time.perf_counter()
             ev, cand = objective.evaluations, objective.candidates
@@ -429,12 +475,36 @@ def refine_beam(
             strand.levels.append(
                 _record(problem, lv, origin, strand.climb, objective.evaluations - ev, objective.candidates - cand, t0)
             )
-        strands = _keep(problem, strands, width if lv else 1)
-    best = strands[0]
-    # `start` stays the initialiser's; levels[0].start_faces shows where the kept grasp began
-    run = Run(seed, grasp.tolist(), best.faces, 0.0, 0.0, 0.0, levels=best.levels)
-    _finish(problem, run, best.levels[-1], best.faces)
-    return repair(problem, run, objective)
+            key = tuple(sorted(strand.faces.tolist()))
+            if key in at:
+                at[key].count += strand.count
+            else:
+                at[key] = strand
+                kept.append(strand)
+        strands = kept
+    return _keep(problem, strands, len(strands))
+
+
+def confirmed(problem: Problem, strands: list[_Strand]) -> bool:
+    """Whether the best of `strands` (level 0, best first) is feasible and at least two strands
+    ended at it or within CONFIRM_TOL of its theta: a best grasp met by one strand only is
+    evidence that other starts would find other, possibly better, grasps."""
+    best = strands[0].climb
+    if best is None or not problem.feasible(best.quality, best.reachability):
+        return False
+    floor = best.theta - CONFIRM_TOL * abs(best.theta)
+    close = [
+        t.count for t in strands if problem.feasible(t.climb.quality, t.climb.reachability) and t.climb.theta >= floor
+    ]
+    return sum(close) >= 2
+
+
+def _extra_faces(objective: LevelObjective, rng: np.random.Generator, used: list[np.ndarray]) -> Iterator[int]:
+    """The allowed faces of the entry level in a random order (from `rng`), without the faces
+    the beam's starts already use: where the strands added by `refine_beam` start."""
+    ids = _allowed_ids(objective)
+    taken = np.unique(np.concatenate(used)) if used else np.zeros(0, dtype=np.int64)
+    return iter(rng.permutation(ids[~np.isin(ids, taken)]).tolist())
 
 
 def _quick(problem: Problem, start: np.ndarray, seed: int) -> Run | None:

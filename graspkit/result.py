@@ -62,6 +62,7 @@ def run_dict(
         "start_faces": run.start,
         "feasible": bool(run.feasible),
         "repaired": bool(run.repaired),
+        "strands": int(run.strands),
         "grasp": grasp_dict(mesh, hierarchy, run, reach_bound, annotate),
         "evaluations": run.evaluations,
         "levels": [
@@ -202,6 +203,7 @@ class RunRecord:
     evaluations: int
     grasp: Grasp
     levels: list[dict[str, Any]]
+    strands: int = 1  # strands the run started
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> RunRecord:
@@ -213,6 +215,7 @@ class RunRecord:
             evaluations=int(d.get("evaluations", 0)),
             grasp=Grasp.from_dict(d["grasp"]),
             levels=list(d.get("levels", [])),
+            strands=int(d.get("strands", 1)),
         )
 
 

@@ -42,6 +42,7 @@ class Settings:
     restarts: int = 1  #: independent starts, all reported best first
     objective: str = "feasible"  #: "feasible" (beam, repair, feasible first) or "paper" (Alg. 1)
     beam: int = 3  #: "feasible": grasps the run carries from its entry level down to level 0
+    beam_max: int = 6  #: "feasible": most strands a run starts (more follow `beam` until its best is met twice)
     time_budget: float | None = None  #: seconds of anytime search; replaces `restarts`
     workers: int = 0  #: processes for the runs (0: one per core)
     exhaustive: bool = False  #: evaluate every candidate exactly (same grasps, slower)
@@ -63,12 +64,12 @@ class Settings:
     def check(self) -> Settings:
         """Raise a GraspkitError naming the option (as its command-line flag) if a value is unusable."""
         ints = {"contacts": 2, "cone_edges": 3, "levels": 0, "top_faces": 4, "seed": 0, "restarts": 1, "beam": 1,
-                "workers": 0}  # fmt: skip
+                "beam_max": 1, "workers": 0}  # fmt: skip
         for name, low in ints.items():
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise GraspkitError(flag(name), f"must be an integer >= {low}, got {value!r}")
-        bounded = {"cone_edges": 64, "levels": 20, "beam": 64, "restarts": 100_000}
+        bounded = {"cone_edges": 64, "levels": 20, "beam": 64, "beam_max": 64, "restarts": 100_000}
         for name, high in bounded.items():
             if getattr(self, name) > high:
                 raise GraspkitError(flag(name), f"must be <= {high}, got {getattr(self, name)}")
@@ -114,7 +115,7 @@ class Settings:
             "neighborhood": strategy_name(self.neighborhood), "quality": strategy_name(self.quality),
             "reachability": strategy_name(self.reachability), "init": strategy_name(self.init),
             "options": self.options if used_options is None else used_options, "seed": self.seed,
-            "restarts": self.restarts, "objective": self.objective, "beam": self.beam,
+            "restarts": self.restarts, "objective": self.objective, "beam": self.beam, "beam_max": self.beam_max,
             "time_budget": self.time_budget, "exhaustive": self.exhaustive, "version": __version__,
         }  # fmt: skip
         out.update(extra)

@@ -17,7 +17,7 @@ from graspkit.initialize import Random
 from graspkit.neighborhood import Adaptive, ring
 from graspkit.quality import FORCE_CLOSURE_TOL, L1, l1_quality
 from graspkit.reachability import Centroid, centroid_reach, penalty
-from graspkit.search import HARD_OFFSET, LevelObjective, level_quality, product
+from graspkit.search import HARD_OFFSET, Climb, LevelObjective, level_quality, product
 from graspkit.shapes import bean, write_off
 
 
@@ -168,6 +168,58 @@ def test_the_beam_compares_its_strands_on_level_0():
             feasible = [c.quality for c in ends if problem.feasible(c.quality, c.reachability)]
             run = multilevel.run_one(problem, start, seed)
             assert run.feasible and run.quality >= max(feasible) - 1e-12, (reach, seed)
+
+
+def test_strands_are_added_until_the_best_grasp_is_met_twice():
+    """Beyond the beam's 3 strands a run starts one more at a time (from the entry level's other
+    faces, in a random order drawn after the beam's) until two strands end at or within 1% of the
+    best grasp, at most beam_max: replayed by hand, strand by strand, each descended on its own."""
+    h = hier.build(meshmod.prepare(*bean(3)), steps=3, top_faces=60)
+    counts = set()
+    for reach in (0.5, 0.33):
+        problem = problem_for(h, reach=reach)
+        problem.strategies.beam_max = 6
+        entry = problem.entry_level()
+        for seed in range(8):
+            start = multilevel.starts_for(problem, 3, seed)[0]
+            anchor = start
+            for lv in range(problem.top - 1, entry - 1, -1):
+                anchor = problem.extend(anchor, lv)
+            objective = problem.objective(entry)
+            rng = np.random.default_rng([seed, 1])
+            starts = [multilevel.face_start(objective, 3, int(anchor[0]))]
+            starts += list(multilevel.beam_starts(problem, 3, rng, 2, entry, objective))
+            ids = np.arange(h.levels[entry].n_faces)
+            rest = iter(rng.permutation(ids[~np.isin(ids, np.concatenate(starts))]).tolist())
+            ends = [_descend(problem, g, entry) for g in starts]
+
+            def met_twice(problem, ends):
+                feasible = [c.theta for c in ends if problem.feasible(c.quality, c.reachability)]
+                return bool(feasible) and sum(t >= max(feasible) * 0.99 for t in feasible) >= 2
+
+            while len(ends) < 6 and not met_twice(problem, ends):
+                g = next(g for f in rest if (g := multilevel.face_start(objective, 3, f)) is not None)
+                ends.append(_descend(problem, g, entry))
+            run = multilevel.run_one(problem, start, seed)
+            assert run.strands == len(ends), (reach, seed)
+            best = max(c.quality for c in ends if problem.feasible(c.quality, c.reachability))
+            assert run.feasible and run.quality >= best - 1e-12
+            counts.add(len(ends))
+    assert 3 in counts and max(counts) > 3  # both branches ran: confirmed at once, and strands added
+
+
+def test_confirmation_counts_strands_merged_into_a_grasp():
+    def strand(q, r=0.1, count=1):
+        climb = Climb(np.array([0, 1, 2]), q, q, r, 0, [])
+        return multilevel._Strand(climb.faces, climb, count=count)
+
+    p = multilevel.Problem.__new__(multilevel.Problem)
+    p.strategies = multilevel.Strategies(L1(), Centroid(), Adaptive(), Random(), reach=0.5)
+    assert not multilevel.confirmed(p, [strand(0.2), strand(0.1)])  # the best met once
+    assert multilevel.confirmed(p, [strand(0.2), strand(0.199)])  # within 1%
+    assert not multilevel.confirmed(p, [strand(0.2), strand(0.197)])
+    assert multilevel.confirmed(p, [strand(0.2, count=2), strand(0.1)])  # two strands merged into it
+    assert not multilevel.confirmed(p, [strand(0.2, r=0.6, count=3)])  # not reachable: search on
 
 
 def test_beam_of_one_is_alg1_plus_repair(bean_hierarchy):
@@ -347,6 +399,7 @@ def test_face_start_is_the_exhaustive_best_through_its_face(bean_hierarchy):
 
 def test_beam_starts_on_the_entry_level_from_the_initialisers_first_face(bean_hierarchy):
     p = problem_for(bean_hierarchy, reach=0.2)
+    p.strategies.beam_max = 3  # the beam's own strands only (added strands: test_strands_are_added_...)
     entry = p.entry_level()
     start = multilevel.starts_for(p, 3, 4)[0]
     run = multilevel.run_one(p, start, 4)

@@ -10,6 +10,7 @@ import typer
 from graspkit.cli.options import (
     Alpha,
     Beam,
+    BeamMax,
     ConeEdges,
     Contacts,
     D,
@@ -82,6 +83,7 @@ def batch_command(
     restarts: Restarts = D.restarts,
     objective: Objective = D.objective,
     beam: Beam = D.beam,
+    beam_max: BeamMax = D.beam_max,
     time_budget: TimeBudget = D.time_budget,
     exhaustive: Exhaustive = D.exhaustive,
     no_cache: NoCache = False,

@@ -13,6 +13,7 @@ from graspkit.cli.app import app, fast_exit, interrupted
 from graspkit.cli.options import (
     Alpha,
     Beam,
+    BeamMax,
     ConeEdges,
     Contacts,
     D,
@@ -71,6 +72,7 @@ def run(
     restarts: Restarts = D.restarts,
     objective: Objective = D.objective,
     beam: Beam = D.beam,
+    beam_max: BeamMax = D.beam_max,
     time_budget: TimeBudget = D.time_budget,
     workers: Workers = D.workers,
     exhaustive: Exhaustive = D.exhaustive,

@@ -60,6 +60,16 @@ Beam = Annotated[
         "--beam", min=1, max=64, help="'feasible' objective: grasps the run carries from its entry level to level 0."
     ),
 ]
+BeamMax = Annotated[
+    int,
+    typer.Option(
+        "--beam-max",
+        min=1,
+        max=64,
+        help="'feasible' objective: most strands a run starts; beyond --beam, one more at a time until two "
+        "strands end at (or within 1% of) the best grasp.",
+    ),
+]
 TimeBudget = Annotated[
     float | None,
     typer.Option(
