@@ -93,6 +93,211 @@ def _solve6(a: np.ndarray, x: np.ndarray) -> bool:
 
 
 @_kernel(fastmath=_FAST)
+def _support(pts: np.ndarray, y: np.ndarray) -> float:
+    """max_j pts[j] . y: the support value of the point set in direction y (unnormalised)."""
+    hi = -np.inf
+    for j in range(pts.shape[0]):
+        d = 0.0
+        for c in range(6):
+            d += pts[j, c] * y[c]
+        if d > hi:
+            hi = d
+    return hi
+
+
+@_kernel(fastmath=_FAST)
+def facet_descent(
+    pts: np.ndarray, start: np.ndarray, decide: float, steps: int, work: np.ndarray, lines: np.ndarray
+) -> float:
+    """An upper bound on Q of the point set pts (n, 6): a local minimum of facet offsets near `start`.
+
+    In the polar polytope {y : pts y <= 1} (bounded iff the origin is inside the hull) a vertex
+    is a facet of the hull, at offset 1 / |y|. From `start` scaled onto the polar's boundary,
+    tight rows are added, moving along y projected off them (|y| never falls), until a vertex;
+    then simplex pivots along polar edges (a facet to its neighbour across a ridge) while |y|
+    grows, stopping early once the offset is below `decide`. An unbounded edge is a direction
+    with every point on its far side: Q = 0. The value returned is a support value
+    max_j pts[j] . u / |u| of a direction u visited, computed from the points, so it bounds Q
+    whatever the pivots' rounding. `work` (n + 15, 6) and `lines` (2, n) are scratch space.
+    """
+    n = pts.shape[0]
+    basis, inv, y, g, tab = work[0:6], work[6:12], work[12], work[13], work[15 : 15 + n]
+    toward_g = work[14]
+    py, pg = lines[0], lines[1]
+    tight = np.empty(6, dtype=np.int64)
+    h = -np.inf
+    for j in range(n):
+        d = 0.0
+        for c in range(6):
+            d += pts[j, c] * start[c]
+        py[j] = d
+        h = max(h, d)
+    ss = 0.0
+    for c in range(6):
+        ss += start[c] * start[c]
+    best = h / np.sqrt(ss)
+    if not h > 0.0 or best < decide:
+        return best
+    for c in range(6):
+        y[c] = start[c] / h
+    for j in range(n):
+        py[j] /= h
+    # to a vertex: add every independent tight row, then move along y projected off them
+    rank = 0
+    for _ in range(12):
+        for j in range(n):
+            if rank < 6 and py[j] >= 1.0 - 1e-12:
+                for c in range(6):
+                    g[c] = pts[j, c]
+                for i in range(rank):
+                    dot = 0.0
+                    for c in range(6):
+                        dot += g[c] * basis[i, c]
+                    for c in range(6):
+                        g[c] -= dot * basis[i, c]
+                gn = 0.0
+                for c in range(6):
+                    gn += g[c] * g[c]
+                gn = np.sqrt(gn)
+                if gn > 1e-9:
+                    for c in range(6):
+                        basis[rank, c] = g[c] / gn
+                    tight[rank] = j
+                    rank += 1
+        if rank == 6:
+            break
+        # y projected off the tight rows; if y lies in their span, any direction off them grows
+        # |y| (it is orthogonal to y): the coordinate axis that keeps most of its length
+        gn = 0.0
+        for axis in range(-1, 6):
+            if axis >= 0 and gn >= 1e-6:
+                break
+            for c in range(6):
+                g[c] = y[c] if axis < 0 else (1.0 if c == axis else 0.0)
+            for i in range(rank):
+                dot = 0.0
+                for c in range(6):
+                    dot += g[c] * basis[i, c]
+                for c in range(6):
+                    g[c] -= dot * basis[i, c]
+            gg = 0.0
+            for c in range(6):
+                gg += g[c] * g[c]
+            if axis < 0 or np.sqrt(gg) > gn:
+                gn = np.sqrt(gg)
+                for c in range(6):
+                    toward_g[c] = g[c]
+        for c in range(6):
+            g[c] = toward_g[c]
+        if gn < 1e-12:
+            return best
+        # ratio test along g; points with pts[j] . g <= eps (e.g. the other cone edges of a
+        # contact whose plane is already tight, a hair above 0 by rounding) cannot stop it
+        t_min, hi = np.inf, -np.inf
+        for j in range(n):
+            d = 0.0
+            for c in range(6):
+                d += pts[j, c] * g[c]
+            pg[j] = d
+            hi = max(hi, d)
+            if d > 1e-10 * gn:
+                t_min = min(t_min, max(0.0, (1.0 - py[j]) / d))
+        if t_min == np.inf:  # every point on the far side of g: not force-closed
+            return min(best, hi / gn)
+        for c in range(6):
+            y[c] += t_min * g[c]
+        for j in range(n):
+            py[j] += t_min * pg[j]
+    if rank < 6:
+        return best
+    # the simplex tableau: inv = (rows of the tight points)^-1, tab = pts inv (pts[j] in the basis)
+    for i in range(6):
+        for c in range(6):
+            basis[i, c] = pts[tight[i], c]
+            inv[i, c] = 1.0 if i == c else 0.0
+    for col in range(6):  # Gauss-Jordan with partial pivoting
+        piv = col
+        for r in range(col + 1, 6):
+            if abs(basis[r, col]) > abs(basis[piv, col]):
+                piv = r
+        if abs(basis[piv, col]) < 1e-13:
+            return best
+        if piv != col:
+            for c in range(6):
+                basis[col, c], basis[piv, c] = basis[piv, c], basis[col, c]
+                inv[col, c], inv[piv, c] = inv[piv, c], inv[col, c]
+        f = 1.0 / basis[col, col]
+        for c in range(6):
+            basis[col, c] *= f
+            inv[col, c] *= f
+        for r in range(6):
+            f = basis[r, col]
+            if r != col and f != 0.0:
+                for c in range(6):
+                    basis[r, c] -= f * basis[col, c]
+                    inv[r, c] -= f * inv[col, c]
+    for j in range(n):
+        for i in range(6):
+            d = 0.0
+            for c in range(6):
+                d += pts[j, c] * inv[c, i]
+            tab[j, i] = d
+    yy = 0.0
+    for c in range(6):
+        yy += y[c] * y[c]
+    # pivots: edge i of the vertex is e = -inv[:, i] (tight row i leaves); pts[j] . e = -tab[j, i]
+    for _ in range(steps):
+        if 1.0 < decide * np.sqrt(yy):  # offset 1 / |y| below decide (checked below from the points)
+            break
+        grown, leave, enter, step = yy * (1.0 + 1e-9), -1, -1, 0.0
+        for i in range(6):
+            ye, ee = 0.0, 0.0
+            for c in range(6):
+                ye -= y[c] * inv[c, i]
+                ee += inv[c, i] * inv[c, i]
+            eps = 1e-10 * np.sqrt(ee)
+            t_min, j_min = np.inf, -1
+            for j in range(n):
+                pe = -tab[j, i]
+                if pe > eps:
+                    t = max(0.0, (1.0 - py[j]) / pe)
+                    if t < t_min:
+                        t_min, j_min = t, j
+            if j_min < 0:  # an unbounded edge: every point on the far side of e
+                for c in range(6):
+                    g[c] = -inv[c, i]
+                return min(best, _support(pts, g) / np.sqrt(ee))
+            ny = yy + t_min * (2.0 * ye + t_min * ee)
+            if ny > grown:
+                grown, leave, enter, step = ny, i, j_min, t_min
+        if leave < 0:  # a local minimum of the offset (or a degenerate vertex: no edge grows)
+            break
+        # y moves along edge `leave`; row `enter` takes its place in the basis
+        for c in range(6):
+            y[c] -= step * inv[c, leave]
+        for j in range(n):
+            py[j] -= step * tab[j, leave]
+        tight[leave] = enter
+        for c in range(6):
+            g[c] = tab[enter, c]
+        f = 1.0 / g[leave]
+        for r in range(6):
+            inv[r, leave] *= f
+        for j in range(n):
+            tab[j, leave] *= f
+        for c in range(6):
+            if c != leave and g[c] != 0.0:
+                for r in range(6):
+                    inv[r, c] -= inv[r, leave] * g[c]
+                for j in range(n):
+                    tab[j, c] -= tab[j, leave] * g[c]
+        yy = 0.0
+        for c in range(6):
+            yy += y[c] * y[c]
+    return min(best, _support(pts, y) / np.sqrt(yy))
+
+
+@_kernel(fastmath=_FAST)
 def transferred_facet_bounds(
     wrenches: np.ndarray,
     rows: np.ndarray,
@@ -100,6 +305,7 @@ def transferred_facet_bounds(
     then: np.ndarray,
     decide: np.ndarray,
     move_to_front: bool = True,
+    descend: bool = False,
 ) -> np.ndarray:
     """Upper bounds on Q for candidate grasps, from facets transferred to each.
 
@@ -108,6 +314,9 @@ def transferred_facet_bounds(
     most binding first; decide (P,) stop a candidate's walk once its bound is below this value.
     Any subset of facets gives a valid (if looser) bound; inf when no facet applies.
     `move_to_front` False walks every candidate in the given order (the old walk, for benchmarks).
+    `descend`: a candidate its walk leaves undecided gets a `facet_descent` from its most binding
+    facet: a few pivots on its own hull, often to its exact Q (the walk's facets, transferred
+    from another hull, are only near the candidate's own).
     """
     n_rows, m = rows.shape
     k = wrenches.shape[1]
@@ -116,6 +325,9 @@ def transferred_facet_bounds(
     pts = np.empty((n, 6))
     a = np.empty((6, 6))
     x = np.empty(6)
+    toward = np.empty(6)
+    work = np.empty((n + 15, 6))
+    lines = np.empty((2, n))
     n_first = first.shape[0]
     order = np.arange(n_first + then.shape[0])
     for p in range(n_rows):
@@ -125,6 +337,7 @@ def transferred_facet_bounds(
                 for c in range(6):
                     pts[s * k + e, c] = wrenches[f, e, c]
         best = np.inf
+        decided = False
         for pos in range(order.shape[0]):
             t = order[pos]
             for i in range(6):
@@ -150,7 +363,11 @@ def transferred_facet_bounds(
             value = min(hi, -lo) / norm
             if value < best:
                 best = value
+                sign = 1.0 if hi <= -lo else -1.0
+                for c in range(6):
+                    toward[c] = sign * x[c]
                 if best < decide[p]:
+                    decided = True
                     if not move_to_front:
                         break
                     # move to front: the facet that decided this candidate is likely to decide
@@ -160,6 +377,8 @@ def transferred_facet_bounds(
                         order[q] = order[q - 1]
                     order[0] = t
                     break
+        if descend and not decided and best < np.inf:
+            best = min(best, facet_descent(pts, toward, decide[p], 32, work, lines))
         out[p] = best
     return out
 

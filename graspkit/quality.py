@@ -217,6 +217,9 @@ class L1Level:
     transferred_facets = 4096
     #: anchor facets walked in a batch's cheap pass (`refine(..., part="first")`)
     first_facets = 16
+    #: the parts of `refine` that end an undecided candidate's walk with a descent over its own
+    #: facets (`bounds.facet_descent`): the batch passes and the check before a hull
+    descend_parts: tuple[str, ...] = ("first", "rest", "none")
     #: how many of an evaluated candidate's most binding facets `learn` adds
     learned_facets = 8
     #: at most this many evaluated hulls are kept for `learn` and for the next anchor
@@ -338,7 +341,9 @@ class L1Level:
         `part` "rest"), then the anchor's own: all of them ("all"), the `first_facets` most
         binding ("first", the pass over a whole batch), the others ("rest", for the candidates
         that pass left open; the learned ones were walked by "first") or none ("none"). A
-        candidate's walk stops once its bound falls below `decide` (default: never).
+        candidate's walk stops once its bound falls below `decide` (default: never); in the
+        `descend_parts`, a candidate it leaves undecided then descends from its most binding
+        facet over its own facets, which is often its exact Q.
         """
         rows = np.ascontiguousarray(rows, dtype=np.int64)
         self._set_anchor(anchor)
@@ -354,4 +359,7 @@ class L1Level:
             return np.full(len(rows), np.inf)
         if decide is None:
             decide = np.full(len(rows), -np.inf)
-        return transferred_facet_bounds(self.wrenches, rows, first, then, np.asarray(decide, dtype=np.float64))
+        descend = part in self.descend_parts
+        return transferred_facet_bounds(
+            self.wrenches, rows, first, then, np.asarray(decide, dtype=np.float64), True, descend
+        )

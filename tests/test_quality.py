@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from conftest import brute_force_quality
 
-from graspkit.quality import FORCE_CLOSURE_TOL, L1, hull_quality, l1_quality, primitive_wrenches, tangents
+from graspkit.bounds import facet_descent
+from graspkit.quality import FORCE_CLOSURE_TOL, L1, hull_facets, hull_quality, l1_quality, primitive_wrenches, tangents
 
 
 def equator(m: int, phase: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
@@ -163,20 +164,80 @@ def _sphere_level(n: int = 60, seed: int = 3):
 
 
 def test_every_transferred_facet_part_is_a_valid_bound():
-    """Valid: >= Q, and <= 0 only where Q = 0 (not force-closed)."""
+    """Valid: >= Q, and <= 0 only where Q = 0 (not force-closed), with and without descents."""
     lvl, rng = _sphere_level()
     anchor = np.array([0, 1, 2])
     while lvl.evaluate(anchor[None])[0] == 0.0:
         anchor = rng.choice(60, 3, replace=False)
     rows = np.array([rng.choice(60, 3, replace=False) for _ in range(200)])
     exact = lvl.evaluate(rows)
+    descending = {part: lvl.refine(rows, anchor, part=part) for part in ("all", "first", "rest")}
+    lvl.descend_parts = ()
+    walking = {part: lvl.refine(rows, anchor, part=part) for part in ("all", "first", "rest")}
     for part in ("all", "first", "rest"):
-        assert np.all(np.maximum(lvl.refine(rows, anchor, part=part), 0.0) >= exact - 1e-9), part
-    # the walk of all facets is the tightest, and stopping at `decide` never goes below it
+        for bound in (descending[part], walking[part]):
+            assert np.all(np.maximum(bound, 0.0) >= exact - 1e-9), part
+        assert np.all(descending[part] <= walking[part] + 1e-12), part  # a descent only lowers a walk
+    # the walk of all facets is the tightest walk, and stopping at `decide` never goes below it
     full = lvl.refine(rows, anchor)
-    assert np.all(full <= np.minimum(lvl.refine(rows, anchor, part="first"), lvl.refine(rows, anchor, part="rest")))
+    assert np.all(full <= np.minimum(walking["first"], walking["rest"]))
     stopped = lvl.refine(rows, anchor, decide=exact + 0.05)
     assert np.all(stopped >= full - 1e-12) and np.all(np.maximum(stopped, 0.0) >= exact - 1e-9)
+    # a descent from the batch pass's few facets finds many more grasps' exact Q than the walk
+    closed = exact > 0
+    hits = {
+        k: (np.abs(b["first"][closed] - exact[closed]) < 1e-8).mean() for k, b in (("d", descending), ("w", walking))
+    }
+    assert hits["d"] > 0.3 and hits["d"] > 2 * hits["w"], hits
+
+
+def _descent(points: np.ndarray, start: np.ndarray, decide: float = -np.inf, steps: int = 32) -> float:
+    pts = np.ascontiguousarray(points, dtype=np.float64)
+    work, lines = np.empty((len(pts) + 15, 6)), np.empty((2, len(pts)))
+    return facet_descent(pts, np.asarray(start, dtype=np.float64), decide, steps, work, lines)
+
+
+def test_facet_descent_reaches_the_nearest_facet_of_polytopes_known_by_hand():
+    # cross-polytope {+-e_c}: 64 simplicial facets x . s = 1 (s a sign vector), offset 1/sqrt(6);
+    # from a vertex direction e_0 (support 1) the descent must reach one of them
+    cross = np.concatenate([np.eye(6), -np.eye(6)])
+    assert _descent(cross, np.eye(6)[0]) == pytest.approx(1 / np.sqrt(6), abs=1e-12)
+    # the box prod [-c, c], c = 1..6 (every facet holds 32 corners: degenerate pivots): facets
+    # x_c = +-c; from e_5 the first vertex is the facet x_5 = 6, the pivots must reach x_0 = +-1
+    box = np.array(np.meshgrid(*[[-1.0, 1.0]] * 6, indexing="ij")).reshape(6, -1).T * np.arange(1, 7.0)
+    assert _descent(box, np.eye(6)[5], steps=0) == pytest.approx(6.0, abs=1e-12)
+    assert _descent(box, np.eye(6)[5]) == pytest.approx(1.0, abs=1e-12)
+    # every point with x_0 >= 0.5: the origin is outside, an unbounded polar edge proves Q = 0
+    rng = np.random.default_rng(4)
+    outside = rng.normal(size=(24, 6))
+    outside[:, 0] = np.abs(outside[:, 0]) + 0.5
+    for _ in range(20):
+        assert _descent(outside, rng.normal(size=6)) <= FORCE_CLOSURE_TOL
+    # `decide`: stops once below it, still a valid bound
+    early = _descent(box, np.eye(6)[5], decide=5.5)
+    assert 1.0 - 1e-12 <= early < 5.5
+
+
+def test_facet_descent_bounds_random_wrench_sets_and_mostly_finds_their_q():
+    """Against the independent brute-force hull: never below Q, and Q itself from a start near
+    the nearest facet (as a transferred facet is), far more often than that start's own value."""
+    rng = np.random.default_rng(5)
+    hits, start_hits, closed = 0, 0, 0
+    for _ in range(60):
+        p = rng.normal(size=(3, 3))
+        p /= np.linalg.norm(p, axis=1, keepdims=True)
+        w = primitive_wrenches(p, -p, np.zeros(3), 1.0, 4).reshape(-1, 6)  # 12 wrenches
+        q = brute_force_quality(w)
+        assert _descent(w, rng.normal(size=6)) >= q - 1e-9  # from anywhere: a valid bound
+        if q > 0:
+            normal, offset = hull_facets(w)
+            start = normal[np.argmin(offset)] + 0.5 * rng.normal(size=6)
+            bound = _descent(w, start)
+            assert bound >= q - 1e-9
+            closed += 1
+            hits += abs(bound - q) < 1e-8
+            start_hits += abs(_descent(w, start, steps=0) - q) < 1e-8
+    assert closed >= 30 and hits >= 0.85 * closed and start_hits < 0.7 * closed, (hits, start_hits, closed)
 
 
 def test_the_facet_order_a_batch_learns_changes_no_decision():
