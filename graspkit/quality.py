@@ -262,12 +262,21 @@ class L1Level:
         entry = self._hull(key)
         if entry is None:
             return np.zeros((0, 6)), np.zeros((0, 6), dtype=np.int64)
-        equations, simplices = entry
-        order = np.argsort(-equations[:, -1], kind="stable")
+        equations, all_simplices = entry
         k = self.wrenches.shape[1]
-        simplices = simplices[order].astype(np.int64)
-        per_slot = (simplices[:, :, None] // k == np.arange(len(key))).sum(axis=1)
-        simplices = simplices[per_slot.max(axis=1) <= 3][:count]
+        offsets = equations[:, -1]
+        # a few (learn's 8 of ~700): sort only the 4 count most binding, unless too few are usable
+        for head in (4 * count, len(offsets)) if 4 * count < len(offsets) else (len(offsets),):
+            if head < len(offsets):
+                top = np.argpartition(-offsets, head)[:head]
+                order = top[np.lexsort((top, -offsets[top]))]  # as the stable sort of all, up to ties at the cut
+            else:
+                order = np.argsort(-offsets, kind="stable")
+            simplices = all_simplices[order].astype(np.int64)
+            per_slot = (simplices[:, :, None] // k == np.arange(len(key))).sum(axis=1)
+            simplices = simplices[per_slot.max(axis=1) <= 3][:count]
+            if len(simplices) == min(count, len(offsets)):
+                break
         perm = np.argsort(row, kind="stable")  # key slot j holds row slot perm[j]
         return equations[order[:count], :-1], perm[simplices // k] * k + simplices % k
 

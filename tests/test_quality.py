@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from conftest import brute_force_quality
 
-from graspkit.bounds import facet_descent
+from graspkit.bounds import facet_descent, gathered_support_bound
 from graspkit.quality import FORCE_CLOSURE_TOL, L1, hull_facets, hull_quality, l1_quality, primitive_wrenches, tangents
 
 
@@ -291,3 +291,34 @@ def test_primitive_wrenches_match_one_cross_product_per_cone_edge():
             t = 2 * np.pi * j / k
             f = unit + mu * (np.cos(t) * a[i] + np.sin(t) * b[i])
             assert np.allclose(w[i, j], np.concatenate([f, np.cross(p[i] - center, f)]), atol=1e-12)
+
+
+def test_gathered_support_bound_is_the_min_over_directions_of_the_max_over_slots():
+    rng = np.random.default_rng(6)
+    support = rng.normal(size=(40, 37))
+    index = rng.integers(0, 40, size=(500, 3))
+    expected = support[index].max(axis=1).min(axis=1)  # (P, m, D) -> max over slots, min over directions
+    assert np.array_equal(gathered_support_bound(support, index), expected)
+
+
+def test_binding_facets_of_a_few_are_the_most_binding_usable_ones():
+    """`learn`'s few facets come from a partial sort; they must be the head of the full order."""
+    lvl, rng = _sphere_level(seed=9)
+    k = lvl.wrenches.shape[1]
+    checked = 0
+    while checked < 20:
+        row = rng.choice(60, 3, replace=False)
+        key = tuple(sorted(row.tolist()))
+        entry = lvl._hull(key)
+        if entry is None:
+            continue
+        equations, simplices = entry
+        order = np.argsort(-equations[:, -1], kind="stable")
+        usable = [s for s in simplices[order] if np.bincount(s // k, minlength=3).max() <= 3]
+        perm = np.argsort(row, kind="stable")
+        for count in (1, 8, 4096):
+            normals, spans = lvl._binding(key, row, count)
+            assert np.array_equal(normals, equations[order[:count], :-1])
+            want = np.array(usable[:count], dtype=np.int64).reshape(-1, 6)
+            assert np.array_equal(spans, perm[want // k] * k + want % k)
+        checked += 1
