@@ -7,7 +7,7 @@ bunny).
 The baselines are the kernel as it was before, switched by its own arguments: the same
 transferred-facet bounds with every candidate's walk in the fixed order (most binding anchor facet
 first; `move_to_front=False`, no descents), and the move-to-front walk without descents
-(`descend=False`). `--against DIR` also runs another checkout's code (its graspkit imported into
+(`descend_after=-1`). `--against DIR` also runs another checkout's code (its graspkit imported into
 this process beside this one's, on the same hierarchy): the whole of a previous version, not just
 its kernel. Interleaved per seed in one process, CPU seconds, on the 69,451-face Stanford bunny
 without the fingertip model: Alg. 1 runs (`--objective paper`) and default runs with each, plus
@@ -44,12 +44,12 @@ NEEDED = (
 
 def fixed_order_bounds(*args: np.ndarray) -> np.ndarray:
     """The kernel with every candidate's walk in the given facet order, no descents (the first baseline)."""
-    return bounds.transferred_facet_bounds(*args[:5], False, False)
+    return bounds.transferred_facet_bounds(*args[:5], False, -1)
 
 
 def walk_only_bounds(*args: np.ndarray) -> np.ndarray:
     """The move-to-front walk without descents (the kernel before them: the second baseline)."""
-    return bounds.transferred_facet_bounds(*args[:5], True, False)
+    return bounds.transferred_facet_bounds(*args[:5], True, -1)
 
 
 def _graspkit_modules() -> dict[str, ModuleType]:

@@ -305,7 +305,7 @@ def transferred_facet_bounds(
     then: np.ndarray,
     decide: np.ndarray,
     move_to_front: bool = True,
-    descend: bool = False,
+    descend_after: int = -1,
 ) -> np.ndarray:
     """Upper bounds on Q for candidate grasps, from facets transferred to each.
 
@@ -314,9 +314,10 @@ def transferred_facet_bounds(
     most binding first; decide (P,) stop a candidate's walk once its bound is below this value.
     Any subset of facets gives a valid (if looser) bound; inf when no facet applies.
     `move_to_front` False walks every candidate in the given order (the old walk, for benchmarks).
-    `descend`: a candidate its walk leaves undecided gets a `facet_descent` from its most binding
-    facet: a few pivots on its own hull, often to its exact Q (the walk's facets, transferred
-    from another hull, are only near the candidate's own).
+    `descend_after` >= 0: a candidate still undecided after that many facets of its walk (or at
+    its end, if shorter) gets a `facet_descent` from its most binding facet so far: a few pivots
+    on its own hull, often to its exact Q (the walk's facets, transferred from another hull, are
+    only near the candidate's own); it walks on if that leaves it undecided. -1: no descents.
     """
     n_rows, m = rows.shape
     k = wrenches.shape[1]
@@ -338,7 +339,14 @@ def transferred_facet_bounds(
                     pts[s * k + e, c] = wrenches[f, e, c]
         best = np.inf
         decided = False
+        descended = descend_after < 0
         for pos in range(order.shape[0]):
+            if pos == descend_after and best < np.inf:
+                descended = True
+                best = min(best, facet_descent(pts, toward, decide[p], 32, work, lines))
+                if best < decide[p]:
+                    decided = True
+                    break
             t = order[pos]
             for i in range(6):
                 j = first[t, i] if t < n_first else then[t - n_first, i]
@@ -377,7 +385,7 @@ def transferred_facet_bounds(
                         order[q] = order[q - 1]
                     order[0] = t
                     break
-        if descend and not decided and best < np.inf:
+        if not (decided or descended) and best < np.inf:
             best = min(best, facet_descent(pts, toward, decide[p], 32, work, lines))
         out[p] = best
     return out

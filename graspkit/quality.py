@@ -217,9 +217,11 @@ class L1Level:
     transferred_facets = 4096
     #: anchor facets walked in a batch's cheap pass (`refine(..., part="first")`)
     first_facets = 16
-    #: the parts of `refine` that end an undecided candidate's walk with a descent over its own
-    #: facets (`bounds.facet_descent`): the batch passes and the check before a hull
+    #: the parts of `refine` in which a candidate still undecided after `descend_after` facets of
+    #: its walk descends over its own facets (`bounds.facet_descent`), then walks on if undecided:
+    #: the batch passes and the check before a hull
     descend_parts: tuple[str, ...] = ("first", "rest", "none")
+    descend_after = 2
     #: how many of an evaluated candidate's most binding facets `learn` adds
     learned_facets = 8
     #: at most this many evaluated hulls are kept for `learn` and for the next anchor
@@ -351,8 +353,8 @@ class L1Level:
         binding ("first", the pass over a whole batch), the others ("rest", for the candidates
         that pass left open; the learned ones were walked by "first") or none ("none"). A
         candidate's walk stops once its bound falls below `decide` (default: never); in the
-        `descend_parts`, a candidate it leaves undecided then descends from its most binding
-        facet over its own facets, which is often its exact Q.
+        `descend_parts`, a candidate undecided after `descend_after` facets descends from its
+        most binding facet over its own facets (often to its exact Q) before walking on.
         """
         rows = np.ascontiguousarray(rows, dtype=np.int64)
         self._set_anchor(anchor)
@@ -368,7 +370,7 @@ class L1Level:
             return np.full(len(rows), np.inf)
         if decide is None:
             decide = np.full(len(rows), -np.inf)
-        descend = part in self.descend_parts
+        descend = self.descend_after if part in self.descend_parts else -1
         return transferred_facet_bounds(
             self.wrenches, rows, first, then, np.asarray(decide, dtype=np.float64), True, descend
         )

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from conftest import brute_force_quality
 
-from graspkit.bounds import facet_descent, gathered_support_bound
+from graspkit.bounds import facet_descent, gathered_support_bound, transferred_facet_bounds
 from graspkit.quality import FORCE_CLOSURE_TOL, L1, hull_facets, hull_quality, l1_quality, primitive_wrenches, tangents
 
 
@@ -322,3 +322,22 @@ def test_binding_facets_of_a_few_are_the_most_binding_usable_ones():
             want = np.array(usable[:count], dtype=np.int64).reshape(-1, 6)
             assert np.array_equal(spans, perm[want // k] * k + want % k)
         checked += 1
+
+
+def test_a_descent_mid_walk_starts_from_the_facets_walked_so_far_and_the_walk_goes_on():
+    """Undecided (decide = -inf): descending after K facets gives the minimum of the whole walk
+    and of a descent from the best of its first K facets, computed apart."""
+    lvl, rng = _sphere_level(seed=10)
+    anchor = np.array([0, 1, 2])
+    while lvl.evaluate(anchor[None])[0] == 0.0:
+        anchor = rng.choice(60, 3, replace=False)
+    rows = np.array([rng.choice(60, 3, replace=False) for _ in range(150)])
+    lvl.refine(rows[:1], anchor)
+    facets, none = lvl._simplices[:40], np.zeros((0, 6), dtype=np.int64)
+    undecided = np.full(len(rows), -np.inf)
+    walk = transferred_facet_bounds(lvl.wrenches, rows, none, facets, undecided, True, -1)
+    for k in (1, 3, 10):
+        head = transferred_facet_bounds(lvl.wrenches, rows, none, facets[:k], undecided, True, 10**6)
+        mid = transferred_facet_bounds(lvl.wrenches, rows, none, facets, undecided, True, k)
+        assert np.array_equal(mid, np.minimum(walk, head)), k
+        assert (mid < walk - 1e-9).mean() > 0.2  # the descents do lower many bounds
