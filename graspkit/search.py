@@ -222,6 +222,9 @@ def product(sets: list[np.ndarray]) -> np.ndarray:
     """
     grids = np.meshgrid(*sets, indexing="ij")
     rows = np.stack([g.reshape(-1) for g in grids], axis=1)
+    faces = np.concatenate(sets)
+    if len(np.unique(faces)) == len(faces):  # no face in two sets (and none twice in one): all distinct
+        return rows
     s = np.sort(rows, axis=1)
     distinct = np.all(s[:, 1:] != s[:, :-1], axis=1)
     rows, s = rows[distinct], s[distinct]

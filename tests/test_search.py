@@ -96,6 +96,29 @@ def test_product_drops_repeats_and_duplicates():
     assert rows.tolist() == [[1, 2, 3]]
 
 
+def test_product_is_the_first_of_each_distinct_set_in_product_order():
+    """Against itertools, for disjoint sets (every row kept) and for overlapping ones."""
+    import itertools
+
+    rng = np.random.default_rng(0)
+    for overlap in (False, True):
+        for _ in range(20):
+            pool = rng.permutation(30)
+            sizes = rng.integers(1, 6, size=3)
+            if overlap:
+                sets = [rng.choice(12, size, replace=False) for size in sizes]
+            else:
+                cuts = np.cumsum(sizes)
+                sets = [pool[c - n : c] for c, n in zip(cuts, sizes, strict=True)]
+            expected, seen = [], set()
+            for row in itertools.product(*[s.tolist() for s in sets]):
+                key = frozenset(row)
+                if len(key) == len(row) and key not in seen:
+                    seen.add(key)
+                    expected.append(list(row))
+            assert product(sets).tolist() == expected
+
+
 def climb_on(level, center, seed, neighborhood=None, **kw):
     obj = LevelObjective(level, level_quality(L1(), level, center), Centroid(), 0.5, 4.0, **kw)
     start = Random()(level, 3, np.random.default_rng(seed), obj)[0]
