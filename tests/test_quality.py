@@ -7,7 +7,17 @@ import pytest
 from conftest import brute_force_quality
 
 from graspkit.bounds import facet_descent, gathered_support_bound, transferred_facet_bounds
-from graspkit.quality import FORCE_CLOSURE_TOL, L1, hull_facets, hull_quality, l1_quality, primitive_wrenches, tangents
+from graspkit.quality import (
+    FORCE_CLOSURE_TOL,
+    L1,
+    convex_hull,
+    hull_arrays,
+    hull_facets,
+    hull_quality,
+    l1_quality,
+    primitive_wrenches,
+    tangents,
+)
 
 
 def equator(m: int, phase: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
@@ -341,3 +351,19 @@ def test_a_descent_mid_walk_starts_from_the_facets_walked_so_far_and_the_walk_go
         mid = transferred_facet_bounds(lvl.wrenches, rows, none, facets, undecided, True, k)
         assert np.array_equal(mid, np.minimum(walk, head)), k
         assert (mid < walk - 1e-9).mean() > 0.2  # the descents do lower many bounds
+
+
+def test_the_search_hulls_are_scipys_convex_hulls():
+    """`hull_arrays` (Qhull without ConvexHull's wrapper) returns exactly ConvexHull's arrays."""
+    rng = np.random.default_rng(11)
+    p = rng.normal(size=(200, 3, 3))
+    p /= np.linalg.norm(p, axis=-1, keepdims=True)
+    sets = primitive_wrenches(p, -p, np.zeros(3)).reshape(200, -1, 6)
+    for w in sets:
+        hull = convex_hull(w)
+        arrays = hull_arrays(w)
+        assert (hull is None) == (arrays is None)
+        if hull is not None:
+            assert np.array_equal(arrays[0], hull.equations) and np.array_equal(arrays[1], hull.simplices)
+    few = rng.normal(size=(5, 6))  # fewer points than a 6D simplex: Qhull fails, None
+    assert hull_arrays(few) is None and convex_hull(few) is None
