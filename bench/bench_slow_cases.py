@@ -19,6 +19,7 @@ import os
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -53,22 +54,30 @@ def timed_seed(problem: multilevel.Problem, seed: int, contacts: int = 3) -> tup
 
 
 class HullCounter:
-    """Counts Qhull calls made through graspkit.quality.convex_hull while active."""
+    """Counts Qhull calls made through graspkit.quality.convex_hull and hull_arrays (the search's
+    hulls) while active."""
+
+    NAMES = ("convex_hull", "hull_arrays")
 
     def __init__(self) -> None:
         self.calls = 0
-        self._inner = quality.convex_hull
+        self._inner = {name: getattr(quality, name) for name in self.NAMES}
 
     def __enter__(self) -> HullCounter:
-        def counted(wrenches: np.ndarray) -> object:
-            self.calls += 1
-            return self._inner(wrenches)
+        def counting(inner: Callable[[np.ndarray], object]) -> Callable[[np.ndarray], object]:
+            def counted(wrenches: np.ndarray) -> object:
+                self.calls += 1
+                return inner(wrenches)
 
-        quality.convex_hull = counted
+            return counted
+
+        for name, inner in self._inner.items():
+            setattr(quality, name, counting(inner))
         return self
 
     def __exit__(self, *exc: object) -> None:
-        quality.convex_hull = self._inner
+        for name, inner in self._inner.items():
+            setattr(quality, name, inner)
 
 
 def cap_case(seeds: int = 5) -> None:

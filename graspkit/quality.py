@@ -293,7 +293,7 @@ class L1Level:
         equations, all_simplices = entry
         k = self.wrenches.shape[1]
         offsets = equations[:, -1]
-        # a few (learn's 8 of ~700): sort only the 4 count most binding, unless too few are usable
+        # a few (learn's 8 of ~700): sort only the 4 x count most binding, unless too few are usable
         for head in (4 * count, len(offsets)) if 4 * count < len(offsets) else (len(offsets),):
             if head < len(offsets):
                 top = np.argpartition(-offsets, head)[:head]

@@ -93,15 +93,18 @@ def run(p, seed):
 
 @pytest.fixture
 def hull_count(monkeypatch):
-    """Counts Qhull calls of the per-level evaluators."""
+    """Counts Qhull calls of the per-level evaluators (their hulls, `hull_arrays`) and of the rest."""
     calls = [0]
-    inner = quality.convex_hull
 
-    def counted(w):
-        calls[0] += 1
-        return inner(w)
+    def counting(inner):
+        def counted(w):
+            calls[0] += 1
+            return inner(w)
 
-    monkeypatch.setattr(quality, "convex_hull", counted)
+        return counted
+
+    monkeypatch.setattr(quality, "convex_hull", counting(quality.convex_hull))
+    monkeypatch.setattr(quality, "hull_arrays", counting(quality.hull_arrays))
     return calls
 
 

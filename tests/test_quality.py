@@ -355,6 +355,9 @@ def test_a_descent_mid_walk_starts_from_the_facets_walked_so_far_and_the_walk_go
 
 def test_the_search_hulls_are_scipys_convex_hulls():
     """`hull_arrays` (Qhull without ConvexHull's wrapper) returns exactly ConvexHull's arrays."""
+    import scipy.spatial
+
+    assert hasattr(scipy.spatial._qhull, "_Qhull")  # the low-level path is the one tested here
     rng = np.random.default_rng(11)
     p = rng.normal(size=(200, 3, 3))
     p /= np.linalg.norm(p, axis=-1, keepdims=True)
