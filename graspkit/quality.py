@@ -95,21 +95,23 @@ def hull_arrays(points: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """
     spatial = _qhull()
     raw = getattr(getattr(spatial, "_qhull", None), "_Qhull", None)
-    if raw is None:
-        hull = convex_hull(points)
-        return None if hull is None else (hull.equations, hull.simplices)
-    try:
-        qhull = raw(
-            b"i", np.ascontiguousarray(points, dtype=np.float64), QHULL_OPTIONS.encode(), required_options=b"Qt"
-        )
+    if raw is not None:
         try:
-            qhull.triangulate()
-            simplices, _, equations, _, _ = qhull.get_simplex_facet_array()
-        finally:
-            qhull.close()
-    except (spatial.QhullError, ValueError):
-        return None
-    return equations, simplices
+            qhull = raw(
+                b"i", np.ascontiguousarray(points, dtype=np.float64), QHULL_OPTIONS.encode(), required_options=b"Qt"
+            )
+            try:
+                qhull.triangulate()
+                simplices, _, equations, _, _ = qhull.get_simplex_facet_array()
+            finally:
+                qhull.close()
+            return equations, simplices
+        except (spatial.QhullError, ValueError):
+            return None
+        except (TypeError, AttributeError):  # a SciPy whose private interface differs
+            pass
+    hull = convex_hull(points)
+    return None if hull is None else (hull.equations, hull.simplices)
 
 
 def hull_facets(wrenches: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:

@@ -370,3 +370,19 @@ def test_the_search_hulls_are_scipys_convex_hulls():
             assert np.array_equal(arrays[0], hull.equations) and np.array_equal(arrays[1], hull.simplices)
     few = rng.normal(size=(5, 6))  # fewer points than a 6D simplex: Qhull fails, None
     assert hull_arrays(few) is None and convex_hull(few) is None
+
+
+def test_hull_arrays_fall_back_to_convex_hull_when_scipys_private_interface_differs(monkeypatch):
+    import scipy.spatial
+
+    def changed(*args, **kwargs):
+        raise TypeError("an interface this code does not know")
+
+    rng = np.random.default_rng(12)
+    p = rng.normal(size=(3, 3)) / np.sqrt(3)
+    w = primitive_wrenches(p, -p, np.zeros(3)).reshape(-1, 6)
+    want = convex_hull(w)
+    assert want is not None
+    monkeypatch.setattr(scipy.spatial._qhull, "_Qhull", changed)
+    got = hull_arrays(w)
+    assert got is not None and np.array_equal(got[0], want.equations) and np.array_equal(got[1], want.simplices)
