@@ -6,7 +6,18 @@ import numpy as np
 import pytest
 from conftest import brute_force_quality
 
-from graspkit.quality import FORCE_CLOSURE_TOL, L1, hull_quality, l1_quality, primitive_wrenches, tangents
+from graspkit.bounds import facet_descent, gathered_support_bound, transferred_facet_bounds
+from graspkit.quality import (
+    FORCE_CLOSURE_TOL,
+    L1,
+    convex_hull,
+    hull_arrays,
+    hull_facets,
+    hull_quality,
+    l1_quality,
+    primitive_wrenches,
+    tangents,
+)
 
 
 def equator(m: int, phase: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
@@ -163,20 +174,80 @@ def _sphere_level(n: int = 60, seed: int = 3):
 
 
 def test_every_transferred_facet_part_is_a_valid_bound():
-    """Valid: >= Q, and <= 0 only where Q = 0 (not force-closed)."""
+    """Valid: >= Q, and <= 0 only where Q = 0 (not force-closed), with and without descents."""
     lvl, rng = _sphere_level()
     anchor = np.array([0, 1, 2])
     while lvl.evaluate(anchor[None])[0] == 0.0:
         anchor = rng.choice(60, 3, replace=False)
     rows = np.array([rng.choice(60, 3, replace=False) for _ in range(200)])
     exact = lvl.evaluate(rows)
+    descending = {part: lvl.refine(rows, anchor, part=part) for part in ("all", "first", "rest")}
+    lvl.descend_parts = ()
+    walking = {part: lvl.refine(rows, anchor, part=part) for part in ("all", "first", "rest")}
     for part in ("all", "first", "rest"):
-        assert np.all(np.maximum(lvl.refine(rows, anchor, part=part), 0.0) >= exact - 1e-9), part
-    # the walk of all facets is the tightest, and stopping at `decide` never goes below it
+        for bound in (descending[part], walking[part]):
+            assert np.all(np.maximum(bound, 0.0) >= exact - 1e-9), part
+        assert np.all(descending[part] <= walking[part] + 1e-12), part  # a descent only lowers a walk
+    # the walk of all facets is the tightest walk, and stopping at `decide` never goes below it
     full = lvl.refine(rows, anchor)
-    assert np.all(full <= np.minimum(lvl.refine(rows, anchor, part="first"), lvl.refine(rows, anchor, part="rest")))
+    assert np.all(full <= np.minimum(walking["first"], walking["rest"]))
     stopped = lvl.refine(rows, anchor, decide=exact + 0.05)
     assert np.all(stopped >= full - 1e-12) and np.all(np.maximum(stopped, 0.0) >= exact - 1e-9)
+    # a descent from the batch pass's few facets finds many more grasps' exact Q than the walk
+    closed = exact > 0
+    hits = {
+        k: (np.abs(b["first"][closed] - exact[closed]) < 1e-8).mean() for k, b in (("d", descending), ("w", walking))
+    }
+    assert hits["d"] > 0.3 and hits["d"] > 2 * hits["w"], hits
+
+
+def _descent(points: np.ndarray, start: np.ndarray, decide: float = -np.inf, steps: int = 32) -> float:
+    pts = np.ascontiguousarray(points, dtype=np.float64)
+    work, lines = np.empty((len(pts) + 15, 6)), np.empty((2, len(pts)))
+    return facet_descent(pts, np.asarray(start, dtype=np.float64), decide, steps, work, lines)
+
+
+def test_facet_descent_reaches_the_nearest_facet_of_polytopes_known_by_hand():
+    # cross-polytope {+-e_c}: 64 simplicial facets x . s = 1 (s a sign vector), offset 1/sqrt(6);
+    # from a vertex direction e_0 (support 1) the descent must reach one of them
+    cross = np.concatenate([np.eye(6), -np.eye(6)])
+    assert _descent(cross, np.eye(6)[0]) == pytest.approx(1 / np.sqrt(6), abs=1e-12)
+    # the box prod [-c, c], c = 1..6 (every facet holds 32 corners: degenerate pivots): facets
+    # x_c = +-c; from e_5 the first vertex is the facet x_5 = 6, the pivots must reach x_0 = +-1
+    box = np.array(np.meshgrid(*[[-1.0, 1.0]] * 6, indexing="ij")).reshape(6, -1).T * np.arange(1, 7.0)
+    assert _descent(box, np.eye(6)[5], steps=0) == pytest.approx(6.0, abs=1e-12)
+    assert _descent(box, np.eye(6)[5]) == pytest.approx(1.0, abs=1e-12)
+    # every point with x_0 >= 0.5: the origin is outside, an unbounded polar edge proves Q = 0
+    rng = np.random.default_rng(4)
+    outside = rng.normal(size=(24, 6))
+    outside[:, 0] = np.abs(outside[:, 0]) + 0.5
+    for _ in range(20):
+        assert _descent(outside, rng.normal(size=6)) <= FORCE_CLOSURE_TOL
+    # `decide`: stops once below it, still a valid bound
+    early = _descent(box, np.eye(6)[5], decide=5.5)
+    assert 1.0 - 1e-12 <= early < 5.5
+
+
+def test_facet_descent_bounds_random_wrench_sets_and_mostly_finds_their_q():
+    """Against the independent brute-force hull: never below Q, and Q itself from a start near
+    the nearest facet (as a transferred facet is), far more often than that start's own value."""
+    rng = np.random.default_rng(5)
+    hits, start_hits, closed = 0, 0, 0
+    for _ in range(60):
+        p = rng.normal(size=(3, 3))
+        p /= np.linalg.norm(p, axis=1, keepdims=True)
+        w = primitive_wrenches(p, -p, np.zeros(3), 1.0, 4).reshape(-1, 6)  # 12 wrenches
+        q = brute_force_quality(w)
+        assert _descent(w, rng.normal(size=6)) >= q - 1e-9  # from anywhere: a valid bound
+        if q > 0:
+            normal, offset = hull_facets(w)
+            start = normal[np.argmin(offset)] + 0.5 * rng.normal(size=6)
+            bound = _descent(w, start)
+            assert bound >= q - 1e-9
+            closed += 1
+            hits += abs(bound - q) < 1e-8
+            start_hits += abs(_descent(w, start, steps=0) - q) < 1e-8
+    assert closed >= 30 and hits >= 0.85 * closed and start_hits < 0.7 * closed, (hits, start_hits, closed)
 
 
 def test_the_facet_order_a_batch_learns_changes_no_decision():
@@ -230,3 +301,88 @@ def test_primitive_wrenches_match_one_cross_product_per_cone_edge():
             t = 2 * np.pi * j / k
             f = unit + mu * (np.cos(t) * a[i] + np.sin(t) * b[i])
             assert np.allclose(w[i, j], np.concatenate([f, np.cross(p[i] - center, f)]), atol=1e-12)
+
+
+def test_gathered_support_bound_is_the_min_over_directions_of_the_max_over_slots():
+    rng = np.random.default_rng(6)
+    support = rng.normal(size=(40, 37))
+    index = rng.integers(0, 40, size=(500, 3))
+    expected = support[index].max(axis=1).min(axis=1)  # (P, m, D) -> max over slots, min over directions
+    assert np.array_equal(gathered_support_bound(support, index), expected)
+
+
+def test_binding_facets_of_a_few_are_the_most_binding_usable_ones():
+    """`learn`'s few facets come from a partial sort; they must be the head of the full order."""
+    lvl, rng = _sphere_level(seed=9)
+    k = lvl.wrenches.shape[1]
+    checked = 0
+    while checked < 20:
+        row = rng.choice(60, 3, replace=False)
+        key = tuple(sorted(row.tolist()))
+        entry = lvl._hull(key)
+        if entry is None:
+            continue
+        equations, simplices = entry
+        order = np.argsort(-equations[:, -1], kind="stable")
+        usable = [s for s in simplices[order] if np.bincount(s // k, minlength=3).max() <= 3]
+        perm = np.argsort(row, kind="stable")
+        for count in (1, 8, 4096):
+            normals, spans = lvl._binding(key, row, count)
+            assert np.array_equal(normals, equations[order[:count], :-1])
+            want = np.array(usable[:count], dtype=np.int64).reshape(-1, 6)
+            assert np.array_equal(spans, perm[want // k] * k + want % k)
+        checked += 1
+
+
+def test_a_descent_mid_walk_starts_from_the_facets_walked_so_far_and_the_walk_goes_on():
+    """Undecided (decide = -inf): descending after K facets gives the minimum of the whole walk
+    and of a descent from the best of its first K facets, computed apart."""
+    lvl, rng = _sphere_level(seed=10)
+    anchor = np.array([0, 1, 2])
+    while lvl.evaluate(anchor[None])[0] == 0.0:
+        anchor = rng.choice(60, 3, replace=False)
+    rows = np.array([rng.choice(60, 3, replace=False) for _ in range(150)])
+    lvl.refine(rows[:1], anchor)
+    facets, none = lvl._simplices[:40], np.zeros((0, 6), dtype=np.int64)
+    undecided = np.full(len(rows), -np.inf)
+    walk = transferred_facet_bounds(lvl.wrenches, rows, none, facets, undecided, True, -1)
+    for k in (1, 3, 10):
+        head = transferred_facet_bounds(lvl.wrenches, rows, none, facets[:k], undecided, True, 10**6)
+        mid = transferred_facet_bounds(lvl.wrenches, rows, none, facets, undecided, True, k)
+        assert np.array_equal(mid, np.minimum(walk, head)), k
+        assert (mid < walk - 1e-9).mean() > 0.2  # the descents do lower many bounds
+
+
+def test_the_search_hulls_are_scipys_convex_hulls():
+    """`hull_arrays` (Qhull without ConvexHull's wrapper) returns exactly ConvexHull's arrays."""
+    import scipy.spatial
+
+    assert hasattr(scipy.spatial._qhull, "_Qhull")  # the low-level path is the one tested here
+    rng = np.random.default_rng(11)
+    p = rng.normal(size=(200, 3, 3))
+    p /= np.linalg.norm(p, axis=-1, keepdims=True)
+    sets = primitive_wrenches(p, -p, np.zeros(3)).reshape(200, -1, 6)
+    for w in sets:
+        hull = convex_hull(w)
+        arrays = hull_arrays(w)
+        assert (hull is None) == (arrays is None)
+        if hull is not None:
+            assert np.array_equal(arrays[0], hull.equations) and np.array_equal(arrays[1], hull.simplices)
+    few = rng.normal(size=(5, 6))  # fewer points than a 6D simplex: Qhull fails, None
+    assert hull_arrays(few) is None and convex_hull(few) is None
+
+
+def test_hull_arrays_fall_back_to_convex_hull_when_scipys_private_interface_differs(monkeypatch):
+    import scipy.spatial
+
+    def changed(*args, **kwargs):
+        raise TypeError("an interface this code does not know")
+
+    rng = np.random.default_rng(12)
+    p = rng.normal(size=(3, 3)) / np.sqrt(3)
+    w = primitive_wrenches(p, -p, np.zeros(3)).reshape(-1, 6)
+    want = convex_hull(w)
+    assert want is not None
+    monkeypatch.setattr(scipy.spatial._qhull, "_Qhull", changed)
+    got = hull_arrays(w)
+    assert got is not None and np.array_equal(got[0], want.equations) and np.array_equal(got[1], want.simplices)
