@@ -72,9 +72,9 @@ def primitive_wrenches(
 
 def _qhull() -> Any:
     """scipy.spatial, imported when the first hull is computed (listing plugins needs none)."""
-    import scipy.spatial
+    from graspkit import lean as spatial  # SciPy's ConvexHull and QhullError, without scipy.spatial's __init__
 
-    return scipy.spatial
+    return spatial
 
 
 def convex_hull(wrenches: np.ndarray) -> ConvexHull | None:

@@ -16,7 +16,7 @@ def modules_after(code: str, *args: str) -> dict:
     probe = (
         f"import sys, json\n{code}\n"
         "print(json.dumps({m: m in sys.modules for m in ('open3d', 'dash', 'plotly', 'scipy.optimize', "
-        "'numba', 'numpy', 'fcl', 'pydantic')}))"
+        "'numba', 'numpy', 'fcl', 'pydantic', 'scipy.spatial', 'scipy.linalg', 'scipy.special')}))"
     )
     res = subprocess.run([sys.executable, "-c", probe, *args], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
@@ -78,6 +78,8 @@ def test_a_cached_run_imports_neither_open3d_nor_the_optimizer(tmp_path):
     assert first["open3d"] and not first["dash"]  # decimated and fingertip-checked, without plotly
     again = modules_after(code, str(mesh), "-q", "--workers", "1")
     assert not again["open3d"] and not again["scipy.optimize"] and again["fcl"]  # fcl: the clearances
+    # Qhull and the k-d tree come without scipy.spatial's package (scipy.special, scipy.linalg, ...)
+    assert again["numba"] and not again["scipy.spatial"] and not again["scipy.linalg"] and not again["scipy.special"]
 
 
 def test_option_values_are_converted_and_refused_as_before(tmp_path):
