@@ -123,3 +123,17 @@ def test_the_program_exits_with_mains_code_after_the_exit_handlers(code, rc, err
     assert res.stdout.startswith("written") and "thread done" in res.stdout and "not reached" not in res.stdout
     assert res.stderr.strip() == err
     assert flag.read_text() == "yes"
+
+
+def test_a_run_on_defaults_needs_no_pydantic_converter(tmp_path):
+    mesh, out = tmp_path / "sphere.off", tmp_path / "r.json"
+    write_off(str(mesh), *icosphere(2))
+    code = (
+        "sys.argv = ['graspkit', 'run', *sys.argv[1:]]\n"
+        "from graspkit.cli import main\n"
+        "try:\n    main()\nexcept SystemExit as exc:\n    assert not exc.code, exc.code\n"
+    )
+    seen = modules_after(code, str(mesh), "-q", "--no-cache", "--json", str(out))
+    assert not seen["pydantic"]  # the defaults, the path and the flags are known without converting
+    params = json.loads(out.read_text())["params"]
+    assert (params["contacts"], params["reach"], params["neighborhood"], params["levels"]) == (3, 0.5, "adaptive", 4)
