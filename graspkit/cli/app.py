@@ -124,18 +124,22 @@ def interrupted(exc: BaseException) -> bool:
 
 
 def _click_exceptions() -> tuple[tuple[type[Exception], ...], tuple[type[BaseException], ...]]:
-    """Usage-error and abort classes of the click typer runs on (typer >= 0.24 vendors its own)."""
-    import click
-
-    usage: list[type[Exception]] = [click.exceptions.UsageError]
-    abort: list[type[BaseException]] = [click.exceptions.Abort]
+    """Usage-error and abort classes of the click typer runs on (typer >= 0.24 vendors its own),
+    and of the click package when it is imported (nothing can raise its errors before that, and
+    importing it costs about 0.01 s)."""
+    usage: list[type[Exception]] = []
+    abort: list[type[BaseException]] = []
     try:
         from typer._click import exceptions as vendored
 
         usage.append(vendored.UsageError)
         abort.append(typer.Abort)
     except ImportError:
-        pass
+        import click  # a typer on the click package: imported with typer
+    if "click" in sys.modules:
+        click = sys.modules["click"]
+        usage.append(click.exceptions.UsageError)
+        abort.append(click.exceptions.Abort)
     return tuple(usage), tuple(abort)
 
 
@@ -190,17 +194,19 @@ def main() -> None:
     import signal
 
     signal.signal(signal.SIGINT, _on_sigint)
-    usage, abort = _click_exceptions()
     try:
         code = app(standalone_mode=False)
-    except usage as exc:
-        if type(exc).__name__ == "NoArgsIsHelpError":  # bare `graspkit`: the help was wanted
-            typer.echo(exc.ctx.get_help() if exc.ctx is not None else "", err=True)
+    except BaseException as exc:
+        usage, abort = _click_exceptions()  # after the command: it may have imported click
+        if isinstance(exc, usage):
+            if type(exc).__name__ == "NoArgsIsHelpError":  # bare `graspkit`: the help was wanted
+                typer.echo(exc.ctx.get_help() if exc.ctx is not None else "", err=True)
+                sys.exit(2)
+            where = f" (see '{exc.ctx.command_path} --help')" if exc.ctx is not None else ""
+            typer.echo(f"graspkit: error: {' '.join(exc.format_message().split())}{where}", err=True)
             sys.exit(2)
-        where = f" (see '{exc.ctx.command_path} --help')" if exc.ctx is not None else ""
-        typer.echo(f"graspkit: error: {' '.join(exc.format_message().split())}{where}", err=True)
-        sys.exit(2)
-    except (KeyboardInterrupt, *abort):
-        typer.echo("graspkit: interrupted", err=True)
-        sys.exit(130)
+        if isinstance(exc, (KeyboardInterrupt, *abort)):
+            typer.echo("graspkit: interrupted", err=True)
+            sys.exit(130)
+        raise
     sys.exit(code if isinstance(code, int) else 0)
