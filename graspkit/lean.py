@@ -8,11 +8,14 @@ Here the extension modules themselves (``scipy.spatial._qhull``, ``scipy.spatial
 ``scipy.linalg.cython_blas``, ``cython_lapack``) are loaded under their own names, without their
 packages' ``__init__``: they are the same modules (the same classes and functions) the packages
 would import, and a later ``import scipy.spatial`` reuses them and gets them as attributes, as
-usual. `ConvexHull`, `QhullError` and `cKDTree` are SciPy's classes; `njit` is numba's.
+usual. `ConvexHull`, `QhullError` and `cKDTree` are SciPy's classes; `njit` is numba's, whose
+kernels, when cached on disk, load without numba's whole CPU target being set up (`quicken`).
 
-This relies on SciPy's layout (which extension modules hold these names): when a module is not
-where it is expected or does not load, the ordinary import is used instead (`FALLBACKS` counts
-those), so the cost of a change in SciPy is time, never a failure.
+This relies on SciPy's layout (which extension modules hold these names) and on numba's cache
+internals: when a module is not where it is expected or does not load, the ordinary import is used
+instead (`FALLBACKS` counts those), and a kernel that does not load the quick way is loaded or
+compiled numba's own way (`QUICK_FALLBACKS`), so the cost of a change in SciPy or numba is time,
+never a failure.
 """
 
 from __future__ import annotations
@@ -132,11 +135,57 @@ def preload_blas() -> None:
 
 
 def njit(*args: Any, **kwargs: Any) -> Any:
-    """numba's ``njit``, imported when first used, with SciPy's BLAS module loaded first."""
+    """numba's ``njit``, imported when first used, with SciPy's BLAS module loaded first; kernels
+    cached on disk are loaded by `quicken`'s loader."""
     preload_blas()
     from numba import njit as numba_njit
 
-    return numba_njit(*args, **kwargs)
+    if len(args) == 1 and not kwargs and callable(args[0]):  # bare ``njit(fn)``
+        return quicken(numba_njit(args[0]))
+    decorate = numba_njit(*args, **kwargs)
+    return lambda fn: quicken(decorate(fn))
+
+
+#: kernels whose quick load failed and were loaded (or compiled) numba's own way instead
+QUICK_FALLBACKS: list[str] = []
+
+
+def quicken(dispatcher: Any) -> Any:
+    """`dispatcher` (a numba ``njit`` dispatcher with ``cache=True``) loading its cached machine code
+    without first setting up numba's whole CPU target.
+
+    Before numba loads a kernel from its disk cache it "refreshes" the CPU target: it imports and
+    installs every typing and lowering registry (numba.np.arraymath, numba.cpython.*, ...), about
+    0.15 s, which only compiling needs: the cached object code is linked as it is. This loader
+    initialises only numba's runtime (memory management, which the kernels' arrays use) and loads
+    the kernel; a cache miss or any failure refreshes the target as numba would and lets numba
+    compile, which refreshes it too. A numba without these internals keeps its own loader.
+    """
+    try:
+        from numba.core.caching import FunctionCache
+        from numba.core.runtime import rtsys
+    except ImportError:
+        return dispatcher
+    cache = getattr(dispatcher, "_cache", None)
+    needed = ("_load_overload", "_guard_against_spurious_io_errors", "load_overload")
+    if type(cache) is not FunctionCache or not all(hasattr(cache, name) for name in needed):
+        return dispatcher
+    name = getattr(dispatcher, "__name__", "?")
+
+    def load_overload(sig: Any, target_context: Any) -> Any:
+        try:
+            rtsys.initialize(target_context)
+            with cache._guard_against_spurious_io_errors():
+                data = cache._load_overload(sig, target_context)
+            if data is not None:
+                return data
+        except Exception:  # numba's internals differ: numba's own set-up, then it compiles
+            QUICK_FALLBACKS.append(name)
+        target_context.refresh()
+        return None
+
+    cache.load_overload = load_overload
+    return dispatcher
 
 
 def __getattr__(name: str) -> Any:  # PEP 562: ConvexHull, QhullError, cKDTree on first use

@@ -16,7 +16,8 @@ def modules_after(code: str, *args: str) -> dict:
     probe = (
         f"import sys, json\n{code}\n"
         "print(json.dumps({m: m in sys.modules for m in ('open3d', 'dash', 'plotly', 'scipy.optimize', "
-        "'numba', 'numpy', 'fcl', 'pydantic', 'scipy.spatial', 'scipy.linalg', 'scipy.special')}))"
+        "'numba', 'numpy', 'fcl', 'pydantic', 'scipy.spatial', 'scipy.linalg', 'scipy.special', "
+        "'numba.np.arraymath')}))"
     )
     res = subprocess.run([sys.executable, "-c", probe, *args], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
@@ -80,6 +81,7 @@ def test_a_cached_run_imports_neither_open3d_nor_the_optimizer(tmp_path):
     assert not again["open3d"] and not again["scipy.optimize"] and again["fcl"]  # fcl: the clearances
     # Qhull and the k-d tree come without scipy.spatial's package (scipy.special, scipy.linalg, ...)
     assert again["numba"] and not again["scipy.spatial"] and not again["scipy.linalg"] and not again["scipy.special"]
+    assert not again["numba.np.arraymath"]  # the cached kernels load without numba's compiler registries
 
 
 def test_option_values_are_converted_and_refused_as_before(tmp_path):

@@ -137,3 +137,81 @@ def test_loading_a_mesh_module_does_not_import_numba_until_a_mesh_is_cleaned():
     )
     assert not out["before"] and out["after"] and out["closed"]
     assert "re-oriented 27 faces for consistency" in out["notes"]  # face 0 kept as read
+
+
+KERNEL = """
+import numpy as np
+from graspkit.lean import njit
+
+
+@njit(cache=True)
+def doubled(n):
+    out = np.empty(n)  # an array: numba's runtime (its memory management) is needed
+    for i in range(n):
+        out[i] = 2.0 * i
+    return out
+"""
+
+
+def run_kernel(tmp_path, before: str = "") -> dict:
+    """Import the cached kernel module in `tmp_path` in a fresh interpreter and call it."""
+    return fresh(
+        f"""
+        import json, sys
+        sys.path.insert(0, {str(tmp_path)!r})
+        {before}
+        import kern
+        from graspkit import lean
+        value = kern.doubled(5).tolist()
+        stats = kern.doubled.stats
+        print(json.dumps({{"value": value, "hits": sum(stats.cache_hits.values()),
+                          "misses": sum(stats.cache_misses.values()), "quick_fallbacks": lean.QUICK_FALLBACKS,
+                          "registries": "numba.np.arraymath" in sys.modules}}))
+        """
+    )
+
+
+def test_a_cached_kernel_loads_without_numbas_compiler_registries(tmp_path):
+    (tmp_path / "kern.py").write_text(KERNEL)
+    first = run_kernel(tmp_path)
+    assert first["value"] == [0.0, 2.0, 4.0, 6.0, 8.0] and first["misses"] == 1 and first["registries"]
+    again = run_kernel(tmp_path)
+    assert again["value"] == [0.0, 2.0, 4.0, 6.0, 8.0] and again["hits"] == 1 and again["misses"] == 0
+    assert not again["registries"] and again["quick_fallbacks"] == []  # loaded without the target's set-up
+
+
+def test_a_kernel_that_does_not_load_the_quick_way_is_loaded_numbas_way(tmp_path):
+    (tmp_path / "kern.py").write_text(KERNEL)
+    run_kernel(tmp_path)  # compiled and cached
+    broken = (
+        "from numba.core.caching import FunctionCache\n"
+        "def fail(self, sig, target_context):\n"
+        "    raise RuntimeError('numba internals changed')\n"
+        "FunctionCache._load_overload = fail"
+    )
+    out = run_kernel(tmp_path, before=broken.replace("\n", "\n        "))
+    assert out["value"] == [0.0, 2.0, 4.0, 6.0, 8.0] and out["quick_fallbacks"] == ["doubled"]
+    assert out["misses"] == 1 and out["registries"]  # numba's own set-up, then it compiled
+
+
+def test_numba_compiles_as_usual_after_a_quick_load(tmp_path):
+    (tmp_path / "kern.py").write_text(KERNEL)
+    run_kernel(tmp_path)
+    out = fresh(
+        f"""
+        import json, sys
+        import numpy as np
+        sys.path.insert(0, {str(tmp_path)!r})
+        import kern
+        from graspkit import lean
+        loaded = kern.doubled(3).tolist()
+
+        def cumulative(a):
+            return np.cumsum(a * 2.0)  # compiled now: needs numba's registries, set up by the compiler
+
+        fresh_kernel = lean.njit(cumulative)
+        print(json.dumps({{"loaded": loaded, "compiled": fresh_kernel(np.arange(4.0)).tolist(),
+                          "again": kern.doubled(2).tolist()}}))
+        """
+    )
+    assert out == {"loaded": [0.0, 2.0, 4.0], "compiled": [0.0, 2.0, 6.0, 12.0], "again": [0.0, 2.0]}
