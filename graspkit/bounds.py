@@ -50,7 +50,7 @@ def _kernel(**options: Any) -> Callable[[Callable[..., Any]], Callable[..., Any]
 def _compile() -> None:
     """Turn every kernel into a numba dispatcher (cached on disk), and make the module's globals
     the dispatchers, so kernels calling kernels are compiled against each other."""
-    from graspkit.lean import njit  # numba's, with SciPy's BLAS module loaded first
+    from graspkit.lean import njit  # numba's; cached kernels load without its compiler set-up
 
     for name, (fn, options) in _SOURCES.items():
         _COMPILED[name] = globals()[name] = njit(cache=True, nogil=True, **options)(fn)
