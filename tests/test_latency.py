@@ -16,7 +16,8 @@ def modules_after(code: str, *args: str) -> dict:
     probe = (
         f"import sys, json\n{code}\n"
         "print(json.dumps({m: m in sys.modules for m in ('open3d', 'dash', 'plotly', 'scipy.optimize', "
-        "'numba', 'numpy', 'fcl', 'pydantic')}))"
+        "'numba', 'numpy', 'fcl', 'pydantic', 'scipy.spatial', 'scipy.linalg', 'scipy.special', "
+        "'numba.np.arraymath')}))"
     )
     res = subprocess.run([sys.executable, "-c", probe, *args], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
@@ -78,6 +79,9 @@ def test_a_cached_run_imports_neither_open3d_nor_the_optimizer(tmp_path):
     assert first["open3d"] and not first["dash"]  # decimated and fingertip-checked, without plotly
     again = modules_after(code, str(mesh), "-q", "--workers", "1")
     assert not again["open3d"] and not again["scipy.optimize"] and again["fcl"]  # fcl: the clearances
+    # Qhull and the k-d tree come without scipy.spatial's package (scipy.special, scipy.linalg, ...)
+    assert again["numba"] and not again["scipy.spatial"] and not again["scipy.linalg"] and not again["scipy.special"]
+    assert not again["numba.np.arraymath"]  # the cached kernels load without numba's compiler registries
 
 
 def test_option_values_are_converted_and_refused_as_before(tmp_path):
@@ -134,3 +138,17 @@ def test_batch_workers_and_the_matcher_import_open3d_without_its_plotting_packag
     for code in (warm, match):
         seen = modules_after(code)
         assert seen["open3d"] and not seen["plotly"] and not seen["dash"], code
+
+
+def test_a_run_on_defaults_needs_no_pydantic_converter(tmp_path):
+    mesh, out = tmp_path / "sphere.off", tmp_path / "r.json"
+    write_off(str(mesh), *icosphere(2))
+    code = (
+        "sys.argv = ['graspkit', 'run', *sys.argv[1:]]\n"
+        "from graspkit.cli import main\n"
+        "try:\n    main()\nexcept SystemExit as exc:\n    assert not exc.code, exc.code\n"
+    )
+    seen = modules_after(code, str(mesh), "-q", "--no-cache", "--json", str(out))
+    assert not seen["pydantic"]  # the defaults, the path and the flags are known without converting
+    params = json.loads(out.read_text())["params"]
+    assert (params["contacts"], params["reach"], params["neighborhood"], params["levels"]) == (3, 0.5, "adaptive", 4)
