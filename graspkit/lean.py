@@ -33,6 +33,7 @@ from typing import Any
 _HOMES = {
     "ConvexHull": ("scipy.spatial._qhull", "scipy.spatial"),
     "QhullError": ("scipy.spatial._qhull", "scipy.spatial"),
+    "_Qhull": ("scipy.spatial._qhull", "scipy.spatial._qhull"),  # the low-level class `quality.hull_arrays` calls
     "cKDTree": ("scipy.spatial._ckdtree", "scipy.spatial"),
 }
 #: loaded before numba's CPU target so that its BLAS check does not import scipy.linalg

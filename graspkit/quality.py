@@ -71,7 +71,8 @@ def primitive_wrenches(
 
 
 def _qhull() -> Any:
-    """scipy.spatial, imported when the first hull is computed (listing plugins needs none)."""
+    """SciPy's Qhull classes (`graspkit.lean`), loaded when the first hull is computed (listing
+    plugins needs none)."""
     from graspkit import lean as spatial  # SciPy's ConvexHull and QhullError, without scipy.spatial's __init__
 
     return spatial
@@ -94,7 +95,7 @@ def hull_arrays(points: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     if this SciPy lacks that interface.
     """
     spatial = _qhull()
-    raw = getattr(getattr(spatial, "_qhull", None), "_Qhull", None)
+    raw = getattr(spatial, "_Qhull", None)
     if raw is not None:
         try:
             qhull = raw(

@@ -353,11 +353,20 @@ def test_a_descent_mid_walk_starts_from_the_facets_walked_so_far_and_the_walk_go
         assert (mid < walk - 1e-9).mean() > 0.2  # the descents do lower many bounds
 
 
-def test_the_search_hulls_are_scipys_convex_hulls():
+def test_the_search_hulls_are_scipys_convex_hulls(monkeypatch):
     """`hull_arrays` (Qhull without ConvexHull's wrapper) returns exactly ConvexHull's arrays."""
     import scipy.spatial
 
-    assert hasattr(scipy.spatial._qhull, "_Qhull")  # the low-level path is the one tested here
+    from graspkit import lean
+
+    real, calls = scipy.spatial._qhull._Qhull, []
+
+    def counted(*args, **kwargs):
+        calls.append(1)
+        return real(*args, **kwargs)
+
+    assert lean._Qhull is real  # graspkit's lean loading gives SciPy's own class
+    monkeypatch.setattr(lean, "_Qhull", counted)
     rng = np.random.default_rng(11)
     p = rng.normal(size=(200, 3, 3))
     p /= np.linalg.norm(p, axis=-1, keepdims=True)
@@ -370,10 +379,10 @@ def test_the_search_hulls_are_scipys_convex_hulls():
             assert np.array_equal(arrays[0], hull.equations) and np.array_equal(arrays[1], hull.simplices)
     few = rng.normal(size=(5, 6))  # fewer points than a 6D simplex: Qhull fails, None
     assert hull_arrays(few) is None and convex_hull(few) is None
+    assert len(calls) == 201  # every hull above went the low-level way
 
 
 def test_hull_arrays_fall_back_to_convex_hull_when_scipys_private_interface_differs(monkeypatch):
-    import scipy.spatial
 
     def changed(*args, **kwargs):
         raise TypeError("an interface this code does not know")
@@ -383,6 +392,8 @@ def test_hull_arrays_fall_back_to_convex_hull_when_scipys_private_interface_diff
     w = primitive_wrenches(p, -p, np.zeros(3)).reshape(-1, 6)
     want = convex_hull(w)
     assert want is not None
-    monkeypatch.setattr(scipy.spatial._qhull, "_Qhull", changed)
+    from graspkit import lean
+
+    monkeypatch.setattr(lean, "_Qhull", changed)
     got = hull_arrays(w)
     assert got is not None and np.array_equal(got[0], want.equations) and np.array_equal(got[1], want.simplices)
