@@ -39,9 +39,9 @@ from graspkit.search import Climb, LevelObjective, hill_climb, level_quality, pr
 #: the objectives a run can optimise (see the module docstring)
 OBJECTIVES = ("feasible", "paper")
 #: most grasps a beam start is chosen from (grasps through one top-level face and faces near it)
+BEAM_START_ROWS = 500
 #: a strand whose level-0 theta is within this share of the best strand's confirms it (`confirmed`)
 CONFIRM_TOL = 0.01
-BEAM_START_ROWS = 500
 #: faces within 2r a face needs (median) on the level where the beam starts
 ENTRY_NEIGHBOURS = 12
 #: random reachable grasps of level 0 a time budget's quick first run starts from the best of
@@ -301,7 +301,8 @@ class _Strand:
     faces: np.ndarray
     climb: Climb | None = None
     levels: list[LevelRecord] = field(default_factory=list)
-    count: int = 1  # strands that reached this grasp (others merged into it on the way down)
+    count: int = 1  # strands merged into this one on the way down, itself included (a lower bound:
+    # a strand merged into one that later merged elsewhere adds to the first)
 
 
 def beam_starts(
@@ -563,7 +564,8 @@ def repair(problem: Problem, run: Run, objective: LevelObjective | None = None) 
 
 def _replace(problem: Problem, run: Run, faces: np.ndarray, objective: LevelObjective) -> Run:
     theta, q, reach = objective.score(np.asarray(faces))
-    out = Run(run.seed, run.start, np.asarray(faces, dtype=np.int64), theta, q, reach, levels=run.levels, repaired=True)
+    out = Run(run.seed, run.start, np.asarray(faces, dtype=np.int64), theta, q, reach, levels=run.levels, repaired=True,
+              strands=run.strands)  # fmt: skip
     out.feasible = problem.feasible(q, reach)
     return out
 

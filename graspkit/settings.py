@@ -42,7 +42,7 @@ class Settings:
     restarts: int = 1  #: independent starts, all reported best first
     objective: str = "feasible"  #: "feasible" (beam, repair, feasible first) or "paper" (Alg. 1)
     beam: int = 3  #: "feasible": grasps the run carries from its entry level down to level 0
-    beam_max: int = 6  #: "feasible": most strands a run starts (more follow `beam` until its best is met twice)
+    beam_max: int = 6  #: "feasible": most strands a run starts (at least `beam`; more until its best is met twice)
     time_budget: float | None = None  #: seconds of anytime search; replaces `restarts`
     workers: int = 0  #: processes for the runs (0: one per core)
     exhaustive: bool = False  #: evaluate every candidate exactly (same grasps, slower)
@@ -135,6 +135,8 @@ class Settings:
         for name, kind in kinds.items():
             if name in p and p[name] is not None and name not in ("workers", "cache"):
                 values[name] = bool(p[name]) if kind is bool else kind(p[name])
+        if "beam_max" not in p and "beam" in values:  # older results: no strands beyond the beam
+            values["beam_max"] = values["beam"]
         values["options"] = {g: dict(v) for g, v in (p.get("options") or {}).items() if isinstance(v, dict)}
         values["time_budget"] = p.get("time_budget")
         values["fingertip"] = bool(col.get("enabled", False))

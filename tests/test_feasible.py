@@ -85,7 +85,9 @@ def test_repair_makes_an_unreachable_grasp_reachable_and_keeps_force_closure(bea
         p = problem_for(bean_hierarchy, reach=bound)
         run.feasible = p.feasible(run.quality, run.reachability)
         assert not run.feasible
+        run.strands = 5
         out = multilevel.repair(p, run)
+        assert out.strands == 5  # the repaired run still says how many strands it started
         q, r = recomputed(bean_hierarchy, out.faces)
         assert q > FORCE_CLOSURE_TOL  # force closure kept
         assert out.quality == pytest.approx(q, abs=1e-9) and out.reachability == pytest.approx(r)
@@ -425,3 +427,12 @@ def test_quick_run_falls_back_to_one_face_anchored_strand(bean_hierarchy, monkey
     assert run.levels[0].start_faces == multilevel.face_start(p.objective(entry), 3, int(anchor[0])).tolist()
     q, r = recomputed(bean_hierarchy, run.faces)
     assert run.quality == pytest.approx(q, abs=1e-9) and run.reachability == pytest.approx(r)
+
+
+def test_settings_of_a_result_from_before_the_confirmation_strands_start_none():
+    from graspkit.settings import Settings
+
+    old = {"params": {"beam": 3, "reach": 0.33}}  # a result written before `beam_max` existed
+    assert Settings.from_result(old).beam_max == 3  # the run it describes added no strands
+    assert Settings.from_result({"params": {"beam": 3, "beam_max": 5}}).beam_max == 5
+    assert Settings.from_result({"params": Settings(beam_max=4).params()}).beam_max == 4  # round trip

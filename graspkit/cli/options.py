@@ -66,8 +66,8 @@ BeamMax = Annotated[
         "--beam-max",
         min=1,
         max=64,
-        help="'feasible' objective: most strands a run starts; beyond --beam, one more at a time until two "
-        "strands end at (or within 1% of) the best grasp.",
+        help="'feasible' objective: most strands a run starts (at least --beam); beyond --beam, one more at a "
+        "time until two strands end at (or within 1% of) the best grasp. None are added with --beam 1.",
     ),
 ]
 TimeBudget = Annotated[
