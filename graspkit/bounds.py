@@ -106,6 +106,17 @@ def _support(pts: np.ndarray, y: np.ndarray) -> float:
 
 
 @_kernel(fastmath=_FAST)
+def _project_off(g: np.ndarray, basis: np.ndarray, rank: int) -> None:
+    """Remove from g (6,) its components along the orthonormal rows basis[:rank], in place."""
+    for i in range(rank):
+        dot = 0.0
+        for c in range(6):
+            dot += g[c] * basis[i, c]
+        for c in range(6):
+            g[c] -= dot * basis[i, c]
+
+
+@_kernel(fastmath=_FAST)
 def facet_descent(
     pts: np.ndarray, start: np.ndarray, decide: float, steps: int, work: np.ndarray, lines: np.ndarray
 ) -> float:
@@ -149,12 +160,7 @@ def facet_descent(
             if rank < 6 and py[j] >= 1.0 - 1e-12:
                 for c in range(6):
                     g[c] = pts[j, c]
-                for i in range(rank):
-                    dot = 0.0
-                    for c in range(6):
-                        dot += g[c] * basis[i, c]
-                    for c in range(6):
-                        g[c] -= dot * basis[i, c]
+                _project_off(g, basis, rank)
                 gn = 0.0
                 for c in range(6):
                     gn += g[c] * g[c]
@@ -174,12 +180,7 @@ def facet_descent(
                 break
             for c in range(6):
                 g[c] = y[c] if axis < 0 else (1.0 if c == axis else 0.0)
-            for i in range(rank):
-                dot = 0.0
-                for c in range(6):
-                    dot += g[c] * basis[i, c]
-                for c in range(6):
-                    g[c] -= dot * basis[i, c]
+            _project_off(g, basis, rank)
             gg = 0.0
             for c in range(6):
                 gg += g[c] * g[c]

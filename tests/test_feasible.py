@@ -150,6 +150,20 @@ def _descend(problem, grasp, entry):
     return climb
 
 
+def _beam_by_hand(problem, seed, entry):
+    """The run's start, the entry objective, its beam's 3 starts (the initialiser's first face
+    carried down to `entry`, then 2 random faces) and the strand rng after drawing them."""
+    start = multilevel.starts_for(problem, 3, seed)[0]
+    anchor = start
+    for lv in range(problem.top - 1, entry - 1, -1):
+        anchor = problem.extend(anchor, lv)
+    objective = problem.objective(entry)
+    rng = np.random.default_rng([seed, 1])
+    starts = [multilevel.face_start(objective, 3, int(anchor[0]))]
+    starts += list(multilevel.beam_starts(problem, 3, rng, 2, entry, objective))
+    return start, objective, starts, rng
+
+
 def test_the_beam_compares_its_strands_on_level_0():
     """Every strand is carried to level 0 (a coarse level's ranking of strands often misleads), so
     the run is at least as good as the best of its strands descended one by one. (At r = 0.33 on
@@ -159,13 +173,7 @@ def test_the_beam_compares_its_strands_on_level_0():
         problem = problem_for(h, reach=reach)
         entry = problem.entry_level()
         for seed in range(8):
-            start = multilevel.starts_for(problem, 3, seed)[0]
-            anchor = start
-            for lv in range(problem.top - 1, entry - 1, -1):
-                anchor = problem.extend(anchor, lv)
-            objective = problem.objective(entry)
-            strands = [multilevel.face_start(objective, 3, int(anchor[0]))]
-            strands += list(multilevel.beam_starts(problem, 3, np.random.default_rng([seed, 1]), 2, entry, objective))
+            start, _, strands, _ = _beam_by_hand(problem, seed, entry)
             ends = [_descend(problem, g, entry) for g in strands]
             feasible = [c.quality for c in ends if problem.feasible(c.quality, c.reachability)]
             run = multilevel.run_one(problem, start, seed)
@@ -183,14 +191,7 @@ def test_strands_are_added_until_the_best_grasp_is_met_twice():
         problem.strategies.beam_max = 6
         entry = problem.entry_level()
         for seed in range(8):
-            start = multilevel.starts_for(problem, 3, seed)[0]
-            anchor = start
-            for lv in range(problem.top - 1, entry - 1, -1):
-                anchor = problem.extend(anchor, lv)
-            objective = problem.objective(entry)
-            rng = np.random.default_rng([seed, 1])
-            starts = [multilevel.face_start(objective, 3, int(anchor[0]))]
-            starts += list(multilevel.beam_starts(problem, 3, rng, 2, entry, objective))
+            start, objective, starts, rng = _beam_by_hand(problem, seed, entry)
             ids = np.arange(h.levels[entry].n_faces)
             rest = iter(rng.permutation(ids[~np.isin(ids, np.concatenate(starts))]).tolist())
             ends = [_descend(problem, g, entry) for g in starts]
