@@ -154,6 +154,7 @@ def strategies(settings: Settings) -> tuple[Strategies, dict[str, dict[str, Any]
             objective=settings.objective,
             beam=settings.beam,
             beam_max=settings.beam_max,
+            kicks=settings.kicks,
         ),
         used,
     )

@@ -16,7 +16,11 @@ Two objectives (`Strategies.objective`):
   starts disagree); on level 0 a grasp that is not force-closed and reachable gets a repair climb
   under the hard objective
   (only force-closed grasps, every reachable one above every unreachable one), and the run returns
-  the best feasible grasp it met on level 0. Runs are ranked feasible first, then by theta.
+  the best feasible grasp it met on level 0. Before the repair, `kicks` times, the run's best
+  level-0 grasp is perturbed (every contact moved 2-4 rings away, the best of a few hundred such
+  grasps) and climbed again, keeping the end when it is a better feasible grasp (`kick`: iterated
+  local search; the better grasps a default run misses lie a few rings from where it ends, past
+  worse grasps a 1-ring climb cannot cross). Runs are ranked feasible first, then by theta.
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -48,6 +52,10 @@ ENTRY_NEIGHBOURS = 12
 QUICK_SAMPLES = 2000
 #: draws per attempt, and attempts, `sampled_start` makes to find QUICK_SAMPLES reachable grasps
 QUICK_DRAWS, QUICK_ATTEMPTS = 8 * QUICK_SAMPLES, 8
+#: ring distances (nearest, farthest) of the faces a kick moves every contact to
+KICK_RINGS = (2, 4)
+#: random grasps a kick draws from its shells' product; its climb starts from the best of them
+KICK_SAMPLES = 300
 
 
 @dataclass
@@ -64,6 +72,7 @@ class Strategies:
     objective: str = "feasible"  # or "paper": Alg. 1 and Eq. (2) as published (module docstring)
     beam: int = 3  # grasps the "feasible" objective keeps on every level from its entry level down to level 0
     beam_max: int = 6  # most strands a "feasible" run starts: more follow the beam until its best is confirmed
+    kicks: int = 4  # "feasible": level-0 perturb-and-climb rounds from the run's best grasp (`kick`)
 
 
 @dataclass
@@ -85,6 +94,17 @@ class LevelRecord:
 
 
 @dataclass
+class KickRecord:
+    """What a run's kicks did (`kick`)."""
+
+    tried: int
+    improved: int  # kicks whose climb ended at a better feasible grasp, which the run then kept
+    evaluations: int  # exact hulls, the sampled grasps' included (also in the level-0 record's)
+    candidates: int
+    seconds: float
+
+
+@dataclass
 class Run:
     """One start's journey from the top level to level 0."""
 
@@ -99,6 +119,7 @@ class Run:
     repaired: bool = False  # the grasp came from the repair climb or the best feasible grasp met
     strands: int = 1  # strands the run started (the beam and the strands added until its best was confirmed)
     infeasible: dict[str, Any] | None = None  # Problem.infeasibility(): why no grasp is force-closed
+    kicks: KickRecord | None = None  # the level-0 kicks, None when the run made none
 
     @property
     def evaluations(self) -> int:
@@ -401,8 +422,8 @@ def refine_beam(
     strands on level 0, where a coarse level's ranking of them often misleads. Until two strands
     end at (or within CONFIRM_TOL of) the best feasible grasp, one more strand is started from
     another random face of the entry level, up to the strategies' `beam_max` strands in all
-    (`confirmed`; `Run.strands` says how many ran). `beam` defaults to the strategies'; with 1
-    this is Alg. 1 from `start` plus the repair. `quick` (the first run of a time budget): a level-0
+    (`confirmed`; `Run.strands` says how many ran). Then the strategies' `kicks` (`kick`).
+    `beam` defaults to the strategies'; with 1 this is Alg. 1 from `start` plus the repair. `quick` (the first run of a time budget): a level-0
     climb from the best of a chunk of random reachable grasps (`sampled_start`), or, if that finds
     none force-closed, the single strand from `face_start` on the entry level.
     """
@@ -443,6 +464,8 @@ def refine_beam(
     # `start` stays the initialiser's; levels[0].start_faces shows where the kept grasp began
     run = Run(seed, grasp.tolist(), best.faces, 0.0, 0.0, 0.0, levels=best.levels, strands=started)
     _finish(problem, run, best.levels[-1], best.faces)
+    if width > 1 and not quick and s.kicks > 0:
+        run = kick(problem, run, objectives[0], np.random.default_rng([seed, 3]), s.kicks)
     return repair(problem, run, objectives[0])
 
 
@@ -508,6 +531,60 @@ def _extra_faces(objective: LevelObjective, rng: np.random.Generator, used: list
     return iter(rng.permutation(ids[~np.isin(ids, taken)]).tolist())
 
 
+def kick(problem: Problem, run: Run, objective: LevelObjective, rng: np.random.Generator, kicks: int) -> Run:
+    """Iterated local search on level 0 from the run's grasp: `kicks` times, draw KICK_SAMPLES
+    grasps whose every contact lies KICK_RINGS rings from the best grasp's, climb from the best of
+    them (exact, by the pruned search) and keep the end if it is feasible with a higher Q.
+
+    The run's climbs end in a few local optima, seed after seed; better ones often lie 2-4 rings
+    away, behind grasps worse than the run's (a 1-ring climb cannot cross them, a 3-ring product
+    scan can but costs several runs). A kick jumps there and lets the climb find the peak.
+    `objective` is the run's level-0 objective (its look-up table gains the kicks' grasps).
+    A level proven to have no force-closed grasp has nothing to find: no kicks.
+    """
+    from graspkit.neighborhood import ring
+
+    if objective.ceiling < np.inf:
+        return run
+    t0 = time.perf_counter()
+    ev, cand = objective.evaluations, objective.candidates
+    near, far = KICK_RINGS
+    adjacency = objective.level.adjacency
+    best = run
+    improved = 0
+    for _ in range(kicks):
+        shells = []
+        for f in best.faces.tolist():
+            shell = np.setdiff1d(ring(adjacency, f, far), ring(adjacency, f, near - 1), assume_unique=True)
+            shells.append(shell if objective.allowed is None else shell[objective.allowed[shell]])
+        if any(len(shell) == 0 for shell in shells):
+            break
+        rows = np.stack([rng.choice(shell, size=KICK_SAMPLES) for shell in shells], axis=1)
+        srt = np.sort(rows, axis=1)
+        rows = rows[np.all(srt[:, 1:] != srt[:, :-1], axis=1)]
+        if objective.grasp_filter is not None and len(rows):
+            rows = rows[objective.grasp_filter(rows)]
+        i, theta = objective.best(rows, best.faces)
+        if i < 0 or not theta > FORCE_CLOSURE_TOL:
+            continue
+        climb = hill_climb(objective, problem.strategies.neighborhood, rows[i])
+        if problem.feasible(climb.quality, climb.reachability) and (
+            not best.feasible or climb.quality > best.quality + 1e-12
+        ):
+            best = _replace(problem, best, climb.faces, objective, repaired=best.repaired, path=climb.path)
+            improved += 1
+    work = KickRecord(
+        kicks, improved, objective.evaluations - ev, objective.candidates - cand, time.perf_counter() - t0
+    )
+    best = _replace(problem, best, best.faces, objective, repaired=best.repaired, path=[])
+    if best.levels and best.levels[-1].level == 0:  # level 0's record holds the kicks' work
+        last = best.levels[-1]
+        best.levels[-1] = replace(last, evaluations=last.evaluations + work.evaluations,
+                                  candidates=last.candidates + work.candidates, seconds=last.seconds + work.seconds)  # fmt: skip
+    best.kicks = work
+    return best
+
+
 def _quick(problem: Problem, start: np.ndarray, seed: int) -> Run | None:
     """A time budget's first run: a level-0 climb from the best of QUICK_SAMPLES random reachable
     grasps (`sampled_start`), then the repair; None when sampling finds no force-closed grasp."""
@@ -555,17 +632,34 @@ def repair(problem: Problem, run: Run, objective: LevelObjective | None = None) 
         objective.evaluations += hard.evaluations
         q, reach = climb.quality, climb.reachability
         if problem.feasible(q, reach):
-            best = _replace(problem, run, climb.faces, objective)
+            best = _replace(problem, run, climb.faces, objective, path=climb.path)
     met = _best_feasible_met(problem, objective)
     if met is not None and (not best.feasible or met[1] > best.quality + 1e-12):
         best = _replace(problem, run, met[0], objective)
     return best
 
 
-def _replace(problem: Problem, run: Run, faces: np.ndarray, objective: LevelObjective) -> Run:
-    theta, q, reach = objective.score(np.asarray(faces))
-    out = Run(run.seed, run.start, np.asarray(faces, dtype=np.int64), theta, q, reach, levels=run.levels, repaired=True,
-              strands=run.strands)  # fmt: skip
+def _replace(
+    problem: Problem,
+    run: Run,
+    faces: np.ndarray,
+    objective: LevelObjective,
+    repaired: bool = True,
+    path: list[list[int]] | None = None,
+) -> Run:
+    """`run` with the level-0 grasp `faces` (from the repair or a kick). Its level-0 record ends
+    there (so reports and the viewer show the grasp returned), with `path` (the climb that reached
+    it; default: the grasp alone) appended to the record's path."""
+    faces = np.asarray(faces, dtype=np.int64)
+    theta, q, reach = objective.score(faces)
+    levels = list(run.levels)
+    if levels and levels[-1].level == 0:
+        last = levels[-1]
+        walk = [faces.tolist()] if path is None else path
+        levels[-1] = replace(last, end_faces=faces.tolist(), objective=theta, quality=q, reachability=reach,
+                             path=last.path + walk, steps=last.steps + len(walk))  # fmt: skip
+    out = Run(run.seed, run.start, faces, theta, q, reach, levels=levels, repaired=repaired, strands=run.strands,
+              kicks=run.kicks)  # fmt: skip
     out.feasible = problem.feasible(q, reach)
     return out
 

@@ -63,6 +63,13 @@ def run_dict(
         "feasible": bool(run.feasible),
         "repaired": bool(run.repaired),
         "strands": int(run.strands),
+        "kicks": None
+        if run.kicks is None
+        else {
+            "tried": run.kicks.tried,
+            "improved": run.kicks.improved,
+            "evaluations": run.kicks.evaluations,
+        },
         "grasp": grasp_dict(mesh, hierarchy, run, reach_bound, annotate),
         "evaluations": run.evaluations,
         "levels": [
@@ -204,6 +211,7 @@ class RunRecord:
     grasp: Grasp
     levels: list[dict[str, Any]]
     strands: int = 1  # strands the run started
+    kicks: dict[str, int] | None = None  # the level-0 kicks: tried, improved, evaluations (None: none made)
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> RunRecord:
@@ -216,6 +224,7 @@ class RunRecord:
             grasp=Grasp.from_dict(d["grasp"]),
             levels=list(d.get("levels", [])),
             strands=int(d.get("strands", 1)),
+            kicks=_kicks(d.get("kicks")),
         )
 
 
@@ -289,3 +298,10 @@ class Result:
         g = self.doc["grasp"]
         return (f"<graspkit.Result {self.doc['mesh']['path']}: Q {g['quality']:.4f} R {g['reachability']:.3f} "
                 f"force-closed {g['force_closed']} reachable {g['reachable']}, {len(self.doc['runs'])} run(s)>")  # fmt: skip
+
+
+def _kicks(value: Any) -> dict[str, int] | None:
+    """A run's ``kicks`` entry (None in results without kicks or from before them)."""
+    if not isinstance(value, dict):
+        return None
+    return {k: int(value.get(k, 0)) for k in ("tried", "improved", "evaluations")}

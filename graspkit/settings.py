@@ -43,6 +43,7 @@ class Settings:
     objective: str = "feasible"  #: "feasible" (beam, repair, feasible first) or "paper" (Alg. 1)
     beam: int = 3  #: "feasible": grasps the run carries from its entry level down to level 0
     beam_max: int = 6  #: "feasible": most strands a run starts (at least `beam`; more until its best is met twice)
+    kicks: int = 4  #: "feasible": level-0 perturb-and-climb rounds from the run's best grasp (none with beam 1)
     time_budget: float | None = None  #: seconds of anytime search; replaces `restarts`
     workers: int = 0  #: processes for the runs (0: one per core)
     exhaustive: bool = False  #: evaluate every candidate exactly (same grasps, slower)
@@ -64,12 +65,12 @@ class Settings:
     def check(self) -> Settings:
         """Raise a GraspkitError naming the option (as its command-line flag) if a value is unusable."""
         ints = {"contacts": 2, "cone_edges": 3, "levels": 0, "top_faces": 4, "seed": 0, "restarts": 1, "beam": 1,
-                "beam_max": 1, "workers": 0}  # fmt: skip
+                "beam_max": 1, "kicks": 0, "workers": 0}  # fmt: skip
         for name, low in ints.items():
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise GraspkitError(flag(name), f"must be an integer >= {low}, got {value!r}")
-        bounded = {"cone_edges": 64, "levels": 20, "beam": 64, "beam_max": 64, "restarts": 100_000}
+        bounded = {"cone_edges": 64, "levels": 20, "beam": 64, "beam_max": 64, "kicks": 64, "restarts": 100_000}
         for name, high in bounded.items():
             if getattr(self, name) > high:
                 raise GraspkitError(flag(name), f"must be <= {high}, got {getattr(self, name)}")
@@ -116,6 +117,7 @@ class Settings:
             "reachability": strategy_name(self.reachability), "init": strategy_name(self.init),
             "options": self.options if used_options is None else used_options, "seed": self.seed,
             "restarts": self.restarts, "objective": self.objective, "beam": self.beam, "beam_max": self.beam_max,
+            "kicks": self.kicks,
             "time_budget": self.time_budget, "exhaustive": self.exhaustive, "version": __version__,
         }  # fmt: skip
         out.update(extra)
@@ -137,6 +139,8 @@ class Settings:
                 values[name] = bool(p[name]) if kind is bool else kind(p[name])
         if "beam_max" not in p and "beam" in values:  # older results: no strands beyond the beam
             values["beam_max"] = values["beam"]
+        if "kicks" not in p:  # older results: no kicks
+            values["kicks"] = 0
         values["options"] = {g: dict(v) for g, v in (p.get("options") or {}).items() if isinstance(v, dict)}
         values["time_budget"] = p.get("time_budget")
         values["fingertip"] = bool(col.get("enabled", False))

@@ -437,3 +437,106 @@ def test_settings_of_a_result_from_before_the_confirmation_strands_start_none():
     assert Settings.from_result(old).beam_max == 3  # the run it describes added no strands
     assert Settings.from_result({"params": {"beam": 3, "beam_max": 5}}).beam_max == 5
     assert Settings.from_result({"params": Settings(beam_max=4).params()}).beam_max == 4  # round trip
+
+
+def _ring_distances(adjacency, face, most):
+    """Breadth-first ring distance (vertex-sharing steps) of every face within `most` of `face`."""
+    dist, frontier = {face: 0}, [face]
+    for d in range(1, most + 1):
+        nxt = []
+        for f in frontier:
+            for g in adjacency.indices[adjacency.indptr[f] : adjacency.indptr[f + 1]].tolist():
+                if g not in dist:
+                    dist[g] = d
+                    nxt.append(g)
+        frontier = nxt
+    return dist
+
+
+def _kicks_by_hand(problem, h, start, rng, kicks):
+    """Iterated local search replayed with independent parts: shells by breadth-first distance,
+    the best sample by every sample's Q from `l1_quality` and Eq. (2), then a climb (from the
+    level-0 climb `start`) on a fresh level-0 objective, kept if feasible with a higher Q."""
+    lv0, s = h.levels[0], problem.strategies
+    best, bq = start.faces, start.quality
+    feasible, improved = problem.feasible(start.quality, start.reachability), 0
+    for _ in range(kicks):
+        shells = []
+        for f in best.tolist():
+            dist = _ring_distances(lv0.adjacency, f, multilevel.KICK_RINGS[1])
+            shells.append(np.array(sorted(g for g, d in dist.items() if d >= multilevel.KICK_RINGS[0])))
+        rows = np.stack([rng.choice(shell, size=multilevel.KICK_SAMPLES) for shell in shells], axis=1)
+        rows = rows[[len(set(r)) == 3 for r in rows.tolist()]]
+        q = l1_quality(lv0.midpoints[rows], lv0.normals[rows], h.center)
+        q = np.where(q > FORCE_CLOSURE_TOL, q, np.minimum(q, 0.0))
+        theta = q - penalty(centroid_reach(lv0.midpoints[rows]), s.reach, s.alpha)
+        i = int(np.argmax(theta))
+        if not theta[i] > FORCE_CLOSURE_TOL:
+            continue
+        climb = problem.refine(rows[i], 0)[0]
+        if problem.feasible(climb.quality, climb.reachability) and (not feasible or climb.quality > bq + 1e-12):
+            best, bq, feasible, improved = climb.faces, climb.quality, True, improved + 1
+    return best, improved
+
+
+def test_kicks_replayed_by_hand_and_never_worse():
+    """`kick` from a strand's level-0 end equals the same iterated local search by hand (same
+    draws), every kick moves each contact 2-4 rings, and a kick's result is never worse."""
+    h = hier.build(meshmod.prepare(*bean(3)), steps=3, top_faces=60)
+    gains = 0
+    for reach in (0.5, 0.33):
+        problem = problem_for(h, reach=reach)
+        entry = problem.entry_level()
+        for seed in range(4):
+            _, _, starts, _ = _beam_by_hand(problem, seed, entry)
+            end = _descend(problem, starts[1], entry)
+            run = multilevel.Run(seed, [], end.faces, end.theta, end.quality, end.reachability)
+            run.feasible = problem.feasible(end.quality, end.reachability)
+            out = multilevel.kick(problem, run, problem.objective(0), np.random.default_rng([seed, 3]), 4)
+            faces, improved = _kicks_by_hand(problem, h, end, np.random.default_rng([seed, 3]), 4)
+            assert out.faces.tolist() == faces.tolist() and out.kicks.improved == improved, (reach, seed)
+            assert out.kicks.tried == 4 and out.kicks.evaluations > 0
+            q, r = recomputed(h, out.faces)
+            assert (out.quality, out.reachability) == pytest.approx((q, r), abs=1e-9)
+            if run.feasible:
+                assert out.feasible and out.quality >= run.quality
+            gains += improved
+    assert gains > 0  # some kick found a better grasp, so both branches ran
+
+
+def test_default_run_kicks_from_its_best_and_none_with_beam_one(bean_hierarchy):
+    """A default run makes `kicks` kicks from its strands' best (seeded by [seed, 3]) and
+    counts their hulls in its level-0 record; none with kicks = 0 or a beam of 1."""
+    p = problem_for(bean_hierarchy, reach=0.33)
+    none = problem_for(bean_hierarchy, reach=0.33)
+    none.strategies.kicks = 0
+    for seed in range(3):
+        start = multilevel.starts_for(p, 3, seed)[0]
+        a, b = multilevel.run_one(p, start, seed), multilevel.run_one(none, start, seed)
+        assert a.kicks.tried == p.strategies.kicks == 4 and b.kicks is None
+        assert (
+            a.evaluations == sum(lv.evaluations for lv in a.levels) and a.levels[-1].evaluations >= a.kicks.evaluations
+        )
+        for r in (a, b):  # the level-0 record ends at the grasp returned, kicked or repaired
+            assert r.levels[-1].end_faces == r.faces.tolist() == r.levels[-1].path[-1]
+            assert r.levels[-1].steps == len(r.levels[-1].path) - 1
+        if b.feasible and not b.repaired:
+            assert a.feasible and a.quality >= b.quality - 1e-12
+    one = problem_for(bean_hierarchy, beam=1)
+    assert multilevel.run_one(one, multilevel.starts_for(one, 3, 0)[0], 0).kicks is None
+
+
+def test_kicks_option_in_results_and_on_the_command_line(small_mesh, tmp_path):
+    from graspkit.settings import Settings
+
+    assert Settings.from_result({"params": {"beam": 3}}).kicks == 0  # results from before the kicks made none
+    assert Settings.from_result({"params": Settings(kicks=7).params()}).kicks == 7
+    out = tmp_path / "k.json"
+    p = graspkit("run", str(small_mesh), "--levels", "1", "--kicks", "2", "--json", str(out), "-q")
+    assert p.returncode == 0, p.stderr
+    doc = json.loads(out.read_text())
+    assert doc["params"]["kicks"] == 2 and doc["runs"][0]["kicks"]["tried"] == 2
+    assert result.Result(doc).runs[0].kicks["tried"] == 2
+    p = graspkit("run", str(small_mesh), "--kicks", "-1", "--json", str(tmp_path / "no.json"))
+    assert p.returncode == 2 and "--kicks" in p.stderr and len(p.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "no.json").exists()

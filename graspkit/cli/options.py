@@ -70,6 +70,16 @@ BeamMax = Annotated[
         "time until two strands end at (or within 1% of) the best grasp. None are added with --beam 1.",
     ),
 ]
+Kicks = Annotated[
+    int,
+    typer.Option(
+        "--kicks",
+        min=0,
+        max=64,
+        help="'feasible' objective: level-0 kicks after the strands: every contact of the best grasp moved "
+        "2-4 rings away, climbed again, kept if better (0: none). None with --beam 1.",
+    ),
+]
 TimeBudget = Annotated[
     float | None,
     typer.Option(
