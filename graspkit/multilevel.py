@@ -36,9 +36,10 @@ import numpy as np
 from graspkit.hierarchy import Hierarchy
 from graspkit.infeasibility import Proof, ProvenNotForceClosed, prove_no_force_closure
 from graspkit.matching import FaceMatcher, match_from_table
+from graspkit.neighborhood import ring
 from graspkit.plugin import contracts
 from graspkit.quality import FORCE_CLOSURE_TOL, L1
-from graspkit.search import Climb, LevelObjective, hill_climb, level_quality, product
+from graspkit.search import IMPROVEMENT, Climb, LevelObjective, hill_climb, level_quality, product
 
 #: the objectives a run can optimise (see the module docstring)
 OBJECTIVES = ("feasible", "paper")
@@ -97,7 +98,7 @@ class LevelRecord:
 class KickRecord:
     """What a run's kicks did (`kick`)."""
 
-    tried: int
+    tried: int  # fewer than asked only when a contact had no face 2-4 rings away
     improved: int  # kicks whose climb ended at a better feasible grasp, which the run then kept
     evaluations: int  # exact hulls, the sampled grasps' included (also in the level-0 record's)
     candidates: int
@@ -542,8 +543,6 @@ def kick(problem: Problem, run: Run, objective: LevelObjective, rng: np.random.G
     `objective` is the run's level-0 objective (its look-up table gains the kicks' grasps).
     A level proven to have no force-closed grasp has nothing to find: no kicks.
     """
-    from graspkit.neighborhood import ring
-
     if objective.ceiling < np.inf:
         return run
     t0 = time.perf_counter()
@@ -551,7 +550,7 @@ def kick(problem: Problem, run: Run, objective: LevelObjective, rng: np.random.G
     near, far = KICK_RINGS
     adjacency = objective.level.adjacency
     best = run
-    improved = 0
+    tried = improved = 0
     for _ in range(kicks):
         shells = []
         for f in best.faces.tolist():
@@ -559,6 +558,7 @@ def kick(problem: Problem, run: Run, objective: LevelObjective, rng: np.random.G
             shells.append(shell if objective.allowed is None else shell[objective.allowed[shell]])
         if any(len(shell) == 0 for shell in shells):
             break
+        tried += 1
         rows = np.stack([rng.choice(shell, size=KICK_SAMPLES) for shell in shells], axis=1)
         srt = np.sort(rows, axis=1)
         rows = rows[np.all(srt[:, 1:] != srt[:, :-1], axis=1)]
@@ -569,14 +569,15 @@ def kick(problem: Problem, run: Run, objective: LevelObjective, rng: np.random.G
             continue
         climb = hill_climb(objective, problem.strategies.neighborhood, rows[i])
         if problem.feasible(climb.quality, climb.reachability) and (
-            not best.feasible or climb.quality > best.quality + 1e-12
+            not best.feasible or climb.quality > best.quality + IMPROVEMENT
         ):
             best = _replace(problem, best, climb.faces, objective, repaired=best.repaired, path=climb.path)
             improved += 1
     work = KickRecord(
-        kicks, improved, objective.evaluations - ev, objective.candidates - cand, time.perf_counter() - t0
+        tried, improved, objective.evaluations - ev, objective.candidates - cand, time.perf_counter() - t0
     )
-    best = _replace(problem, best, best.faces, objective, repaired=best.repaired, path=[])
+    if best is run:  # no kick kept: a copy, so the strand's own records stay as they were
+        best = _replace(problem, run, run.faces, objective, repaired=run.repaired, path=[])
     if best.levels and best.levels[-1].level == 0:  # level 0's record holds the kicks' work
         last = best.levels[-1]
         best.levels[-1] = replace(last, evaluations=last.evaluations + work.evaluations,
