@@ -92,6 +92,8 @@ class LevelRecord:
     reachability: float
     path: list[list[int]]
     seconds: float
+    jumps: list[int] = field(default_factory=list)  # indices into `path` reached by a jump, not a climb step:
+    # a kick's start, or the best feasible grasp met replacing the result (level 0 only)
 
 
 @dataclass
@@ -543,7 +545,7 @@ def kick(problem: Problem, run: Run, objective: LevelObjective, rng: np.random.G
     `objective` is the run's level-0 objective (its look-up table gains the kicks' grasps).
     A level proven to have no force-closed grasp has nothing to find: no kicks.
     """
-    if objective.ceiling < np.inf:
+    if objective.ceiling < np.inf or problem.proof(0) is not None:  # (the exhaustive path has no ceiling)
         return run
     t0 = time.perf_counter()
     ev, cand = objective.evaluations, objective.candidates
@@ -571,13 +573,13 @@ def kick(problem: Problem, run: Run, objective: LevelObjective, rng: np.random.G
         if problem.feasible(climb.quality, climb.reachability) and (
             not best.feasible or climb.quality > best.quality + IMPROVEMENT
         ):
-            best = _replace(problem, best, climb.faces, objective, repaired=best.repaired, path=climb.path)
+            best = _replace(problem, best, climb, objective, repaired=best.repaired, jump=True)
             improved += 1
     work = KickRecord(
         tried, improved, objective.evaluations - ev, objective.candidates - cand, time.perf_counter() - t0
     )
     if best is run:  # no kick kept: a copy, so the strand's own records stay as they were
-        best = _replace(problem, run, run.faces, objective, repaired=run.repaired, path=[])
+        best = _replace(problem, run, None, objective, repaired=run.repaired)
     if best.levels and best.levels[-1].level == 0:  # level 0's record holds the kicks' work
         last = best.levels[-1]
         best.levels[-1] = replace(last, evaluations=last.evaluations + work.evaluations,
@@ -633,36 +635,55 @@ def repair(problem: Problem, run: Run, objective: LevelObjective | None = None) 
         objective.evaluations += hard.evaluations
         q, reach = climb.quality, climb.reachability
         if problem.feasible(q, reach):
-            best = _replace(problem, run, climb.faces, objective, path=climb.path)
+            best = _replace(problem, run, climb, objective)
     met = _best_feasible_met(problem, objective)
     if met is not None and (not best.feasible or met[1] > best.quality + 1e-12):
-        best = _replace(problem, run, met[0], objective)
+        best = _replace(problem, run, _in_slots(met[0], best.faces, objective.level.midpoints), objective)
     return best
 
 
 def _replace(
     problem: Problem,
     run: Run,
-    faces: np.ndarray,
+    to: Climb | np.ndarray | None,
     objective: LevelObjective,
     repaired: bool = True,
-    path: list[list[int]] | None = None,
+    jump: bool = False,
 ) -> Run:
-    """`run` with the level-0 grasp `faces` (from the repair or a kick). Its level-0 record ends
-    there (so reports and the viewer show the grasp returned), with `path` (the climb that reached
-    it; default: the grasp alone) appended to the record's path."""
-    faces = np.asarray(faces, dtype=np.int64)
-    theta, q, reach = objective.score(faces)
+    """`run` ending on level 0 at `to` instead: a climb from the run's grasp (the repair's), a
+    climb from elsewhere (`jump`: a kick's, whose start is a jump), a grasp reached by a jump (the
+    best feasible grasp met), or None (the same grasp: a copy). Its level-0 record ends there too,
+    so reports and the viewer show the grasp returned: the climb's moves are appended to the
+    record's path and steps, a jump's landing to its `jumps`."""
     levels = list(run.levels)
-    if levels and levels[-1].level == 0:
-        last = levels[-1]
-        walk = [faces.tolist()] if path is None else path
+    last = levels[-1] if levels and levels[-1].level == 0 else None
+    if to is None:
+        faces, walk, steps, jumps = np.asarray(run.faces, dtype=np.int64), [], 0, []
+    elif isinstance(to, Climb):
+        faces, walk, steps = to.faces, to.path if jump else to.path[1:], to.steps
+        jumps = [len(last.path)] if jump and last is not None else []
+    else:
+        faces, steps = np.asarray(to, dtype=np.int64), 0
+        walk, jumps = [faces.tolist()], [len(last.path)] if last is not None else []
+    theta, q, reach = objective.score(faces)
+    if last is not None:
         levels[-1] = replace(last, end_faces=faces.tolist(), objective=theta, quality=q, reachability=reach,
-                             path=last.path + walk, steps=last.steps + len(walk))  # fmt: skip
+                             path=last.path + walk, steps=last.steps + steps, jumps=last.jumps + jumps)  # fmt: skip
     out = Run(run.seed, run.start, faces, theta, q, reach, levels=levels, repaired=repaired, strands=run.strands,
               kicks=run.kicks)  # fmt: skip
     out.feasible = problem.feasible(q, reach)
     return out
+
+
+def _in_slots(faces: np.ndarray, previous: np.ndarray, midpoints: np.ndarray) -> np.ndarray:
+    """`faces` (a look-up table's sorted key) reordered so that slot s holds the face nearest to
+    `previous[s]` (greedily, slot by slot): contacts keep their slots along a recorded path."""
+    left = list(np.asarray(faces).tolist())
+    out = []
+    for f in np.asarray(previous).tolist():
+        d = [float(np.linalg.norm(midpoints[g] - midpoints[f])) for g in left]
+        out.append(left.pop(int(np.argmin(d))))
+    return np.asarray(out, dtype=np.int64)
 
 
 def _best_feasible_met(problem: Problem, objective: LevelObjective) -> tuple[np.ndarray, float] | None:

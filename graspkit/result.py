@@ -85,6 +85,7 @@ def run_dict(
                 "quality": lv.quality,
                 "reachability": lv.reachability,
                 "path": lv.path,
+                "jumps": lv.jumps,
                 "seconds": lv.seconds,
             }
             for lv in run.levels

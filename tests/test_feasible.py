@@ -91,6 +91,7 @@ def test_repair_makes_an_unreachable_grasp_reachable_and_keeps_force_closure(bea
         q, r = recomputed(bean_hierarchy, out.faces)
         assert q > FORCE_CLOSURE_TOL  # force closure kept
         assert out.quality == pytest.approx(q, abs=1e-9) and out.reachability == pytest.approx(r)
+        _check_level0_record(out)  # the record ends at the repaired grasp, no repeated entry
         if out.feasible:
             repaired += 1
             assert r <= bound and out.repaired
@@ -479,12 +480,21 @@ def _kicks_by_hand(problem, h, start, rng, kicks):
     return best, improved
 
 
+def _check_level0_record(run):
+    """The level-0 record ends at the grasp returned; its path moves at every entry, and every
+    entry is a climb step or a jump's landing (a kick's start, the best grasp met)."""
+    lv = run.levels[-1]
+    assert lv.level == 0 and lv.end_faces == run.faces.tolist() == lv.path[-1]
+    assert all(a != b for a, b in zip(lv.path, lv.path[1:], strict=False))
+    assert lv.steps == len(lv.path) - 1 - len(lv.jumps) and all(0 < j < len(lv.path) for j in lv.jumps)
+
+
 def test_kicks_replayed_by_hand_and_never_worse():
     """`kick` from a strand's level-0 end equals the same iterated local search by hand (same
     draws), every kick moves each contact 2-4 rings, and a kick's result is never worse."""
     h = hier.build(meshmod.prepare(*bean(3)), steps=3, top_faces=60)
     gains = 0
-    for reach in (0.5, 0.33):
+    for reach in (0.5, 0.33, 0.25):  # at 0.25 kicked climbs often end beyond the bound
         problem = problem_for(h, reach=reach)
         entry = problem.entry_level()
         for seed in range(4):
@@ -495,7 +505,8 @@ def test_kicks_replayed_by_hand_and_never_worse():
             out = multilevel.kick(problem, run, problem.objective(0), np.random.default_rng([seed, 3]), 4)
             faces, improved = _kicks_by_hand(problem, h, end, np.random.default_rng([seed, 3]), 4)
             assert out.faces.tolist() == faces.tolist() and out.kicks.improved == improved, (reach, seed)
-            assert out.kicks.tried == 4 and out.kicks.evaluations > 0
+            assert out.feasible or not improved
+            assert out.kicks.tried == 4 and out.kicks.candidates > 0
             q, r = recomputed(h, out.faces)
             assert (out.quality, out.reachability) == pytest.approx((q, r), abs=1e-9)
             if run.feasible:
@@ -518,8 +529,7 @@ def test_default_run_kicks_from_its_best_and_none_with_beam_one(bean_hierarchy):
             a.evaluations == sum(lv.evaluations for lv in a.levels) and a.levels[-1].evaluations >= a.kicks.evaluations
         )
         for r in (a, b):  # the level-0 record ends at the grasp returned, kicked or repaired
-            assert r.levels[-1].end_faces == r.faces.tolist() == r.levels[-1].path[-1]
-            assert r.levels[-1].steps == len(r.levels[-1].path) - 1
+            _check_level0_record(r)
         if b.feasible and not b.repaired:
             assert a.feasible and a.quality >= b.quality - 1e-12
     one = problem_for(bean_hierarchy, beam=1)
@@ -540,3 +550,23 @@ def test_kicks_option_in_results_and_on_the_command_line(small_mesh, tmp_path):
     p = graspkit("run", str(small_mesh), "--kicks", "-1", "--json", str(tmp_path / "no.json"))
     assert p.returncode == 2 and "--kicks" in p.stderr and len(p.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "no.json").exists()
+
+
+def test_kicks_keep_to_allowed_faces_and_the_grasp_filter(bean_hierarchy):
+    """With a mask of allowed faces (as the fingertip model gives) and a grasp filter, every grasp
+    on a kicked run's level-0 path is allowed and passes the filter, and the repair's and kicks'
+    records stay consistent."""
+    h = bean_hierarchy
+    allowed = [np.arange(lv.n_faces) % 2 == 0 for lv in h.levels]
+    spread = lambda lv, rows: rows.sum(axis=1) % 7 != 0  # noqa: E731 (any rule the search must respect)
+    s = multilevel.Strategies(L1(), Centroid(), Adaptive(), Random(), reach=0.33)
+    problem = multilevel.Problem(h, s, allowed=allowed, grasp_filter=spread)
+    kicked = 0
+    for seed in range(8):
+        run = multilevel.run_one(problem, multilevel.starts_for(problem, 3, seed)[0], seed)
+        assert run.kicks.tried == 4
+        kicked += run.kicks.improved
+        _check_level0_record(run)
+        for g in run.levels[-1].path[1:]:
+            assert allowed[0][g].all() and spread(0, np.array([g]))[0], (seed, g)
+    assert kicked > 0

@@ -250,3 +250,27 @@ def test_stale_report_folders_of_dead_processes_are_removed(tmp_path):
         d.mkdir()
     remove_stale(str(tmp_path))
     assert not stale.exists() and alive.exists() and other.exists()
+
+
+def test_search_path_tracks_mark_the_jumps_of_a_kicked_run(tmp_path):
+    """A kicked run's level-0 path holds jumps (a kick's start); the path figure's tracks flag
+    exactly those waypoints, so no tube is drawn across them."""
+    from graspkit import api
+    from graspkit.report.figures import tracks
+
+    mesh = tmp_path / "bean3.off"
+    write_off(str(mesh), *bean(3))
+    settings = api.Settings(levels=2, top_faces=60, fingertip=False, reach=0.33, cache=False)
+    for seed in range(6):
+        res = api.synthesize(str(mesh), settings.replace(seed=seed))
+        run = res.doc["runs"][0]
+        level0 = min(run["levels"], key=lambda lv: lv["level"])
+        if level0["jumps"]:
+            break
+    else:
+        pytest.fail("no kicked run among 6 seeds")
+    tr = tracks(res.doc, res.hierarchy)
+    offset = sum(len(lv["path"]) for lv in run["levels"] if lv["level"] > 0)
+    for _, _, levels, jumped in tr:
+        assert np.flatnonzero(jumped).tolist() == [offset + j for j in level0["jumps"]]
+        assert (levels[jumped] == 0).all()

@@ -161,8 +161,9 @@ def landscape(doc: dict[str, Any], hierarchy: Hierarchy, contact: int = 0) -> np
     return theta
 
 
-def tracks(doc: dict[str, Any], hierarchy: Hierarchy) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """Per contact: waypoints on the original mesh (K, 3), their outward normals (K, 3), their level (K,).
+def tracks(doc: dict[str, Any], hierarchy: Hierarchy) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    """Per contact: waypoints on the original mesh (K, 3), their outward normals (K, 3), their level
+    (K,) and whether a jump reached them (K,): a kick's start or the best grasp met, not a step.
 
     Each level's grasps are face midpoints of that level; they are laid onto level 0 by projecting
     onto the plane of the nearest level-0 face and lifting slightly, so tracks sit on the surface.
@@ -171,14 +172,16 @@ def tracks(doc: dict[str, Any], hierarchy: Hierarchy) -> list[tuple[np.ndarray, 
     m = len(run["levels"][0]["path"][0])
     out = []
     for j in range(m):
-        pts, lvls = [], []
+        pts, lvls, jumped = [], [], []
         for lv in sorted(run["levels"], key=lambda r: -r["level"]):
             level = hierarchy.levels[lv["level"]]
-            for g in lv["path"]:
+            jumps = set(lv.get("jumps", []))
+            for k, g in enumerate(lv["path"]):
                 pts.append(level.midpoints[g[j]])
                 lvls.append(lv["level"])
+                jumped.append(k in jumps)
         p, n = onto_surface(np.asarray(pts), hierarchy.levels[0])
-        out.append((p, n, np.asarray(lvls)))
+        out.append((p, n, np.asarray(lvls), np.asarray(jumped, dtype=bool)))
     return out
 
 
@@ -239,15 +242,16 @@ def build_jobs(doc: dict[str, Any], hierarchy: Hierarchy, width: int, height: in
     tr = tracks(doc, hierarchy)
     top = len(hierarchy.levels) - 1
     scene = rd.Scene([object_geometry(level0)])
-    for j, (p, _, lv) in enumerate(tr):
+    for j, (p, _, lv, jumped) in enumerate(tr):
         color = contact_color(j)
         for lvl in sorted(set(lv.tolist()), reverse=True):
             seg_idx = np.flatnonzero(lv == lvl)
             lo = max(0, seg_idx[0] - 1)  # join to the previous level's last waypoint
-            seg = p[lo : seg_idx[-1] + 1]
             tone = shade(color, 0.6 * lvl / max(1, top))
-            if len(seg) > 1:
-                scene.add(rd.tube(densify(seg, level0), 0.010, tone))
+            cuts = [lo] + [int(i) for i in seg_idx if jumped[i]] + [seg_idx[-1] + 1]
+            for a, b in zip(cuts[:-1], cuts[1:], strict=True):  # no tube across a jump
+                if b - a > 1:
+                    scene.add(rd.tube(densify(p[a:b], level0), 0.010, tone))
             for q in p[seg_idx]:
                 scene.add(rd.sphere(q, 0.018, tone))
             scene.add(rd.sphere(p[seg_idx[0]], 0.028, tone))
