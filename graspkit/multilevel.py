@@ -545,7 +545,7 @@ def kick(problem: Problem, run: Run, objective: LevelObjective, rng: np.random.G
     `objective` is the run's level-0 objective (its look-up table gains the kicks' grasps).
     A level proven to have no force-closed grasp has nothing to find: no kicks.
     """
-    if objective.ceiling < np.inf or problem.proof(0) is not None:  # (the exhaustive path has no ceiling)
+    if problem.proof(0) is not None:
         return run
     t0 = time.perf_counter()
     ev, cand = objective.evaluations, objective.candidates
@@ -578,14 +578,12 @@ def kick(problem: Problem, run: Run, objective: LevelObjective, rng: np.random.G
     work = KickRecord(
         tried, improved, objective.evaluations - ev, objective.candidates - cand, time.perf_counter() - t0
     )
-    if best is run:  # no kick kept: a copy, so the strand's own records stay as they were
-        best = _replace(problem, run, None, objective, repaired=run.repaired)
-    if best.levels and best.levels[-1].level == 0:  # level 0's record holds the kicks' work
-        last = best.levels[-1]
-        best.levels[-1] = replace(last, evaluations=last.evaluations + work.evaluations,
-                                  candidates=last.candidates + work.candidates, seconds=last.seconds + work.seconds)  # fmt: skip
-    best.kicks = work
-    return best
+    levels = list(best.levels)  # a new list: the strand's own records stay as they were
+    if levels and levels[-1].level == 0:  # level 0's record holds the kicks' work
+        last = levels[-1]
+        levels[-1] = replace(last, evaluations=last.evaluations + work.evaluations,
+                             candidates=last.candidates + work.candidates, seconds=last.seconds + work.seconds)  # fmt: skip
+    return replace(best, levels=levels, kicks=work)
 
 
 def _quick(problem: Problem, start: np.ndarray, seed: int) -> Run | None:
@@ -645,21 +643,19 @@ def repair(problem: Problem, run: Run, objective: LevelObjective | None = None) 
 def _replace(
     problem: Problem,
     run: Run,
-    to: Climb | np.ndarray | None,
+    to: Climb | np.ndarray,
     objective: LevelObjective,
     repaired: bool = True,
     jump: bool = False,
 ) -> Run:
     """`run` ending on level 0 at `to` instead: a climb from the run's grasp (the repair's), a
-    climb from elsewhere (`jump`: a kick's, whose start is a jump), a grasp reached by a jump (the
-    best feasible grasp met), or None (the same grasp: a copy). Its level-0 record ends there too,
+    climb from elsewhere (`jump`: a kick's, whose start is a jump) or a grasp reached by a jump (the
+    best feasible grasp met). Its level-0 record ends there too,
     so reports and the viewer show the grasp returned: the climb's moves are appended to the
     record's path and steps, a jump's landing to its `jumps`."""
     levels = list(run.levels)
     last = levels[-1] if levels and levels[-1].level == 0 else None
-    if to is None:
-        faces, walk, steps, jumps = np.asarray(run.faces, dtype=np.int64), [], 0, []
-    elif isinstance(to, Climb):
+    if isinstance(to, Climb):
         faces, walk, steps = to.faces, to.path if jump else to.path[1:], to.steps
         jumps = [len(last.path)] if jump and last is not None else []
     else:
