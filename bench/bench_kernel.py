@@ -7,7 +7,8 @@ bunny).
 The baselines are the kernel as it was before, switched by its own arguments: the same
 transferred-facet bounds with every candidate's walk in the fixed order (most binding anchor facet
 first; `move_to_front=False`, no descents), and the move-to-front walk without descents
-(`descend_after=-1`). `--against DIR` also runs another checkout's code (its graspkit imported into
+(`descend_after=-1`); both with the search's hulls from Qhull, as they were then (not the
+enumerated facets of `quality.cone_hull`). `--against DIR` also runs another checkout's code (its graspkit imported into
 this process beside this one's, on the same hierarchy): the whole of a previous version, not just
 its kernel. Interleaved per seed in one process, CPU seconds, on the 69,451-face Stanford bunny
 without the fingertip model: Alg. 1 runs (`--objective paper`) and default runs with each, plus
@@ -50,6 +51,11 @@ def fixed_order_bounds(*args: np.ndarray) -> np.ndarray:
 def walk_only_bounds(*args: np.ndarray) -> np.ndarray:
     """The move-to-front walk without descents (the kernel before them: the second baseline)."""
     return bounds.transferred_facet_bounds(*args[:5], True, -1)
+
+
+def qhull_hull(wrenches: np.ndarray) -> Any:
+    """The search's hull as it was before `quality.cone_hull`: Qhull's triangulated facets."""
+    return quality.hull_arrays(np.ascontiguousarray(wrenches.reshape(-1, 6)))
 
 
 def _graspkit_modules() -> dict[str, ModuleType]:
@@ -119,7 +125,7 @@ def main() -> None:
     shared = os.environ.get("GRASPKIT_SHARED")
     if not shared:
         sys.exit("bench: set GRASPKIT_SHARED to the shared folder (it holds the meshes)")
-    today = quality.transferred_facet_bounds
+    today, today_hull = quality.transferred_facet_bounds, quality.cone_hull
     _, hierarchy, _ = cache.load_hierarchy(Path(shared) / "meshes" / args.mesh, 4, 100)
     for module in NEEDED:
         importlib.import_module(module)
@@ -133,7 +139,7 @@ def main() -> None:
         cases[f"{label}, move-to-front"] = (objective, walk_only_bounds, None)
         if theirs is not None:
             cases[f"{label}, {args.against}"] = (objective, None, theirs)
-        cases[f"{label}, this version"] = (objective, today, None)
+        cases[f"{label}, this version"] = (objective, None, None)
     problems = {}
     for name, (objective, _, mods) in cases.items():
         with using(mods):
@@ -143,7 +149,7 @@ def main() -> None:
         objective, kernel, mods = cases[name]
         ml = (mods or ours)["graspkit.multilevel"]
         if kernel is not None:
-            quality.transferred_facet_bounds = kernel
+            quality.transferred_facet_bounds, quality.cone_hull = kernel, qhull_hull
         try:
             with using(mods):
                 problem = problems[name]
@@ -151,7 +157,7 @@ def main() -> None:
                 out = ml.run_one(problem, ml.starts_for(problem, 3, seed)[0], seed)
                 return time.process_time() - t0, out
         finally:
-            quality.transferred_facet_bounds = today
+            quality.transferred_facet_bounds, quality.cone_hull = today, today_hull
 
     for name in cases:
         run(name, 10_000)

@@ -12,6 +12,9 @@ may also come from another candidate near the same anchor (its slots carry the s
 kernel walks the facets it is given, most binding first, and stops as soon as the bound is low
 enough to decide the candidate; the facet that decided one candidate is walked first for the next,
 so most candidates cost one or two 6x6 solves.
+
+`cone_facets` is the exact end: the facets themselves, for three contacts, enumerated from the
+structure of their cone polygons instead of asked of Qhull (the search's hulls, `quality.cone_hull`).
 """
 
 from __future__ import annotations
@@ -482,3 +485,265 @@ def fixed_directions() -> np.ndarray:
     axes = np.concatenate([np.eye(6), -np.eye(6)])
     signs = np.array(np.meshgrid(*[[-1.0, 1.0]] * 6, indexing="ij")).reshape(6, -1).T / np.sqrt(6)
     return np.concatenate([axes, signs])
+
+
+#: compositions (t_1, t_2, t_3) of a three-contact facet: how many affinely independent wrenches
+#: each contact's cone polygon puts on it (1 a vertex, 2 an edge, 3 the whole polygon)
+_COMPOSITIONS = np.array(
+    [[2, 2, 2], [3, 2, 1], [3, 1, 2], [2, 3, 1], [2, 1, 3], [1, 3, 2], [1, 2, 3], [3, 3, 0], [3, 0, 3], [0, 3, 3]],
+    dtype=np.int64,
+)
+
+
+#: for each of 4 columns, the other 3 (the minors of a 3 x 4 matrix)
+_OTHERS = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]], dtype=np.int64)
+
+
+def cone_facet_capacity(edges: int) -> int:
+    """How many candidate facets `cone_facets` enumerates for three contacts with k edges."""
+    return edges**3 + 6 * edges**2 + 3
+
+
+@_kernel(fastmath=_FAST)
+def _part_rows(base: np.ndarray, a: np.ndarray, b: np.ndarray, k: int) -> np.ndarray:
+    """Every constraint row on x = (n, d) (row . x = 0) one contact can add to a facet, (4, k, 3, 7):
+    [1, j] a vertex j (n . w_j = d), [2, j] an edge j, j + 1 (n . (w_j+1 - w_j) = 0, n . midpoint
+    = d), [3, 0] the whole polygon (n . a = n . b = 0, n . base = d); w_j = base + cos t_j a + sin t_j b."""
+    out = np.zeros((4, k, 3, 7))
+    for j in range(k):
+        t0, t1 = 2.0 * np.pi * j / k, 2.0 * np.pi * (j + 1) / k
+        for c in range(6):
+            w0 = base[c] + np.cos(t0) * a[c] + np.sin(t0) * b[c]
+            w1 = base[c] + np.cos(t1) * a[c] + np.sin(t1) * b[c]
+            out[1, j, 0, c] = w0
+            out[2, j, 0, c] = w1 - w0
+            out[2, j, 1, c] = 0.5 * (w0 + w1)
+        out[1, j, 0, 6] = -1.0
+        out[2, j, 1, 6] = -1.0
+    for c in range(6):
+        out[3, 0, 0, c] = a[c]
+        out[3, 0, 1, c] = b[c]
+        out[3, 0, 2, c] = base[c]
+    out[3, 0, 2, 6] = -1.0
+    return out
+
+
+@_kernel(fastmath=_FAST, inline="always")
+def _orthonormalise(rows: np.ndarray, first: int, count: int, basis: np.ndarray) -> bool:
+    """Modified Gram-Schmidt of rows[first:count] (7D) into basis[first:count], against the
+    orthonormal basis[:first]; False if they are (numerically) dependent."""
+    for r in range(first, count):
+        scale = 0.0
+        for c in range(7):
+            basis[r, c] = rows[r, c]
+            scale += rows[r, c] * rows[r, c]
+        for s in range(r):
+            dot = 0.0
+            for c in range(7):
+                dot += basis[r, c] * basis[s, c]
+            for c in range(7):
+                basis[r, c] -= dot * basis[s, c]
+        norm = 0.0
+        for c in range(7):
+            norm += basis[r, c] * basis[r, c]
+        if norm <= 1e-18 * scale or norm <= 1e-30:
+            return False
+        norm = np.sqrt(norm)
+        for c in range(7):
+            basis[r, c] /= norm
+    return True
+
+
+@_kernel(fastmath=_FAST, inline="always")
+def _complete(basis: np.ndarray, count: int) -> bool:
+    """Extend the orthonormal rows basis[:count] to all 7 with coordinate axes (the null space of
+    the first `count` in basis[count:]); False if that fails numerically."""
+    have = count
+    for axis in range(7):
+        if have == 7:
+            break
+        for c in range(7):
+            basis[have, c] = 0.0
+        basis[have, axis] = 1.0
+        for s in range(have):
+            dot = 0.0
+            for c in range(7):
+                dot += basis[have, c] * basis[s, c]
+            for c in range(7):
+                basis[have, c] -= dot * basis[s, c]
+        norm = 0.0
+        for c in range(7):
+            norm += basis[have, c] * basis[have, c]
+        if norm > 0.01:
+            norm = np.sqrt(norm)
+            for c in range(7):
+                basis[have, c] /= norm
+            have += 1
+    return have == 7
+
+
+@_kernel(fastmath=_FAST)
+def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplices: np.ndarray) -> int:
+    """The facets of the convex hull of three contacts' cone-edge wrenches, without Qhull.
+
+    `points` (3k, 6), slot-major: contact i's wrenches w_ij = base + cos t_j a + sin t_j b
+    (t_j = 2 pi j / k) lie on an ellipse in a 2D plane, so a supporting hyperplane meets each
+    contact's polygon in nothing, a vertex, an edge or the whole polygon, and a facet is spanned
+    by 6 wrenches taken that way (`_COMPOSITIONS`): k^3 + 6 k^2 + 3 candidates in all, each a
+    null vector of 6 linear conditions, kept if every other wrench lies strictly on one side.
+    Writes Qhull's convention (eq: unit normal n and -d, with n . w <= d inside; simplices: the
+    6 spanning wrenches' indices) and returns the number of facets, or -1 when the input is not
+    of that form or not in general position (a dependent condition, a wrench other than the
+    spanning part within `tol` of a facet): the caller then asks Qhull.
+    """
+    m = 3
+    base = np.zeros((m, 6))
+    a = np.zeros((m, 6))
+    b = np.zeros((m, 6))
+    cos_t = np.empty(k)
+    sin_t = np.empty(k)
+    for j in range(k):
+        cos_t[j] = np.cos(2.0 * np.pi * j / k)
+        sin_t[j] = np.sin(2.0 * np.pi * j / k)
+    for i in range(m):
+        for j in range(k):
+            for c in range(6):
+                w = points[i * k + j, c]
+                base[i, c] += w / k
+                a[i, c] += 2.0 * cos_t[j] * w / k
+                b[i, c] += 2.0 * sin_t[j] * w / k
+        aa, bb, ab = 0.0, 0.0, 0.0
+        for c in range(6):
+            aa += a[i, c] * a[i, c]
+            bb += b[i, c] * b[i, c]
+            ab += a[i, c] * b[i, c]
+        if aa * bb - ab * ab <= 1e-12 * max(aa * bb, 1e-300):  # a flat polygon (mu = 0): not this form
+            return -1
+        for j in range(k):
+            for c in range(6):
+                if abs(base[i, c] + cos_t[j] * a[i, c] + sin_t[j] * b[i, c] - points[i * k + j, c]) > tol:
+                    return -1
+    parts = np.empty((m, 4, k, 3, 7))
+    for i in range(m):
+        parts[i] = _part_rows(base[i], a[i], b[i], k)
+    rows = np.empty((6, 7))
+    basis = np.empty((7, 7))
+    proj = np.empty((3, 4))
+    y = np.empty(4)
+    x = np.empty(7)
+    count = 0
+    for comp in range(_COMPOSITIONS.shape[0]):
+        t1, t2, t3 = _COMPOSITIONS[comp, 0], _COMPOSITIONS[comp, 1], _COMPOSITIONS[comp, 2]
+        n1 = k if t1 == 1 or t1 == 2 else 1
+        n2 = k if t2 == 1 or t2 == 2 else 1
+        n3 = k if t3 == 1 or t3 == 2 else 1
+        free = t3 + 1  # dimension of the null space of the first two contacts' rows
+        for c1 in range(n1):
+            for r in range(t1):
+                for c in range(7):
+                    rows[r, c] = parts[0, t1, c1, r, c]
+            if not _orthonormalise(rows, 0, t1, basis):
+                return -1
+            for c2 in range(n2):
+                for r in range(t2):
+                    for c in range(7):
+                        rows[t1 + r, c] = parts[1, t2, c2, r, c]
+                if not _orthonormalise(rows, t1, t1 + t2, basis) or not _complete(basis, t1 + t2):
+                    return -1
+                for c3 in range(n3):
+                    for r in range(t3):  # the third contact's rows in the free basis
+                        for f in range(free):
+                            dot = 0.0
+                            for c in range(7):
+                                dot += parts[2, t3, c3, r, c] * basis[t1 + t2 + f, c]
+                            proj[r, f] = dot
+                    # y: the null vector of proj (t3 x free), a generalised cross product
+                    scale = 1.0
+                    for r in range(t3):
+                        nr = 0.0
+                        for f in range(free):
+                            nr += proj[r, f] * proj[r, f]
+                        scale *= np.sqrt(nr)
+                    if t3 == 0:
+                        y[0] = 1.0
+                    elif t3 == 1:
+                        y[0], y[1] = proj[0, 1], -proj[0, 0]
+                    elif t3 == 2:
+                        y[0] = proj[0, 1] * proj[1, 2] - proj[0, 2] * proj[1, 1]
+                        y[1] = proj[0, 2] * proj[1, 0] - proj[0, 0] * proj[1, 2]
+                        y[2] = proj[0, 0] * proj[1, 1] - proj[0, 1] * proj[1, 0]
+                    else:
+                        for f in range(4):
+                            p, q, r = _OTHERS[f, 0], _OTHERS[f, 1], _OTHERS[f, 2]
+                            det = (
+                                proj[0, p] * (proj[1, q] * proj[2, r] - proj[1, r] * proj[2, q])
+                                - proj[0, q] * (proj[1, p] * proj[2, r] - proj[1, r] * proj[2, p])
+                                + proj[0, r] * (proj[1, p] * proj[2, q] - proj[1, q] * proj[2, p])
+                            )
+                            y[f] = det if f % 2 == 0 else -det
+                    ny = 0.0
+                    for f in range(free):
+                        ny += y[f] * y[f]
+                    if ny <= 1e-18 * scale * scale or ny <= 1e-30:
+                        return -1
+                    for c in range(7):
+                        v = 0.0
+                        for f in range(free):
+                            v += y[f] * basis[t1 + t2 + f, c]
+                        x[c] = v
+                    nn = 0.0
+                    for c in range(6):
+                        nn += x[c] * x[c]
+                    if nn <= 1e-24:
+                        return -1
+                    nn = np.sqrt(nn)
+                    for c in range(7):
+                        x[c] /= nn
+                    # every wrench off the spanning part strictly on one side
+                    above, below = False, False
+                    for i in range(m):
+                        kind = t1 if i == 0 else (t2 if i == 1 else t3)
+                        if kind == 3:
+                            continue
+                        on = c1 if i == 0 else (c2 if i == 1 else c3)
+                        hb, ha, hbb = 0.0, 0.0, 0.0
+                        for c in range(6):
+                            hb += x[c] * base[i, c]
+                            ha += x[c] * a[i, c]
+                            hbb += x[c] * b[i, c]
+                        for j in range(k):
+                            if kind >= 1 and (j == on or (kind == 2 and j == (on + 1) % k)):
+                                continue
+                            v = hb + ha * cos_t[j] + hbb * sin_t[j] - x[6]
+                            if v > tol:
+                                above = True
+                            elif v < -tol:
+                                below = True
+                            else:
+                                return -1
+                        if above and below:
+                            break
+                    if above and below:
+                        continue
+                    sign = -1.0 if above else 1.0
+                    for c in range(6):
+                        eq[count, c] = sign * x[c]
+                    eq[count, 6] = -sign * x[6]
+                    s = 0
+                    for i in range(m):
+                        kind = t1 if i == 0 else (t2 if i == 1 else t3)
+                        on = c1 if i == 0 else (c2 if i == 1 else c3)
+                        if kind == 1:
+                            simplices[count, s] = i * k + on
+                            s += 1
+                        elif kind == 2:
+                            simplices[count, s] = i * k + on
+                            simplices[count, s + 1] = i * k + (on + 1) % k
+                            s += 2
+                        elif kind == 3:
+                            simplices[count, s] = i * k
+                            simplices[count, s + 1] = i * k + k // 3
+                            simplices[count, s + 2] = i * k + (2 * k) // 3
+                            s += 3
+                    count += 1
+    return count

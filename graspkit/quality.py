@@ -19,6 +19,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from graspkit.bounds import (
+    cone_facet_capacity,
+    cone_facets,
     fixed_directions,
     gathered_support_bound,
     separated,
@@ -113,6 +115,28 @@ def hull_arrays(points: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
             pass
     hull = convex_hull(points)
     return None if hull is None else (hull.equations, hull.simplices)
+
+
+def cone_hull(wrenches: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """(equations, simplices) of one grasp's wrench hull, wrenches (m, k, 6) from
+    `primitive_wrenches`, as `hull_arrays` gives them for the search.
+
+    Three contacts (the paper's m) go to `bounds.cone_facets`, which enumerates the hull's facets
+    from the cone polygons' structure, exactly and about 7x faster than Qhull, and untriangulated
+    (a facet through a whole polygon is one row, not Qhull's several); other grasps, and inputs
+    not in general position, go to Qhull.
+    """
+    w = np.asarray(wrenches, dtype=np.float64)
+    m, k = w.shape[0], w.shape[1]
+    points = np.ascontiguousarray(w.reshape(-1, 6))
+    if m == 3 and k >= 3:
+        scale = max(1.0, float(np.abs(points).max()))
+        eq = np.empty((cone_facet_capacity(k), 7))
+        simplices = np.empty((len(eq), 6), dtype=np.int64)
+        count = cone_facets(points, k, 1e-9 * scale, eq, simplices)
+        if count > 0:
+            return eq[:count].copy(), simplices[:count].copy()
+    return hull_arrays(points)
 
 
 def hull_facets(wrenches: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
@@ -269,13 +293,14 @@ class L1Level:
         self._hulls: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray] | None] = {}
 
     def _hull(self, key: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray] | None:
-        """Qhull's (equations, simplices) of the grasp `key` (sorted faces), None if flat or failed.
+        """The hull's (equations, simplices) of the grasp `key` (sorted faces, `cone_hull`), None if
+        flat or failed.
 
         Hulls computed since the anchor last changed are kept, for `learn` and the next anchor.
         """
         if key in self._hulls:
             return self._hulls[key]
-        entry = hull_arrays(self.wrenches[list(key)].reshape(-1, 6))
+        entry = cone_hull(self.wrenches[list(key)])
         if len(self._hulls) >= self.kept_hulls:
             self._hulls.clear()
         self._hulls[key] = entry

@@ -67,6 +67,27 @@ def brute_force_quality(wrenches: np.ndarray, tol: float = 1e-9) -> float:
     return best if np.isfinite(best) and best > tol else 0.0
 
 
+def brute_force_facets(wrenches: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+    """Every facet (n, d) of the hull, n . x <= d inside, one row per facet, by enumerating every
+    hyperplane through 6 affinely independent wrenches (null vector by SVD): independent of
+    Qhull and of `bounds.cone_facets`."""
+    w = np.asarray(wrenches, dtype=np.float64).reshape(-1, 6)
+    combos = np.array(list(itertools.combinations(range(len(w)), 6)))
+    out = []
+    for chunk in np.array_split(combos, max(1, len(combos) // 20000)):
+        p = w[chunk]
+        _, s, vt = np.linalg.svd(p[:, 1:] - p[:, :1])
+        ok = s[:, -1] > 1e-7 * s[:, 0]
+        n = vt[ok, -1]
+        d = np.einsum("cd,cd->c", n, p[ok, 0])
+        side = w @ n.T - d
+        below, above = np.all(side <= tol, axis=0), np.all(side >= -tol, axis=0)
+        sign = np.where(below, 1.0, -1.0)[below | above]
+        out.append(np.c_[n[below | above] * sign[:, None], d[below | above] * sign])
+    rows = np.concatenate(out)
+    return np.unique(np.round(rows, 7), axis=0)
+
+
 @pytest.fixture(autouse=True, scope="session")
 def _private_cache(tmp_path_factory):
     """Keep the hierarchy cache of test runs out of the user's cache directory."""

@@ -93,7 +93,7 @@ def run(p, seed):
 
 @pytest.fixture
 def hull_count(monkeypatch):
-    """Counts Qhull calls of the per-level evaluators (their hulls, `hull_arrays`) and of the rest."""
+    """Counts the hulls of the per-level evaluators (`cone_hull`) and of the rest (Qhull's)."""
     calls = [0]
 
     def counting(inner):
@@ -104,7 +104,7 @@ def hull_count(monkeypatch):
         return counted
 
     monkeypatch.setattr(quality, "convex_hull", counting(quality.convex_hull))
-    monkeypatch.setattr(quality, "hull_arrays", counting(quality.hull_arrays))
+    monkeypatch.setattr(quality, "cone_hull", counting(quality.cone_hull))
     return calls
 
 

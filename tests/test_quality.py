@@ -4,12 +4,19 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import brute_force_quality
+from conftest import brute_force_facets, brute_force_quality
 
-from graspkit.bounds import facet_descent, gathered_support_bound, transferred_facet_bounds
+from graspkit.bounds import (
+    cone_facet_capacity,
+    cone_facets,
+    facet_descent,
+    gathered_support_bound,
+    transferred_facet_bounds,
+)
 from graspkit.quality import (
     FORCE_CLOSURE_TOL,
     L1,
+    cone_hull,
     convex_hull,
     hull_arrays,
     hull_facets,
@@ -397,3 +404,73 @@ def test_hull_arrays_fall_back_to_convex_hull_when_scipys_private_interface_diff
     monkeypatch.setattr(lean, "_Qhull", changed)
     got = hull_arrays(w)
     assert got is not None and np.array_equal(got[0], want.equations) and np.array_equal(got[1], want.simplices)
+
+
+def grasp_wrenches(rng: np.random.Generator, count: int, m: int = 3, edges: int = 8, mu: float = 1.0) -> np.ndarray:
+    """Wrench sets (count, m, k, 6) of random contacts on an ellipsoid, normals pointing inwards
+    and tilted (many force-closed, many not)."""
+    p = rng.normal(size=(count, m, 3))
+    p /= np.linalg.norm(p, axis=-1, keepdims=True)
+    p *= [1.0, 0.7, 0.4]
+    n = -p + 0.4 * rng.normal(size=p.shape)
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    return primitive_wrenches(p, n, np.zeros(3), mu, edges)
+
+
+def enumerated(w: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
+    k = w.shape[1]
+    eq = np.empty((cone_facet_capacity(k), 7))
+    simplices = np.empty((len(eq), 6), dtype=np.int64)
+    count = cone_facets(np.ascontiguousarray(w.reshape(-1, 6)), k, 1e-9, eq, simplices)
+    return count, eq[: max(count, 0)], simplices[: max(count, 0)]
+
+
+@pytest.mark.parametrize("edges", [4, 5, 8])
+def test_enumerated_facets_are_the_hulls_facets(edges):
+    """`cone_facets` finds exactly the facets a brute force over every 6 wrenches finds (each once,
+    spanned by its simplex), for cones of 4, 5 and 8 edges."""
+    rng = np.random.default_rng(edges)
+    sets = grasp_wrenches(rng, 3 if edges == 8 else 12, edges=edges)
+    for w in sets:
+        count, eq, simplices = enumerated(w)
+        assert count > 0
+        ours = np.c_[eq[:, :6], -eq[:, 6]]
+        want = brute_force_facets(w)
+        assert len(ours) == len(want) == len(np.unique(np.round(ours, 7), axis=0))
+        for row in ours:  # each of ours is one of the brute force's, and so the other way (same count)
+            assert np.abs(want - row).max(axis=1).min() < 1e-6
+        points = w.reshape(-1, 6)
+        side = points @ eq[:, :6].T + eq[:, 6]
+        assert side.max() < 1e-8  # every wrench inside every facet
+        assert np.abs(np.take_along_axis(side, simplices.T, axis=0)).max() < 1e-8  # the simplex on it
+        spans = points[simplices][:, 1:] - points[simplices][:, :1]
+        assert (np.linalg.matrix_rank(spans, tol=1e-9) == 5).all()
+
+
+def test_enumerated_hull_gives_qhulls_quality():
+    """Q from `cone_hull` (the search's hulls) equals Qhull's on 400 grasps, force-closed or not."""
+    rng = np.random.default_rng(5)
+    sets = grasp_wrenches(rng, 400)
+    ours = np.array([max(0.0, -cone_hull(w)[0][:, -1].max()) for w in sets])
+    ours[ours <= FORCE_CLOSURE_TOL] = 0.0
+    want = np.array([hull_quality(w.reshape(-1, 6)) for w in sets])
+    assert 50 < (want > 0).sum() < 350  # both kinds are tested
+    assert np.array_equal(ours > 0, want > 0)
+    assert np.abs(ours - want).max() < 1e-9  # Qhull's joggle moves facets by about 1e-10
+
+
+def test_enumerated_hull_leaves_other_grasps_to_qhull():
+    """Grasps not of the enumerated form get Qhull's arrays: four contacts, frictionless contacts
+    (each cone a single wrench), two contacts with the same wrenches (not in general position)."""
+    rng = np.random.default_rng(6)
+    four = grasp_wrenches(rng, 1, m=4)[0]
+    flat = grasp_wrenches(rng, 1, mu=0.0)[0]
+    twin = grasp_wrenches(rng, 1)[0]
+    twin[2] = twin[1]
+    for w in (four, flat, twin):
+        if w.shape[0] == 3:
+            assert enumerated(w)[0] == -1
+        got, want = cone_hull(w), hull_arrays(w.reshape(-1, 6))
+        assert (got is None) == (want is None)
+        if want is not None:
+            assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
