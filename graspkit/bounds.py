@@ -516,7 +516,7 @@ def _part_rows(base: np.ndarray, a: np.ndarray, b: np.ndarray, k: int) -> np.nda
             w0 = base[c] + np.cos(t0) * a[c] + np.sin(t0) * b[c]
             w1 = base[c] + np.cos(t1) * a[c] + np.sin(t1) * b[c]
             out[1, j, 0, c] = w0
-            out[2, j, 0, c] = w1 - w0
+            out[2, j, 0, c] = (np.cos(t1) - np.cos(t0)) * a[c] + (np.sin(t1) - np.sin(t0)) * b[c]  # w1 - w0
             out[2, j, 1, c] = 0.5 * (w0 + w1)
         out[1, j, 0, 6] = -1.0
         out[2, j, 1, 6] = -1.0
@@ -593,10 +593,18 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
     null vector of 6 linear conditions, kept if every other wrench lies strictly on one side.
     Writes Qhull's convention (eq: unit normal n and -d, with n . w <= d inside; simplices: the
     6 spanning wrenches' indices) and returns the number of facets, or -1 when the input is not
-    of that form or not in general position (a dependent condition, a wrench other than the
-    spanning part within `tol` of a facet): the caller then asks Qhull.
+    of that form (shapes, wrenches off their ellipse) or not in general position (a dependent
+    condition, a facet through a wrench other than its spanning part or missing one of those by
+    more than `tol`): the caller then asks Qhull. Made for coordinates of order 1, as the
+    hierarchy's normalised meshes give (offsets agree with Qhull's to 1e-10 up to 1000x that;
+    from 1e4x they drift by up to 1e-7, and the grasps mostly go to Qhull).
     """
     m = 3
+    if k < 3 or points.shape[0] != m * k or points.shape[1] != 6:
+        return -1
+    capacity = k**3 + 6 * k**2 + 3
+    if eq.shape[0] < capacity or eq.shape[1] != 7 or simplices.shape[0] < capacity or simplices.shape[1] != 6:
+        return -1
     base = np.zeros((m, 6))
     a = np.zeros((m, 6))
     b = np.zeros((m, 6))
@@ -684,7 +692,7 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
                     ny = 0.0
                     for f in range(free):
                         ny += y[f] * y[f]
-                    if ny <= 1e-18 * scale * scale or ny <= 1e-30:
+                    if ny <= 1e-18 * scale * scale:
                         return -1
                     for c in range(7):
                         v = 0.0
@@ -694,13 +702,13 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
                     nn = 0.0
                     for c in range(6):
                         nn += x[c] * x[c]
-                    if nn <= 1e-24:
+                    if nn <= 1e-18 * ny:  # x = V y, |x| = |y|: a normal part this small is no hyperplane
                         return -1
                     nn = np.sqrt(nn)
                     for c in range(7):
                         x[c] /= nn
                     # every wrench off the spanning part strictly on one side
-                    above, below = False, False
+                    above, below, touch = False, False, False
                     for i in range(m):
                         kind = t1 if i == 0 else (t2 if i == 1 else t3)
                         if kind == 3:
@@ -720,11 +728,13 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
                             elif v < -tol:
                                 below = True
                             else:
-                                return -1
+                                touch = True
                         if above and below:
                             break
                     if above and below:
                         continue
+                    if touch:  # a supporting plane through a wrench beyond its spanning part: not general
+                        return -1
                     sign = -1.0 if above else 1.0
                     for c in range(6):
                         eq[count, c] = sign * x[c]
@@ -745,5 +755,11 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
                             simplices[count, s + 1] = i * k + k // 3
                             simplices[count, s + 2] = i * k + (2 * k) // 3
                             s += 3
+                    for r in range(6):  # the spanning wrenches themselves on the plane, as given
+                        v = 0.0
+                        for c in range(6):
+                            v += x[c] * points[simplices[count, r], c]
+                        if abs(v - x[6]) > tol:
+                            return -1
                     count += 1
     return count

@@ -241,6 +241,7 @@ class Problem:
             allowed=None if self.allowed is None else self.allowed[lv],
             grasp_filter=None if gf is None else (lambda rows: gf(lv, rows)),
             hard=hard,
+            track_feasible=lv == 0 and s.objective == "feasible",
         )
 
     def extend(self, grasp: np.ndarray, lv: int) -> np.ndarray:

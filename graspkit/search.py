@@ -74,9 +74,14 @@ class LevelObjective:
     allowed: np.ndarray | None = None  # (F,) bool: faces a contact may occupy (None: all)
     hard: bool = False  # feasible-only theta: non-force-closed = -inf, unreachable below every reachable
     grasp_filter: Callable[[np.ndarray], np.ndarray] | None = None  # rows (P, m) -> (P,) bool feasible
+    #: also resolve every reachable candidate that could be the best feasible grasp compared so far
+    #: (`best`), so that the look-up table holds it whatever theta's pruning skipped
+    track_feasible: bool = False
     table: dict[tuple[int, ...], float] = field(default_factory=dict)
     evaluations: int = 0
     candidates: int = 0
+    #: the highest Q of a force-closed candidate within the bound that `best` evaluated
+    feasible_q: float = FORCE_CLOSURE_TOL
 
     def penalties(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Reachability R and its penalty for grasps (B, m): Eq. (2), or the hard one."""
@@ -136,12 +141,13 @@ class LevelObjective:
             return -1, -np.inf
         keys = np.sort(rows, axis=1)
         self.candidates += len(rows)
-        _, pen = self.penalties(rows)
+        r, pen = self.penalties(rows)
         if self.exhaustive:
             theta = self.theta(self.exact(keys), pen)
             i = int(np.argmax(theta))
             return (-1, -np.inf) if theta[i] == -np.inf else (i, float(theta[i]))
         state = _Best()
+        evaluated: list[int] = []  # rows whose exact Q this call computed or looked up
         if anchor_theta is not None:
             at = np.flatnonzero(np.all(rows == np.asarray(anchor), axis=1))
             state.offer(at, np.full(len(at), anchor_theta))
@@ -188,9 +194,44 @@ class LevelObjective:
                         continue
                 theta = self.theta(self.exact(keys[i : i + 1]), pen[i : i + 1])
                 state.offer(np.array([i]), theta)
+                evaluated.append(i)
                 if staged:
                     learned = self.quality.learn(rows[i])
+        if self.track_feasible:
+            self._resolve_feasible(rows, keys, anchor, r, ub, evaluated)
         return state.index, state.theta
+
+    def _resolve_feasible(
+        self,
+        rows: np.ndarray,
+        keys: np.ndarray,
+        anchor: np.ndarray,
+        r: np.ndarray,
+        ub: np.ndarray,
+        evaluated: list[int],
+    ) -> None:
+        """Raise `feasible_q` to the best Q among the candidates within the bound, evaluating exactly
+        those whose bound still exceeds it (theta's argmax can be a grasp beyond the bound that
+        pruned better grasps within it; `multilevel.repair` returns the best feasible grasp met)."""
+        done = np.zeros(len(rows), dtype=bool)
+        done[evaluated] = True
+        inside = done & (r <= self.bound)
+        if inside.any():
+            self.feasible_q = max(self.feasible_q, float(self.exact(keys[inside]).max()))
+        open_ = np.flatnonzero(~done & (r <= self.bound) & (ub > self.feasible_q + BOUND_SLACK))
+        if not len(open_):
+            return
+        refine = getattr(self.quality, "refine", None)
+        if refine is not None:
+            decide = np.full(len(open_), self.feasible_q + BOUND_SLACK)
+            tight = contracts.values("quality", refine(rows[open_], anchor, decide), len(open_), "the refined bound",
+                                     allow_inf=True)  # fmt: skip
+            ub[open_] = np.minimum(ub[open_], tight)
+            open_ = open_[ub[open_] > self.feasible_q + BOUND_SLACK]
+        for i in open_[np.argsort(-ub[open_], kind="stable")].tolist():
+            if ub[i] <= self.feasible_q + BOUND_SLACK:
+                break
+            self.feasible_q = max(self.feasible_q, float(self.exact(keys[i : i + 1])[0]))
 
     def _offer_unclosed(self, state: _Best, idx: np.ndarray, pen: np.ndarray) -> None:
         """Candidates proven not force-closed: theta = -penalty, or -inf in hard mode."""

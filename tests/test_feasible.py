@@ -570,3 +570,52 @@ def test_kicks_keep_to_allowed_faces_and_the_grasp_filter(bean_hierarchy):
         for g in run.levels[-1].path[1:]:
             assert allowed[0][g].all() and spread(0, np.array([g]))[0], (seed, g)
     assert kicked > 0
+
+
+def _best_feasible_in_table(objective: LevelObjective, bound: float) -> float:
+    keys = np.array(list(objective.table), dtype=np.int64)
+    q = np.array(list(objective.table.values()))
+    r, _ = objective.penalties(keys)
+    return float(q[(r <= bound) & (q > FORCE_CLOSURE_TOL)].max(initial=0.0))
+
+
+def test_pruned_search_keeps_the_best_feasible_candidate_in_its_table(bean_hierarchy):
+    """With `track_feasible` (level 0 of the default run) the look-up table holds the best
+    feasible grasp of every neighbourhood compared, whatever theta's pruning skipped: on 1-ring
+    products around the grasps of default runs' level-0 climbs, with the reach bound just below
+    the R of the product's best-Q grasp (so theta's argmax often lies beyond it, at a small
+    penalty). The exhaustive search is the reference; without tracking the table misses it."""
+    h = bean_hierarchy
+    level = h.levels[0]
+    p = problem_for(h, reach=0.33)
+    anchors = []
+    for seed in range(3):
+        run = multilevel.run_one(p, multilevel.starts_for(p, 3, seed)[0], seed)
+        anchors += [np.array(g) for g in run.levels[-1].path]
+    assert p.objective(0).track_feasible and not p.objective(1).track_feasible
+    assert not problem_for(h, reach=0.33, objective="paper").objective(0).track_feasible
+    missed = beyond = 0
+    for anchor in anchors[:12]:
+        rows = product([ring(level.adjacency, int(f), 1) for f in anchor])
+        free = LevelObjective(level, level_quality(L1(), level, h.center), Centroid(), 10.0, 4.0, exhaustive=True)
+        i, _ = free.best(rows, anchor)
+        r, _ = free.penalties(rows)
+        bound = float(r[i]) - 0.002
+        q = free.exact(np.sort(rows, axis=1))
+        ok = (r <= bound) & (q > FORCE_CLOSURE_TOL)
+        want = float(q[ok].max(initial=0.0))
+        reference = LevelObjective(level, free.quality, Centroid(), bound, 4.0, exhaustive=True)
+        j, _ = reference.best(rows, anchor)
+        beyond += bool(r[j] > bound)
+        for track in (True, False):
+            o = LevelObjective(
+                level, level_quality(L1(), level, h.center), Centroid(), bound, 4.0, track_feasible=track
+            )
+            assert o.best(rows, anchor)[0] == j  # theta's argmax is unchanged
+            got = _best_feasible_in_table(o, bound)
+            if track:
+                assert got == pytest.approx(want, abs=1e-12)
+                assert o.feasible_q == pytest.approx(max(want, FORCE_CLOSURE_TOL), abs=1e-12)
+            else:
+                missed += got < want - 1e-12
+    assert beyond and missed  # the case exists: theta's pruning alone skips the best feasible grasp

@@ -418,6 +418,7 @@ def grasp_wrenches(rng: np.random.Generator, count: int, m: int = 3, edges: int 
 
 
 def enumerated(w: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
+    """`cone_facets` on one wrench set (m, k, 6): (count, equations, simplices)."""
     k = w.shape[1]
     eq = np.empty((cone_facet_capacity(k), 7))
     simplices = np.empty((len(eq), 6), dtype=np.int64)
@@ -425,7 +426,7 @@ def enumerated(w: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
     return count, eq[: max(count, 0)], simplices[: max(count, 0)]
 
 
-@pytest.mark.parametrize("edges", [4, 5, 8])
+@pytest.mark.parametrize("edges", [3, 4, 5, 6, 8])
 def test_enumerated_facets_are_the_hulls_facets(edges):
     """`cone_facets` finds exactly the facets a brute force over every 6 wrenches finds (each once,
     spanned by its simplex), for cones of 4, 5 and 8 edges."""
@@ -474,3 +475,32 @@ def test_enumerated_hull_leaves_other_grasps_to_qhull():
         assert (got is None) == (want is None)
         if want is not None:
             assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
+
+
+def test_enumerated_hull_of_symmetric_grasps_matches_qhull():
+    """Exactly symmetric grasps (three contacts on the equator, 120 degrees apart, with and
+    without a phase; their facets through several wrenches are what general position excludes)
+    get Qhull's Q from `cone_hull` and the brute force's, enumerated or not."""
+    for phase in (0.0, 0.3):
+        p, n = equator(3, phase)
+        w = primitive_wrenches(p, n, np.zeros(3), 1.0, 8)
+        got = max(0.0, -cone_hull(w)[0][:, -1].max())
+        assert got == pytest.approx(hull_quality(w.reshape(-1, 6)), abs=1e-9)
+        assert got == pytest.approx(brute_force_quality(w), abs=1e-9)
+
+
+def test_enumeration_refuses_inputs_it_was_not_made_for():
+    """-1 (Qhull then) for wrenches off their cone ellipse by 1e-6 and for arrays of the wrong
+    shape, instead of facets of something else or writes past a buffer."""
+    w = grasp_wrenches(np.random.default_rng(8), 1)[0]
+    assert enumerated(w)[0] > 0
+    moved = w.copy()
+    moved[1, 3, 2] += 1e-6
+    assert enumerated(moved)[0] == -1
+    points = np.ascontiguousarray(w.reshape(-1, 6))
+    cap = cone_facet_capacity(8)
+    small = np.empty((cap - 1, 7)), np.empty((cap - 1, 6), dtype=np.int64)
+    assert cone_facets(points, 8, 1e-9, *small) == -1
+    full = np.empty((cap, 7)), np.empty((cap, 6), dtype=np.int64)
+    assert cone_facets(np.ascontiguousarray(points[:18]), 8, 1e-9, *full) == -1
+    assert cone_facets(points, 2, 1e-9, *full) == -1
