@@ -49,6 +49,7 @@ def searched_wrench_sets(hierarchy: Any, edges: int, count: int) -> list[np.ndar
 
 
 def depth(entry: tuple[np.ndarray, np.ndarray] | None) -> float:
+    """Q from (equations, simplices): the smallest facet offset, 0 unless positive."""
     return 0.0 if entry is None else max(0.0, float(-entry[0][:, -1].max()))
 
 

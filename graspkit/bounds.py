@@ -557,7 +557,8 @@ def _orthonormalise(rows: np.ndarray, first: int, count: int, basis: np.ndarray)
 @_kernel(fastmath=_FAST, inline="always")
 def _complete(basis: np.ndarray, count: int) -> bool:
     """Extend the orthonormal rows basis[:count] to all 7 with coordinate axes (the null space of
-    the first `count` in basis[count:]); False if that fails numerically."""
+    the first `count` in basis[count:]). An axis is kept when more than 0.01 of it is left; the
+    axes' left-overs sum to 7 - count, so this succeeds (the False is a guard for NaNs)."""
     have = count
     for axis in range(7):
         if have == 7:
