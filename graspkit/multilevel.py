@@ -71,9 +71,9 @@ class Strategies:
     alpha: float = 4.0
     exhaustive: bool = False
     objective: str = "feasible"  # or "paper": Alg. 1 and Eq. (2) as published (module docstring)
-    beam: int = 3  # grasps the "feasible" objective keeps on every level from its entry level down to level 0
+    beam: int = 4  # grasps the "feasible" objective keeps on every level from its entry level down to level 0
     beam_max: int = 6  # most strands a "feasible" run starts: more follow the beam until its best is confirmed
-    kicks: int = 4  # "feasible": level-0 perturb-and-climb rounds from the run's best grasp (`kick`)
+    kicks: int = 6  # "feasible": level-0 perturb-and-climb rounds from the run's best grasp (`kick`)
 
 
 @dataclass

@@ -41,9 +41,9 @@ class Settings:
     seed: int = 0  #: seed of the first run; run i uses seed + i
     restarts: int = 1  #: independent starts, all reported best first
     objective: str = "feasible"  #: "feasible" (beam, repair, feasible first) or "paper" (Alg. 1)
-    beam: int = 3  #: "feasible": grasps the run carries from its entry level down to level 0
+    beam: int = 4  #: "feasible": grasps the run carries from its entry level down to level 0
     beam_max: int = 6  #: "feasible": most strands a run starts (at least `beam`; more until its best is met twice)
-    kicks: int = 4  #: "feasible": level-0 perturb-and-climb rounds from the run's best grasp (none with beam 1)
+    kicks: int = 6  #: "feasible": level-0 perturb-and-climb rounds from the run's best grasp (none with beam 1)
     time_budget: float | None = None  #: seconds of anytime search; replaces `restarts`
     workers: int = 0  #: processes for the runs (0: one per core)
     exhaustive: bool = False  #: evaluate every candidate exactly (same grasps, slower)

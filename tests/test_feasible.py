@@ -518,13 +518,15 @@ def test_kicks_replayed_by_hand_and_never_worse():
 def test_default_run_kicks_from_its_best_and_none_with_beam_one(bean_hierarchy):
     """A default run makes `kicks` kicks from its strands' best (seeded by [seed, 3]) and
     counts their hulls in its level-0 record; none with kicks = 0 or a beam of 1."""
+    from graspkit.settings import Settings
+
     p = problem_for(bean_hierarchy, reach=0.33)
     none = problem_for(bean_hierarchy, reach=0.33)
     none.strategies.kicks = 0
     for seed in range(3):
         start = multilevel.starts_for(p, 3, seed)[0]
         a, b = multilevel.run_one(p, start, seed), multilevel.run_one(none, start, seed)
-        assert a.kicks.tried == p.strategies.kicks == 4 and b.kicks is None
+        assert a.kicks.tried == p.strategies.kicks == Settings().kicks and b.kicks is None
         assert (
             a.evaluations == sum(lv.evaluations for lv in a.levels) and a.levels[-1].evaluations >= a.kicks.evaluations
         )
@@ -564,7 +566,7 @@ def test_kicks_keep_to_allowed_faces_and_the_grasp_filter(bean_hierarchy):
     kicked = 0
     for seed in range(8):
         run = multilevel.run_one(problem, multilevel.starts_for(problem, 3, seed)[0], seed)
-        assert run.kicks.tried == 4
+        assert run.kicks.tried == s.kicks
         kicked += run.kicks.improved
         _check_level0_record(run)
         for g in run.levels[-1].path[1:]:

@@ -159,7 +159,7 @@ def default_problem(path: str, reach: float, objective: str = "feasible", collis
         from graspkit import api
         from graspkit.settings import Settings
 
-        settings = Settings(reach=reach, objective=objective, beam=3 if objective == "feasible" else 1, levels=levels,
+        settings = Settings(reach=reach, objective=objective, beam=Settings.beam if objective == "feasible" else 1, levels=levels,
                             top_faces=top_faces, neighborhood=str(ring) if ring else "adaptive", fingertip=collision)  # fmt: skip
         problem = api.prepare(path, settings).problem
         problem.warm()
