@@ -43,12 +43,14 @@ def best_known(folder: Path) -> None:
         return
     with open(path, newline="") as fh:
         table = best_known_table(list(csv.DictReader(fh)))
-    methods = ["sample", "restarts", "restarts8-ring3", "default"]
+    # default-before: the best default run of earlier versions, kept so that the best known never falls
+    methods = ["sample", "restarts", "restarts8-ring3", "default-before", "default"]
     print(
-        "| mesh | r | best of 3 x 50k samples | best of 64 restarts | best of 8, ring 3 | best default run "
-        "| best known | median default run | median / best known | best of one 50k batch (median) | median run beats it |"
+        "| mesh | r | best of 3 x 50k samples | best of 64 restarts | best of 8, ring 3 | best earlier default run "
+        "| best default run | best known | median default run | median / best known | best of one 50k batch (median) "
+        "| median run beats it |"
     )
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for t in table:
         cells = [f"{t['best'].get(m, float('nan')):.4f}" for m in methods]
         print(
