@@ -260,7 +260,7 @@ def test_search_path_tracks_mark_the_jumps_of_a_kicked_run(tmp_path):
 
     mesh = tmp_path / "bean3.off"
     write_off(str(mesh), *bean(3))
-    settings = api.Settings(levels=2, top_faces=60, fingertip=False, reach=0.33, cache=False)
+    settings = api.Settings(levels=2, top_faces=60, fingertip=False, reach=0.25, cache=False)
     for seed in range(6):
         res = api.synthesize(str(mesh), settings.replace(seed=seed))
         run = res.doc["runs"][0]
