@@ -529,6 +529,28 @@ def _part_rows(base: np.ndarray, a: np.ndarray, b: np.ndarray, k: int) -> np.nda
 
 
 @_kernel(fastmath=_FAST, inline="always")
+def _residual(basis: np.ndarray, r: int) -> float:
+    """Project basis[r] (7D) off the orthonormal rows basis[:r], in place; the squared norm left."""
+    for s in range(r):
+        dot = 0.0
+        for c in range(7):
+            dot += basis[r, c] * basis[s, c]
+        for c in range(7):
+            basis[r, c] -= dot * basis[s, c]
+    norm = 0.0
+    for c in range(7):
+        norm += basis[r, c] * basis[r, c]
+    return norm
+
+
+@_kernel(fastmath=_FAST, inline="always")
+def _normalise(basis: np.ndarray, r: int, norm: float) -> None:
+    root = np.sqrt(norm)
+    for c in range(7):
+        basis[r, c] /= root
+
+
+@_kernel(fastmath=_FAST, inline="always")
 def _orthonormalise(rows: np.ndarray, first: int, count: int, basis: np.ndarray) -> bool:
     """Modified Gram-Schmidt of rows[first:count] (7D) into basis[first:count], against the
     orthonormal basis[:first]; False if they are (numerically) dependent."""
@@ -537,20 +559,10 @@ def _orthonormalise(rows: np.ndarray, first: int, count: int, basis: np.ndarray)
         for c in range(7):
             basis[r, c] = rows[r, c]
             scale += rows[r, c] * rows[r, c]
-        for s in range(r):
-            dot = 0.0
-            for c in range(7):
-                dot += basis[r, c] * basis[s, c]
-            for c in range(7):
-                basis[r, c] -= dot * basis[s, c]
-        norm = 0.0
-        for c in range(7):
-            norm += basis[r, c] * basis[r, c]
+        norm = _residual(basis, r)
         if norm <= 1e-18 * scale or norm <= 1e-30:
             return False
-        norm = np.sqrt(norm)
-        for c in range(7):
-            basis[r, c] /= norm
+        _normalise(basis, r, norm)
     return True
 
 
@@ -566,19 +578,9 @@ def _complete(basis: np.ndarray, count: int) -> bool:
         for c in range(7):
             basis[have, c] = 0.0
         basis[have, axis] = 1.0
-        for s in range(have):
-            dot = 0.0
-            for c in range(7):
-                dot += basis[have, c] * basis[s, c]
-            for c in range(7):
-                basis[have, c] -= dot * basis[s, c]
-        norm = 0.0
-        for c in range(7):
-            norm += basis[have, c] * basis[have, c]
+        norm = _residual(basis, have)
         if norm > 0.01:
-            norm = np.sqrt(norm)
-            for c in range(7):
-                basis[have, c] /= norm
+            _normalise(basis, have, norm)
             have += 1
     return have == 7
 

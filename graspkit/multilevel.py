@@ -629,7 +629,7 @@ def repair(problem: Problem, run: Run, objective: LevelObjective | None = None) 
     best = run
     if not run.feasible:
         hard = problem.objective(0, hard=True)
-        hard.table = objective.table  # exact Q values carry over
+        hard.table, hard.feasible_q = objective.table, objective.feasible_q  # exact Q values carry over
         climb = hill_climb(hard, problem.strategies.neighborhood, run.faces)
         objective.evaluations += hard.evaluations
         q, reach = climb.quality, climb.reachability
