@@ -16,13 +16,12 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from graspkit import __version__
 from graspkit.errors import GraspkitError
 from graspkit.settings import Settings, flag, strategy_name
 
@@ -345,7 +344,7 @@ def prepare(source: Any, settings: Settings, log: Log | None = None, name: str |
 
 def synthesize(
     source: Any = None,
-    settings: Settings | None = None,
+    settings: Settings | Mapping[str, Any] | None = None,
     *,
     progress: Progress | None = None,
     log: Log | None = None,
@@ -362,7 +361,7 @@ def synthesize(
     """
     from graspkit import restarts
 
-    settings = (settings or Settings()).replace(**changes)
+    settings = Settings.of(settings).replace(**changes)
     source = default_mesh() if source is None else source
     prep = prepare(source, settings, log, name)
     s = settings
@@ -473,9 +472,17 @@ def finish(prep: Prepared, runs: list[Run], timings: dict[str, Any], **params: A
 # --------------------------------------------------------------------------- baselines
 
 
+#: the settings a `sample` result records (the rest do not apply to the baseline)
+SAMPLED = ("contacts", "mu", "cone_edges", "reach", "alpha", "levels", "quality", "reachability", "seed", "restarts",
+           "exhaustive")  # fmt: skip
+#: the settings a `close` result records
+CLOSED = ("contacts", "mu", "cone_edges", "reach", "alpha", "levels", "top_faces", "init", "options", "quality",
+          "reachability", "seed", "restarts")  # fmt: skip
+
+
 def sample(
     source: Any = None,
-    settings: Settings | None = None,
+    settings: Settings | Mapping[str, Any] | None = None,
     *,
     samples: int = 50_000,
     batches: int = 1,
@@ -488,7 +495,7 @@ def sample(
     from graspkit import result
     from graspkit.study import baselines
 
-    s = (settings or Settings()).replace(**changes).check()
+    s = Settings.of(settings).replace(**changes).check()
     for label, value in (("--samples", samples), ("--batches", batches)):
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise GraspkitError(label, f"must be an integer >= 1, got {value!r}")
@@ -515,10 +522,8 @@ def sample(
             log(f"  batch {i + 1}/{batches} seed {s.seed + i}: Q {b.quality:.4f}  R {b.reachability:.3f}  "
                 f"{b.draws} draws for {b.size} reachable, {b.evaluations} exact hulls, {b.seconds:.1f}s")  # fmt: skip
     t2 = time.perf_counter()
-    params = {"method": "sample", "contacts": s.contacts, "mu": s.mu, "cone_edges": s.cone_edges, "reach": s.reach,
-              "alpha": s.alpha, "levels": 0, "samples": samples, "batches": batches, "quality": "l1",
-              "reachability": "centroid", "seed": s.seed, "restarts": batches, "exhaustive": s.exhaustive,
-              "version": __version__}  # fmt: skip
+    used = s.replace(levels=0, restarts=batches, quality="l1", reachability="centroid")
+    params = used.params(only=SAMPLED, method="sample", samples=samples, batches=batches)
     doc = result.build(path, model, hierarchy, runs, params, {"load_s": loaded["load_s"] + loaded["hierarchy_s"], "search_s": t2 - t1},
                        collision={"enabled": False})  # fmt: skip
     by_seed = {e["batch"] + s.seed: e for e in extra}
@@ -530,7 +535,7 @@ def sample(
 
 def close(
     source: Any = None,
-    settings: Settings | None = None,
+    settings: Settings | Mapping[str, Any] | None = None,
     *,
     approach: str = "normal",
     log: Log | None = None,
@@ -545,7 +550,7 @@ def close(
 
     if approach not in ("normal", "center"):
         raise GraspkitError("--approach", f"must be 'normal' or 'center', got {approach!r}")
-    s = (settings or Settings()).replace(**changes).replace(fingertip=False).check()
+    s = Settings.of(settings).replace(**changes).replace(fingertip=False).check()
     strat, used = strategies(s.replace(quality="l1", reachability="centroid", neighborhood="adaptive"))
     path, model, hierarchy, loading = mesh_and_hierarchy(default_mesh() if source is None else source, s, name)
     check_work(path, hierarchy, s.contacts, "1")
@@ -560,10 +565,8 @@ def close(
             runs.append(baselines.closing_run(c, seed, hierarchy.levels[0]))
             closings.append(c)
     t2 = time.perf_counter()
-    params = {"method": "close", "approach": approach, "contacts": s.contacts, "mu": s.mu, "cone_edges": s.cone_edges,
-              "reach": s.reach, "alpha": s.alpha, "levels": s.levels, "top_faces": s.top_faces,
-              "init": strategy_name(s.init), "options": used, "quality": "l1", "reachability": "centroid",
-              "seed": s.seed, "restarts": s.restarts, "version": __version__}  # fmt: skip
+    params = s.replace(quality="l1", reachability="centroid").params(used, only=CLOSED, method="close",
+                                                                      approach=approach)  # fmt: skip
     doc = result.build(path, model, hierarchy, runs, params,
                        {"load_s": loading["load_s"] + loading["hierarchy_s"], "search_s": t2 - t1},
                        collision={"enabled": False})  # fmt: skip

@@ -3,42 +3,12 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
-from graspkit.cli.options import (
-    Alpha,
-    Beam,
-    BeamMax,
-    ConeEdges,
-    Contacts,
-    D,
-    Exhaustive,
-    FingerLength,
-    FingerRadius,
-    Init,
-    Kicks,
-    Levels,
-    Mu,
-    Neighborhood,
-    NoCache,
-    NoCollision,
-    Objective,
-    Opt,
-    Quality,
-    Quiet,
-    Reach,
-    Reachability,
-    Restarts,
-    Seed,
-    TimeBudget,
-    TopFaces,
-    fail,
-    settings_from,
-)
+from graspkit.cli.options import Quiet, fail, settings_from, settings_options
 from graspkit.errors import GraspkitError
-from graspkit.settings import Settings
 
 Inputs = Annotated[
     list[Path],
@@ -65,33 +35,10 @@ RetryFailed = Annotated[
 ]
 
 
+@settings_options(exclude=("workers",))
 def batch_command(
     inputs: Inputs,
     out: Out,
-    contacts: Contacts = D.contacts,
-    mu: Mu = D.mu,
-    cone_edges: ConeEdges = D.cone_edges,
-    reach: Reach = D.reach,
-    alpha: Alpha = D.alpha,
-    levels: Levels = D.levels,
-    top_faces: TopFaces = D.top_faces,
-    neighborhood: Neighborhood = D.neighborhood,
-    quality: Quality = D.quality,
-    reachability: Reachability = D.reachability,
-    init: Init = D.init,
-    opt: Opt = [],  # noqa: B006 (typer reads the default; never mutated)
-    seed: Seed = D.seed,
-    restarts: Restarts = D.restarts,
-    objective: Objective = D.objective,
-    beam: Beam = D.beam,
-    beam_max: BeamMax = D.beam_max,
-    kicks: Kicks = D.kicks,
-    time_budget: TimeBudget = D.time_budget,
-    exhaustive: Exhaustive = D.exhaustive,
-    no_cache: NoCache = False,
-    finger_radius: FingerRadius = D.finger_radius,
-    finger_length: FingerLength = D.finger_length,
-    no_collision: NoCollision = False,
     workers: BatchWorkers = 0,
     memory_limit: MemoryLimit = "auto",
     scheduler: Scheduler = None,
@@ -100,6 +47,7 @@ def batch_command(
     cache_dir: CacheDir = None,
     retry_failed: RetryFailed = False,
     quiet: Quiet = False,
+    **given: Any,
 ) -> None:
     """Grasps for many meshes on Dask: one result JSON per mesh, summary.csv, resumable.
 
@@ -108,9 +56,8 @@ def batch_command(
     """
     from graspkit.batch import batch
 
-    values = {k: v for k, v in locals().items() if k in Settings.__dataclass_fields__ and k != "workers"}
     try:
-        settings = settings_from(opt, no_collision=no_collision, no_cache=no_cache, **values)
+        settings = settings_from(given)
         rows = batch([str(p) for p in inputs], out, settings=settings, scheduler=scheduler, workers=workers,
                      memory_limit=memory_limit, timeout=timeout, retries=retries, cache_dir=cache_dir,
                      retry_failed=retry_failed, progress=not quiet)  # fmt: skip

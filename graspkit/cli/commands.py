@@ -11,42 +11,18 @@ import typer
 
 from graspkit.cli.app import app, fast_exit, interrupted
 from graspkit.cli.options import (
-    Alpha,
-    Beam,
-    BeamMax,
-    ConeEdges,
-    Contacts,
-    D,
-    Exhaustive,
-    FingerLength,
-    FingerRadius,
     Height,
-    Init,
     JsonOut,
-    Kicks,
-    Levels,
     MeshArg,
-    Mu,
-    Neighborhood,
-    NoCache,
-    NoCollision,
-    Objective,
-    Opt,
-    Quality,
     Quiet,
-    Reach,
-    Reachability,
     Renderer,
     ReportDir,
-    Restarts,
-    Seed,
-    TimeBudget,
-    TopFaces,
     Width,
-    Workers,
     echo_err,
     fail,
+    overrides_from,
     settings_from,
+    settings_options,
 )
 from graspkit.errors import GraspkitError
 from graspkit.settings import Settings
@@ -55,39 +31,16 @@ from graspkit.settings import Settings
 
 
 @app.command()
+@settings_options()
 def run(
     mesh: MeshArg = None,
-    contacts: Contacts = D.contacts,
-    mu: Mu = D.mu,
-    cone_edges: ConeEdges = D.cone_edges,
-    reach: Reach = D.reach,
-    alpha: Alpha = D.alpha,
-    levels: Levels = D.levels,
-    top_faces: TopFaces = D.top_faces,
-    neighborhood: Neighborhood = D.neighborhood,
-    quality: Quality = D.quality,
-    reachability: Reachability = D.reachability,
-    init: Init = D.init,
-    opt: Opt = [],  # noqa: B006 (typer reads the default; never mutated)
-    seed: Seed = D.seed,
-    restarts: Restarts = D.restarts,
-    objective: Objective = D.objective,
-    beam: Beam = D.beam,
-    beam_max: BeamMax = D.beam_max,
-    kicks: Kicks = D.kicks,
-    time_budget: TimeBudget = D.time_budget,
-    workers: Workers = D.workers,
-    exhaustive: Exhaustive = D.exhaustive,
-    no_cache: NoCache = False,
     json_out: JsonOut = None,
     quiet: Quiet = False,
-    finger_radius: FingerRadius = D.finger_radius,
-    finger_length: FingerLength = D.finger_length,
-    no_collision: NoCollision = False,
     report_dir: ReportDir = None,
     renderer: Renderer = "auto",
     width: Width = 800,
     height: Height = 600,
+    **given: Any,
 ) -> None:
     """Synthesise a force-closed, reachable fingertip grasp on MESH."""
     from graspkit import api
@@ -98,9 +51,8 @@ def run(
 
     path = str(mesh) if mesh is not None else api.default_mesh()
     log = (lambda msg: None) if quiet else echo_err
-    values = {k: v for k, v in locals().items() if k in Settings.__dataclass_fields__}
     try:
-        settings = settings_from(opt, no_collision=no_collision, no_cache=no_cache, **values)
+        settings = settings_from(given)
         check_output(json_out, (path,))
         check_report(report_dir, renderer)
         if (
@@ -123,7 +75,7 @@ def run(
         g, t = res.doc["grasp"], res.doc["timings"]
         out = sys.stderr if json_out == "-" else sys.stdout
         print(
-            f"best grasp: Q {g['quality']:.4f}  R {g['reachability']:.3f} (bound {reach})  objective {g['objective']:.4f}  "
+            f"best grasp: Q {g['quality']:.4f}  R {g['reachability']:.3f} (bound {settings.reach})  objective {g['objective']:.4f}  "
             f"force-closed {'yes' if g['force_closed'] else 'no'}  reachable {'yes' if g['reachable'] else 'no'}\n"
             f"faces {g['faces']}  evaluations {res.doc['evaluations']}  "
             f"time load {t['load_s']:.2f}s hierarchy {t['hierarchy_s']:.2f}s search {t['search_s']:.2f}s",
@@ -237,21 +189,14 @@ def _summary(res: Any, what: str, reach: float, json_out: str | None, extra: str
 
 
 @app.command()
+@settings_options(include=("contacts", "mu", "cone_edges", "reach", "alpha", "seed", "exhaustive"))
 def sample(
     mesh: MeshArg = None,
-    contacts: Contacts = D.contacts,
-    mu: Mu = D.mu,
-    cone_edges: ConeEdges = D.cone_edges,
-    reach: Annotated[
-        float, typer.Option("--reach", "-r", min=0.0, help="Reachability bound r: only grasps with R <= r are kept.")
-    ] = D.reach,
-    alpha: Alpha = D.alpha,
     samples: Annotated[int, typer.Option("--samples", "-n", min=1, help="Reachable grasps per batch N.")] = 50_000,
     batches: Annotated[int, typer.Option("--batches", min=1, help="Independent batches; batch i uses seed + i.")] = 1,
-    seed: Seed = D.seed,
-    exhaustive: Exhaustive = D.exhaustive,
     json_out: JsonOut = None,
     quiet: Quiet = False,
+    **given: Any,
 ) -> None:
     """Sec. V-E baseline: best of N reachable grasps drawn uniformly from MESH's faces, per batch."""
     from graspkit import api
@@ -260,8 +205,7 @@ def sample(
     path = str(mesh) if mesh is not None else api.default_mesh()
     try:
         check_output(json_out, (path,))
-        settings = settings_from(contacts=contacts, mu=mu, cone_edges=cone_edges, reach=reach, alpha=alpha,
-                                 seed=seed, exhaustive=exhaustive)  # fmt: skip
+        settings = settings_from(given)
         res = api.sample(path, settings, samples=samples, batches=batches, log=None if quiet else echo_err)
     except GraspkitError as exc:
         fail(str(exc))
@@ -270,22 +214,15 @@ def sample(
         write_result(res, json_out)
     if not quiet:
         doc = res.doc
-        _summary(res, "best sampled grasp", reach, json_out,
+        _summary(res, "best sampled grasp", settings.reach, json_out,
                  f"  draws {doc['draws']}  exact hulls {doc['evaluations']}  time {doc['timings']['search_s']:.2f}s")  # fmt: skip
 
 
 @app.command()
+@settings_options(include=("contacts", "mu", "cone_edges", "reach", "alpha", "levels", "top_faces", "init",
+                           "options", "seed", "restarts"))  # fmt: skip
 def close(
     mesh: MeshArg = None,
-    contacts: Contacts = D.contacts,
-    mu: Mu = D.mu,
-    cone_edges: ConeEdges = D.cone_edges,
-    reach: Reach = D.reach,
-    alpha: Alpha = D.alpha,
-    levels: Levels = D.levels,
-    top_faces: TopFaces = D.top_faces,
-    init: Init = D.init,
-    opt: Opt = [],  # noqa: B006
     approach: Annotated[
         str,
         typer.Option(
@@ -293,10 +230,9 @@ def close(
             help="Approach line: 'normal' (start face's inward normal) or 'center' (towards the centre of mass).",
         ),
     ] = "normal",
-    seed: Seed = D.seed,
-    restarts: Restarts = D.restarts,
     json_out: JsonOut = None,
     quiet: Quiet = False,
+    **given: Any,
 ) -> None:
     """Sec. V-F baseline: close one virtual fingertip per contact along an approach line onto MESH.
 
@@ -309,9 +245,7 @@ def close(
     path = str(mesh) if mesh is not None else api.default_mesh()
     try:
         check_output(json_out, (path,))
-        settings = settings_from(opt, no_collision=True, contacts=contacts, mu=mu, cone_edges=cone_edges, reach=reach,
-                                 alpha=alpha, levels=levels, top_faces=top_faces, init=init, seed=seed,
-                                 restarts=restarts)  # fmt: skip
+        settings = settings_from(given, fingertip=False)
         res = api.close(path, settings, approach=approach)
     except GraspkitError as exc:
         fail(str(exc))
@@ -319,7 +253,7 @@ def close(
     if json_out is not None:
         write_result(res, json_out)
     if not quiet:
-        _summary(res, f"best closed grasp of {len(res.doc['runs'])}", reach, json_out, "")
+        _summary(res, f"best closed grasp of {len(res.doc['runs'])}", settings.reach, json_out, "")
 
 
 @app.command()
@@ -387,44 +321,28 @@ def experiment(
 
 
 @app.command()
+@settings_options(include=("contacts", "mu", "reach", "seed", "restarts", "fingertip", "levels", "top_faces"),
+                  optional=True)  # fmt: skip
 def view(
     target: Path | None = typer.Argument(
         None, help="A mesh (OFF, PLY, OBJ, STL; searched at once) or a result JSON (default: meshes/bean.off)."
-    ),
-    contacts: int | None = typer.Option(
-        None, "--contacts", "-m", min=2, help="Contacts m (default: the result's, or 3)."
-    ),
-    mu: float | None = typer.Option(
-        None, "--mu", min=0.0, help="Friction coefficient (default: the result's, or 1.0)."
-    ),
-    reach: float | None = typer.Option(
-        None, "--reach", "-r", min=0.0, help="Reachability bound r (default: the result's, or 0.5)."
-    ),
-    seed: int | None = typer.Option(
-        None, "--seed", min=0, help="Seed of the panel's search (default: the result's, or 0)."
-    ),
-    restarts: int | None = typer.Option(None, "--restarts", min=1, help="Restarts of the panel's search."),
-    collision: bool | None = typer.Option(
-        None, "--collision/--no-collision", help="Fingertip collision check (default: the result's, or on)."
-    ),
-    levels: int | None = typer.Option(None, "--levels", min=0, max=20, help="Coarsening steps for a mesh (default 4)."),
-    top_faces: int | None = typer.Option(
-        None, "--top-faces", min=4, help="Faces wanted at the top, for a mesh (default 100)."
     ),
     screenshot: str | None = typer.Option(
         None, "--screenshot", help="Render the window once into this PNG and exit (for docs and tests)."
     ),
     width: int = typer.Option(1280, "--width", min=320, max=8192, help="Window width in pixels."),
     height: int = typer.Option(860, "--height", min=240, max=8192, help="Window height in pixels."),
+    **given: Any,
 ) -> None:
     """Interactive Open3D window: the grasp, its runs, levels and search path; move contacts, climb, search."""
     from graspkit import api, viewer
 
-    given = {"contacts": contacts, "mu": mu, "reach": reach, "seed": seed, "restarts": restarts, "fingertip": collision}
+    overrides = overrides_from(given, optional=True)
+    levels, top_faces = overrides.pop("levels", None), overrides.pop("top_faces", None)
     try:
         viewer.main(
             str(target) if target is not None else api.default_mesh(),
-            overrides={k: v for k, v in given.items() if v is not None},
+            overrides=overrides,
             levels=levels,
             top_faces=top_faces,
             screenshot=screenshot,

@@ -1,139 +1,203 @@
-"""Every command-line option, declared once (flag, range, help) and mapped to one `Settings` field."""
+"""The command-line options: the settings' options generated from their declarations
+(`graspkit.settings.Spec`), and the options that are no setting (output, rendering), declared here once.
+
+A command that takes settings is decorated with `settings_options`: it gets one option per
+setting (flag, type, range, default, help and help panel from the declaration), receives them as
+``**given`` and turns them into checked `Settings` with `settings_from`::
+
+    @app.command()
+    @settings_options(exclude=("workers",))
+    def mine(mesh: MeshArg = None, quiet: Quiet = False, **given: Any) -> None:
+        settings = settings_from(given)
+
+typer reads the generated ``__signature__`` (`inspect.signature`), nothing of typer is patched.
+"""
 
 from __future__ import annotations
 
+import inspect
+import typing
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, TypeVar
 
 import typer
+from typer.models import ArgumentInfo
 
-from graspkit.settings import Settings
+from graspkit.errors import GraspkitError
+from graspkit.settings import DEFAULTS, SPECS, STRATEGY, Settings, Spec
 
-D = Settings()
+F = TypeVar("F", bound=Callable[..., Any])
 
-# --------------------------------------------------------------------------- options, declared once
+#: help panels of the options that are no setting
+OUTPUT = "Output"
+
+# --------------------------------------------------------------------------- options that are no setting
 
 MeshArg = Annotated[
     Path | None, typer.Argument(help="OFF, PLY, OBJ or STL mesh (default: the shipped meshes/bean.off).")
 ]
-Contacts = Annotated[int, typer.Option("--contacts", "-m", min=2, help="Number of point contacts m.")]
-Mu = Annotated[float, typer.Option("--mu", min=0.0, help="Coulomb friction coefficient.")]
-ConeEdges = Annotated[int, typer.Option("--cone-edges", min=3, max=64, help="Edges k of the linearised friction cone.")]
-Reach = Annotated[
-    float, typer.Option("--reach", "-r", min=0.0, help="Reachability bound r of Eq. (2), normalised units.")
+JsonOut = Annotated[
+    str | None,
+    typer.Option("--json", help="Write the result as JSON to PATH ('-' for stdout).", rich_help_panel=OUTPUT),
 ]
-Alpha = Annotated[float, typer.Option("--alpha", min=0.0, max=100.0, help="Penalty factor alpha of Eq. (2).")]
-Levels = Annotated[int, typer.Option("--levels", min=0, max=20, help="Coarsening steps u of Eq. (3).")]
-TopFaces = Annotated[int, typer.Option("--top-faces", min=4, help="Faces o wanted at the top level (Eq. 3).")]
-Neighborhood = Annotated[
-    str,
-    typer.Option(
-        "--neighborhood", help="'adaptive' (eta 1, 2 while not force-closed), a fixed ring order 1..4, or a plugin."
-    ),
+Quiet = Annotated[bool, typer.Option("--quiet", "-q", help="No progress or summary.", rich_help_panel=OUTPUT)]
+ReportDir = Annotated[
+    str | None,
+    typer.Option("--report", help="Also write a PNG + index.html report into DIR.", rich_help_panel=OUTPUT),
 ]
-Quality = Annotated[str, typer.Option("--quality", help="Quality metric (see `graspkit plugins`).")]
-Reachability = Annotated[str, typer.Option("--reachability", help="Reachability model (see `graspkit plugins`).")]
-Init = Annotated[str, typer.Option("--init", help="Initialiser: 'random', 'kmeans' (Sec. V-F) or a plugin's.")]
-Opt = Annotated[
-    list[str],
-    typer.Option(
-        "--opt",
-        metavar="KEY=VALUE",
-        help="Strategy option key=value or group.key=value, repeatable (see `graspkit plugins -v`).",
-    ),
-]
-Seed = Annotated[int, typer.Option("--seed", min=0, help="Seed of the first run; run i uses seed + i.")]
-Restarts = Annotated[
-    int, typer.Option("--restarts", min=1, max=100_000, help="Independent starts; the best is reported first.")
-]
-Objective = Annotated[
-    str,
-    typer.Option(
-        "--objective",
-        help="'feasible': beam over the levels, level-0 repair, feasible grasps ranked first (default); "
-        "'paper': Alg. 1 and Eq. (2) exactly as published (Sec. V).",
-    ),
-]
-Beam = Annotated[
-    int,
-    typer.Option(
-        "--beam", min=1, max=64, help="'feasible' objective: grasps the run carries from its entry level to level 0."
-    ),
-]
-BeamMax = Annotated[
-    int,
-    typer.Option(
-        "--beam-max",
-        min=1,
-        max=64,
-        help="'feasible' objective: most strands a run starts (at least --beam); beyond --beam, one more at a "
-        "time until two strands end at (or within 1% of) the best grasp. None are added with --beam 1.",
-    ),
-]
-Kicks = Annotated[
-    int,
-    typer.Option(
-        "--kicks",
-        min=0,
-        max=64,
-        help="'feasible' objective: level-0 kicks after the strands: every contact of the best grasp moved "
-        "2-4 rings away, climbed again, kept if better (0: none). None with --beam 1.",
-    ),
-]
-TimeBudget = Annotated[
-    float | None,
-    typer.Option(
-        "--time-budget", help="Keep starting runs (seed, seed+1, ...) for this many seconds; overrides --restarts."
-    ),
-]
-Workers = Annotated[int, typer.Option("--workers", min=0, help="Processes for the runs (0: one per core).")]
-Exhaustive = Annotated[
-    bool, typer.Option("--exhaustive", help="Evaluate every candidate exactly (no bound pruning); same grasps, slower.")
-]
-NoCache = Annotated[
-    bool, typer.Option("--no-cache", help="Rebuild the hierarchy instead of reusing the on-disk cache.")
-]
-JsonOut = Annotated[str | None, typer.Option("--json", help="Write the result as JSON to PATH ('-' for stdout).")]
-Quiet = Annotated[bool, typer.Option("--quiet", "-q", help="No progress or summary.")]
-FingerRadius = Annotated[
-    float | None,
-    typer.Option(
-        "--finger-radius", help="Fingertip sphere radius, input mesh units (default: 0.05 x the object radius)."
-    ),
-]
-FingerLength = Annotated[
-    float,
-    typer.Option(
-        "--finger-length", help="Capsule length behind the fingertip along the approach, input units (0: a sphere)."
-    ),
-]
-NoCollision = Annotated[bool, typer.Option("--no-collision", help="Skip the python-fcl fingertip collision checks.")]
-ReportDir = Annotated[str | None, typer.Option("--report", help="Also write a PNG + index.html report into DIR.")]
 Renderer = Annotated[
-    str, typer.Option("--renderer", help="3D renderer: 'auto' (first that works), open3d, osmesa, plugins.")
+    str,
+    typer.Option(
+        "--renderer", help="3D renderer: 'auto' (first that works), open3d, osmesa, plugins.", rich_help_panel=OUTPUT
+    ),
 ]
-Width = Annotated[int, typer.Option("--width", min=64, max=8192, help="Image width in pixels.")]
-Height = Annotated[int, typer.Option("--height", min=64, max=8192, help="Image height in pixels.")]
+Width = Annotated[int, typer.Option("--width", min=64, max=8192, help="Image width in pixels.", rich_help_panel=OUTPUT)]
+Height = Annotated[
+    int, typer.Option("--height", min=64, max=8192, help="Image height in pixels.", rich_help_panel=OUTPUT)
+]
+
+# --------------------------------------------------------------------------- the settings' options, generated
+
+
+def cli_name(name: str, optional: bool = False) -> str:
+    """The command function's parameter of setting `name` (a negated bool's: its flag, e.g. no_collision)."""
+    spec = SPECS[name]
+    if name == "options":
+        return "opt"
+    if spec.negated and not optional:
+        return spec.flag.lstrip("-").replace("-", "_")
+    return name
+
+
+def _option(name: str, spec: Spec, optional: bool) -> inspect.Parameter:
+    """The typer option of one setting, as a keyword-only parameter with an ``Annotated`` type."""
+    decls: tuple[str, ...] = spec.flags
+    kind: Any = {STRATEGY: str, dict: list[str]}.get(spec.kind, spec.kind)
+    default: Any = getattr(DEFAULTS, name)
+    helptext = spec.help
+    if spec.kind is bool and spec.negated:
+        if optional:  # both forms, unset by default: --collision/--no-collision
+            decls = (f"--{spec.flag[len('--no-'):]}/{spec.flag}", *spec.flags[1:])
+        else:
+            default = False
+    if name == "options":
+        default = []
+    extra: dict[str, Any] = {}
+    if spec.kind in (int, float):
+        if spec.low is not None and not spec.low_open:
+            extra["min"] = spec.low
+        if spec.high is not None and not spec.high_open:
+            extra["max"] = spec.high
+    if optional:
+        helptext = f"{helptext} (default: the result's, or {_shown(getattr(DEFAULTS, name))})"
+        default = None
+    if optional or spec.optional:
+        kind = kind | None
+    info = typer.Option(*decls, help=helptext, rich_help_panel=spec.panel, metavar=spec.metavar, **extra)
+    return inspect.Parameter(
+        cli_name(name, optional), inspect.Parameter.KEYWORD_ONLY, default=default, annotation=Annotated[kind, info]
+    )
+
+
+def _shown(value: Any) -> str:
+    if isinstance(value, bool):
+        return "on" if value else "off"
+    return str(value)
+
+
+def _is_argument(p: inspect.Parameter) -> bool:
+    if isinstance(p.default, ArgumentInfo):
+        return True
+    return typing.get_origin(p.annotation) is Annotated and any(
+        isinstance(a, ArgumentInfo) for a in typing.get_args(p.annotation)[1:]
+    )
+
+
+def settings_options(
+    *, include: Iterable[str] | None = None, exclude: Iterable[str] = (), optional: bool = False
+) -> Callable[[F], F]:
+    """Give a command one typer option per setting (all, those in `include`, minus `exclude`).
+
+    The command takes them as ``**given`` (pass that to `settings_from`). Its own arguments come
+    first in ``--help``, then the settings (grouped in their help panels), then its own options.
+    `optional`: every option defaults to None (not given), for commands that take their defaults
+    from elsewhere (the viewer: from a result); `overrides_from` gives the ones that were given.
+    """
+    wanted = set(SPECS) if include is None else set(include)
+    unknown = (wanted | set(exclude)) - set(SPECS)
+    if unknown:
+        raise TypeError(f"settings_options: unknown settings {sorted(unknown)}")
+    names = [n for n in SPECS if n in wanted and n not in set(exclude)]
+
+    def wrap(func: F) -> F:
+        sig = inspect.signature(func)
+        hints = typing.get_type_hints(func, include_extras=True)
+        own = [
+            p.replace(kind=inspect.Parameter.KEYWORD_ONLY, annotation=hints.get(p.name, p.annotation))
+            for p in sig.parameters.values()
+            if p.kind is not inspect.Parameter.VAR_KEYWORD
+        ]
+        if len(own) == len(sig.parameters):
+            raise TypeError(f"settings_options: {func.__name__} must take **given for the settings")
+        generated = [_option(n, SPECS[n], optional) for n in names]
+        clash = {p.name for p in own} & {p.name for p in generated}
+        if clash:
+            raise TypeError(f"settings_options: {func.__name__} declares {sorted(clash)} itself; exclude them")
+        arguments = [p for p in own if _is_argument(p)]
+        rest = [p for p in own if not _is_argument(p)]
+        func.__signature__ = sig.replace(parameters=[*arguments, *generated, *rest])  # type: ignore[attr-defined]
+        return func
+
+    return wrap
+
+
+def overrides_from(given: Mapping[str, Any], optional: bool = False) -> dict[str, Any]:
+    """The `Settings` fields of a command's generated options (negated flags turned round; the
+    ``--opt`` pairs are left to `settings_from`); options left at None are not given."""
+    out: dict[str, Any] = {}
+    for name, spec in SPECS.items():
+        key = cli_name(name, optional)
+        if name == "options" or key not in given or given[key] is None:
+            continue
+        value = given[key]
+        if spec.negated and not optional:
+            if not value:
+                continue
+            value = False
+        out[name] = value
+    return out
+
+
+def settings_from(given: Mapping[str, Any], **fixed: Any) -> Settings:
+    """The checked `Settings` of a command's generated options (`settings_options`) and `fixed`
+    fields, ``--opt`` pairs parsed for the chosen strategies; errors name the flag."""
+    try:
+        s = Settings(**{**overrides_from(given), **fixed}).check()
+        opt = given.get("opt")
+        if opt:
+            from graspkit.plugin import registry
+
+            selected = {g: n for g, n in s.selected().items() if isinstance(n, str)}
+            for group, name in selected.items():
+                registry.get(group, name).load()  # an unknown strategy is named before its options
+            s = s.replace(options=registry.parse_opts(opt, selected))
+    except GraspkitError as exc:
+        raise flagged(exc) from None
+    return s
+
+
+def flagged(exc: GraspkitError) -> GraspkitError:
+    """`exc` with a setting's keyword (``mu: ...``) replaced by its flag (``--mu: ...``)."""
+    spec = SPECS.get(exc.source)
+    return exc if spec is None else GraspkitError(spec.flag, exc.problem)
 
 
 def fail(message: str, code: int = 2) -> None:
+    """The one-line error on stderr and exit `code`."""
     typer.echo(f"graspkit: error: {message}", err=True)
     raise typer.Exit(code)
 
 
 def echo_err(msg: str) -> None:
     typer.echo(msg, err=True)
-
-
-def settings_from(opt: list[str] | None = None, *, no_collision: bool = False, no_cache: bool = False,
-                  **values: Any) -> Settings:  # fmt: skip
-    """The `Settings` of a command's options (``--opt`` pairs parsed for the chosen strategies), checked."""
-    s = Settings(**values, fingertip=not no_collision, cache=not no_cache).check()
-    if opt:
-        from graspkit.plugin import registry
-
-        selected = {g: n for g, n in s.selected().items() if isinstance(n, str)}
-        for group, name in selected.items():
-            registry.get(group, name).load()  # an unknown strategy is named before its options
-        s = s.replace(options=registry.parse_opts(opt, selected))
-    return s
