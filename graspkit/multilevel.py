@@ -40,9 +40,8 @@ from graspkit.neighborhood import ring
 from graspkit.plugin import contracts
 from graspkit.quality import FORCE_CLOSURE_TOL, L1
 from graspkit.search import IMPROVEMENT, Climb, LevelObjective, hill_climb, level_quality, product
+from graspkit.settings import OBJECTIVES as OBJECTIVES  # the objectives a run can optimise (declared once)
 
-#: the objectives a run can optimise (see the module docstring)
-OBJECTIVES = ("feasible", "paper")
 #: most grasps a beam start is chosen from (grasps through one top-level face and faces near it)
 BEAM_START_ROWS = 500
 #: a strand whose level-0 theta is within this share of the best strand's confirms it (`confirmed`)

@@ -219,7 +219,9 @@ class Settings:
             if bad:
                 raise GraspkitError("settings", f"setting names must be strings, got {bad[0]!r}")
             return cls().replace(**settings)
-        raise GraspkitError("settings", f"expected a Settings or a mapping of its fields, got {type(settings).__name__}")
+        raise GraspkitError(
+            "settings", f"expected a Settings or a mapping of its fields, got {type(settings).__name__}"
+        )
 
     def replace(self, **changes: Any) -> Settings:
         """A copy with `changes` (this object when there are none); unknown names are a GraspkitError."""

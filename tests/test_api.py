@@ -120,13 +120,13 @@ def test_settings_are_the_one_source_of_parameters(bean_file):
     for name in ("contacts", "mu", "reach", "restarts", "seed", "levels", "beam", "objective", "fingertip"):
         assert getattr(back, name) == getattr(s, name), name
     assert res.doc["params"] == back.params(res.doc["params"]["options"])
-    with pytest.raises(GraspkitError, match="--alpha"):
+    with pytest.raises(GraspkitError, match="^alpha: "):  # Python names the keyword, the CLI its flag
         Settings(alpha=float("inf")).check()
-    with pytest.raises(GraspkitError, match="--contacts"):
+    with pytest.raises(GraspkitError, match="^contacts: "):
         Settings(contacts=1).check()
     with pytest.raises(GraspkitError, match="unknown setting"):
         Settings().replace(bogus=1)
-    with pytest.raises(GraspkitError, match="--objective"):
+    with pytest.raises(GraspkitError, match="^objective: "):
         graspkit.synthesize(bean_file, objective="best")
 
 

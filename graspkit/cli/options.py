@@ -78,7 +78,7 @@ def _option(name: str, spec: Spec, optional: bool) -> inspect.Parameter:
     helptext = spec.help
     if spec.kind is bool and spec.negated:
         if optional:  # both forms, unset by default: --collision/--no-collision
-            decls = (f"--{spec.flag[len('--no-'):]}/{spec.flag}", *spec.flags[1:])
+            decls = (f"--{spec.flag[len('--no-') :]}/{spec.flag}", *spec.flags[1:])
         else:
             default = False
     if name == "options":

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from graspkit.settings import DEFAULTS
 from graspkit.study.base import Config, Experiment, Save, Setting, Task, default_problem
 
 #: seconds of each anytime trajectory
@@ -42,7 +43,9 @@ class Anytime(Experiment):
                          "seconds": time.perf_counter() - t0, "evaluations": len(rows) + 1})  # fmt: skip
 
         def tasks(i: int) -> list[tuple[Any, int]]:
-            return [(start, seed * 1000 + i) for start in multilevel.starts_for(problem, 3, seed * 1000 + i)]
+            return [
+                (start, seed * 1000 + i) for start in multilevel.starts_for(problem, DEFAULTS.contacts, seed * 1000 + i)
+            ]
 
         t0 = time.perf_counter()  # as `graspkit run --time-budget`: the same runner, on a warmed problem
         restarts.run_budget(problem, tasks, BUDGET, 1, record, time.perf_counter)

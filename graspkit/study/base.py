@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from graspkit.quality import FORCE_CLOSURE_TOL
+from graspkit.settings import DEFAULTS
 from graspkit.study.store import _group, _num, _stats
 
 #: one compared setting: (name in the CSV, task kind, parameters)
@@ -151,7 +153,7 @@ def paper_problem(p: dict[str, Any], path: str) -> Any:
 
 
 def default_problem(path: str, reach: float, objective: str = "feasible", collision: bool = False, ring: int = 0,
-                    levels: int = 4, top_faces: int = 100) -> Any:  # fmt: skip
+                    levels: int = DEFAULTS.levels, top_faces: int = DEFAULTS.top_faces) -> Any:  # fmt: skip
     """A problem with `graspkit run`'s defaults (cached hierarchy), optionally the fingertip model;
     cached per process."""
 
@@ -159,7 +161,7 @@ def default_problem(path: str, reach: float, objective: str = "feasible", collis
         from graspkit import api
         from graspkit.settings import Settings
 
-        settings = Settings(reach=reach, objective=objective, beam=Settings.beam if objective == "feasible" else 1, levels=levels,
+        settings = Settings(reach=reach, objective=objective, beam=DEFAULTS.beam if objective == "feasible" else 1, levels=levels,
                             top_faces=top_faces, neighborhood=str(ring) if ring else "adaptive", fingertip=collision)  # fmt: skip
         problem = api.prepare(path, settings).problem
         problem.warm()
@@ -171,7 +173,9 @@ def default_problem(path: str, reach: float, objective: str = "feasible", collis
 # --------------------------------------------------------------------------- rows
 
 
-def ml(levels: int, reach: float, nb: str, contacts: int = 3, init: str = "random") -> dict[str, Any]:
+def ml(
+    levels: int, reach: float, nb: str, contacts: int = DEFAULTS.contacts, init: str = DEFAULTS.init
+) -> dict[str, Any]:
     """The parameters of a multilevel setting."""
     return {"levels": levels, "reach": reach, "neighborhood": nb, "contacts": contacts, "init": init}
 
@@ -188,7 +192,7 @@ def run_row(p: dict[str, Any], problem: Any, run: Any, seconds: float, method: s
         "top_faces": p["top_faces"], "faces_top": h.levels[-1].n_faces, "faces_level0": h.levels[0].n_faces,
         "neighborhood": p["neighborhood"], "reach": p["reach"], "contacts": p["contacts"],
         "quality": run.quality, "reachability": run.reachability, "objective": run.objective,
-        "force_closed": int(run.quality > 1e-7), "reachable": int(run.reachability <= p["reach"]),
+        "force_closed": int(run.quality > FORCE_CLOSURE_TOL), "reachable": int(run.reachability <= p["reach"]),
         "evaluations": run.evaluations, "candidates": sum(lv.candidates for lv in run.levels),
         "steps": fmt(lv.steps for lv in run.levels), "seconds": seconds, "faces": fmt(run.faces),
     }  # fmt: skip
@@ -208,18 +212,18 @@ def multilevel_rows(task: Task) -> list[dict[str, Any]]:
 
 
 def default_run(problem: Any, seed: int) -> Any:
-    """One run of `graspkit run`'s default search (three contacts) from the first start of `seed`."""
+    """One run of `graspkit run`'s default search (default contacts) from the first start of `seed`."""
     from graspkit import multilevel
 
-    return multilevel.run_one(problem, multilevel.starts_for(problem, 3, seed)[0], seed)
+    return multilevel.run_one(problem, multilevel.starts_for(problem, DEFAULTS.contacts, seed)[0], seed)
 
 
 def outcome_row(method: str, run: Any, reach: float, seconds: float, seed: int) -> dict[str, Any]:
     """The CSV row of one default run (the experiments on graspkit's own default)."""
     return {
-        "method": method, "seed": seed, "reach": reach, "contacts": 3, "quality": run.quality,
+        "method": method, "seed": seed, "reach": reach, "contacts": DEFAULTS.contacts, "quality": run.quality,
         "reachability": run.reachability, "objective": run.objective,
-        "force_closed": int(run.quality > 1e-7), "reachable": int(run.reachability <= reach),
+        "force_closed": int(run.quality > FORCE_CLOSURE_TOL), "reachable": int(run.reachability <= reach),
         "evaluations": run.evaluations, "seconds": seconds, "faces": fmt(run.faces),
     }  # fmt: skip
 

@@ -24,6 +24,7 @@ from graspkit.hierarchy import Level
 from graspkit.multilevel import LevelRecord, Run
 from graspkit.quality import FORCE_CLOSURE_TOL, L1Level, hull_quality, l1_quality, primitive_wrenches
 from graspkit.reachability import centroid_reach, penalty
+from graspkit.settings import DEFAULTS
 
 #: rounding allowance between a bound and the exact value it bounds (as in the search)
 BOUND_SLACK = 1e-9
@@ -157,12 +158,12 @@ def brute_force_best(evaluator: L1Level, rows: np.ndarray) -> tuple[int, float]:
 def sample_batch(
     level: Level,
     center: np.ndarray,
-    contacts: int = 3,
-    reach: float = 0.5,
+    contacts: int = DEFAULTS.contacts,
+    reach: float = DEFAULTS.reach,
     size: int = 50_000,
     rng: np.random.Generator | None = None,
-    mu: float = 1.0,
-    edges: int = 8,
+    mu: float = DEFAULTS.mu,
+    edges: int = DEFAULTS.cone_edges,
     evaluator: L1Level | None = None,
     exhaustive: bool = False,
 ) -> Batch:
@@ -214,7 +215,9 @@ class Closing:
 class Closer:
     """Fingertip closing onto one mesh (level 0), with its ray-casting scene built once."""
 
-    def __init__(self, level: Level, center: np.ndarray, mu: float = 1.0, edges: int = 8) -> None:
+    def __init__(
+        self, level: Level, center: np.ndarray, mu: float = DEFAULTS.mu, edges: int = DEFAULTS.cone_edges
+    ) -> None:
         import open3d as o3d
 
         self.level, self.center, self.mu, self.edges = level, np.asarray(center, dtype=np.float64), mu, edges
@@ -253,8 +256,8 @@ class Closer:
         s = -b - np.sqrt(np.maximum(b * b - c, 0.0))  # <= 0: the entry point behind `points`
         return points + s[:, None] * d, d
 
-    def close(self, points: np.ndarray, normals: np.ndarray, how: str = "normal", reach: float = 0.5,
-              alpha: float = 4.0, start: np.ndarray | None = None) -> Closing:  # fmt: skip
+    def close(self, points: np.ndarray, normals: np.ndarray, how: str = "normal", reach: float = DEFAULTS.reach,
+              alpha: float = DEFAULTS.alpha, start: np.ndarray | None = None) -> Closing:  # fmt: skip
         """Move a fingertip along each contact's approach line until it touches the mesh."""
         points, normals = np.asarray(points, dtype=np.float64), np.asarray(normals, dtype=np.float64)
         origins, dirs = self.approach(points, normals, how)

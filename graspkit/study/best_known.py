@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from graspkit.quality import FORCE_CLOSURE_TOL
+from graspkit.settings import DEFAULTS
 from graspkit.study.base import Config, Experiment, Setting, Task, default_problem, default_run, fmt, outcome_row
 
 #: the methods before the default runs: 3 sampling batches, many restarts, 8 restarts with ring 3
@@ -42,10 +44,10 @@ class BestKnown(Experiment):
         t0 = time.perf_counter()
         if method == "sample":
             level0 = problem.hierarchy.levels[0]
-            b = sample_batch(level0, problem.hierarchy.center, 3, reach, int(p["samples"]),
+            b = sample_batch(level0, problem.hierarchy.center, DEFAULTS.contacts, reach, int(p["samples"]),
                              np.random.default_rng(seed0 + run), evaluator=problem.objective(0).quality)  # fmt: skip
-            return [{"method": "sample", "seed": seed0 + run, "reach": reach, "contacts": 3, "quality": b.quality,
-                     "reachability": b.reachability, "objective": b.quality, "force_closed": int(b.quality > 1e-7),
+            return [{"method": "sample", "seed": seed0 + run, "reach": reach, "contacts": DEFAULTS.contacts, "quality": b.quality,
+                     "reachability": b.reachability, "objective": b.quality, "force_closed": int(b.quality > FORCE_CLOSURE_TOL),
                      "reachable": 1, "evaluations": b.evaluations, "candidates": b.size, "draws": b.draws,
                      "seconds": b.seconds, "faces": fmt(b.faces)}]  # fmt: skip
         if method == "default":

@@ -9,6 +9,8 @@ from typing import Any
 
 import numpy as np
 
+from graspkit.quality import FORCE_CLOSURE_TOL
+from graspkit.settings import DEFAULTS
 from graspkit.study.base import (
     Config,
     Experiment,
@@ -51,10 +53,10 @@ class Heuristic(Experiment):
         top = h.levels[-1]
         t0 = time.perf_counter()
         closer = cached(("closer", task.mesh), lambda: Closer(h.levels[0], h.center))
-        c = closer.close(top.midpoints[start], top.normals[start], "normal", p["reach"], 4.0, start)
+        c = closer.close(top.midpoints[start], top.normals[start], "normal", p["reach"], DEFAULTS.alpha, start)
         rows = [{"method": "closing", "seed": seed, "start": fmt(start), "reach": p["reach"],
                  "contacts": p["contacts"], "quality": c.quality, "reachability": c.reachability,
-                 "objective": c.objective, "force_closed": int(c.quality > 1e-7),
+                 "objective": c.objective, "force_closed": int(c.quality > FORCE_CLOSURE_TOL),
                  "reachable": int(c.reachability <= p["reach"]), "evaluations": 1, "candidates": 1,
                  "seconds": time.perf_counter() - t0, "faces": fmt(c.faces)}]  # fmt: skip
         t0 = time.perf_counter()

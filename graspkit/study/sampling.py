@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from graspkit.quality import FORCE_CLOSURE_TOL
 from graspkit.study.base import Config, Experiment, Save, Setting, Task, fmt, ml, pairwise, paper_problem, run_row
 from graspkit.study.plots import _axes
 from graspkit.study.store import _group, _num
@@ -34,7 +35,7 @@ class Sampling(Experiment):
                          np.random.default_rng(seed), evaluator=problem.objective(0).quality)  # fmt: skip
         rows.append({"method": "sampling", "seed": seed, "levels": 0, "faces_level0": level0.n_faces,
                      "reach": p["reach"], "contacts": p["contacts"], "quality": b.quality,
-                     "reachability": b.reachability, "objective": b.quality, "force_closed": int(b.quality > 1e-7),
+                     "reachability": b.reachability, "objective": b.quality, "force_closed": int(b.quality > FORCE_CLOSURE_TOL),
                      "reachable": 1, "evaluations": b.evaluations, "candidates": b.size, "seconds": b.seconds,
                      "draws": b.draws, "faces": fmt(b.faces)})  # fmt: skip
         return rows

@@ -14,6 +14,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from graspkit.errors import GraspkitError
+from graspkit.settings import SPECS
 from graspkit.viewer.session import Session, Status
 
 
@@ -329,6 +330,20 @@ def _record_fields(rec: dict[str, Any]) -> dict[str, Any]:
 
 
 # --------------------------------------------------------------------------- panel text
+
+
+class NumberField(NamedTuple):
+    """A number field of the Search panel: the setting it edits and its limits."""
+
+    name: str
+    integer: bool
+    low: float
+    high: float
+
+
+def search_fields() -> list[NumberField]:
+    """The Search panel's number fields: every setting declared with viewer limits, in declaration order."""
+    return [NumberField(n, s.kind is int, *s.viewer) for n, s in SPECS.items() if s.viewer is not None]
 
 
 def yes_no(flag: bool | None) -> str:

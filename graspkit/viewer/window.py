@@ -24,7 +24,7 @@ from open3d.visualization import gui, rendering
 from graspkit import render as rd
 from graspkit.errors import GraspkitError
 from graspkit.viewer import scene as sc
-from graspkit.viewer.state import Viewer, panel_text, run_items
+from graspkit.viewer.state import Viewer, panel_text, run_items, search_fields
 
 #: seconds between steps while the search path plays
 PLAY_INTERVAL = 0.6
@@ -187,21 +187,15 @@ class ViewerWindow:
         grid = gui.VGrid(4, gap)
         s = self.viewer.session.settings
         self.edits: dict[str, gui.NumberEdit] = {}
-        for key, kind, value, low, high in (
-            ("contacts", gui.NumberEdit.INT, s.contacts, 2, 12),
-            ("mu", gui.NumberEdit.DOUBLE, s.mu, 0.0, 10.0),
-            ("reach", gui.NumberEdit.DOUBLE, s.reach, 0.0, 10.0),
-            ("seed", gui.NumberEdit.INT, s.seed, 0, 2**31 - 1),
-            ("restarts", gui.NumberEdit.INT, s.restarts, 1, 1000),
-        ):
-            e = gui.NumberEdit(kind)
-            e.set_limits(low, high)
-            e.set_value(value)
+        for f in search_fields():
+            e = gui.NumberEdit(gui.NumberEdit.INT if f.integer else gui.NumberEdit.DOUBLE)
+            e.set_limits(f.low, f.high)
+            e.set_value(getattr(s, f.name))
             e.set_preferred_width(int(4.5 * em))
             e.set_on_value_changed(lambda v: self.apply_settings())
-            grid.add_child(gui.Label(key))
+            grid.add_child(gui.Label(f.name))
             grid.add_child(e)
-            self.edits[key] = e
+            self.edits[f.name] = e
         search.add_child(grid)
         self.finger_box = gui.Checkbox("fingertip collision check")
         self.finger_box.checked = s.fingertip
@@ -385,15 +379,11 @@ class ViewerWindow:
         """Read the search widgets into the session's settings; the shown scores follow at once."""
         session = self.viewer.session
         old = session.settings
-        new = replace(
-            old,
-            contacts=int(self.edits["contacts"].int_value),
-            mu=float(self.edits["mu"].double_value),
-            reach=float(self.edits["reach"].double_value),
-            seed=int(self.edits["seed"].int_value),
-            restarts=int(self.edits["restarts"].int_value),
-            fingertip=bool(self.finger_box.checked),
-        )
+        numbers = {
+            f.name: int(self.edits[f.name].int_value) if f.integer else float(self.edits[f.name].double_value)
+            for f in search_fields()
+        }
+        new = replace(old, **numbers, fingertip=bool(self.finger_box.checked))
         session.settings = new
         try:
             session.feasibility()
