@@ -35,6 +35,7 @@ class Spec:
     allows None. `flags` are the command-line names, long first; a `negated` bool's flag turns it
     off (``--no-collision`` sets `fingertip` False). `viewer` gives the viewer's number-field
     limits when its Search panel shows the setting; `result` whether it goes into ``params``.
+    `label` names a negated bool by what it turns on (the viewer's checkbox, ``--collision``);
     `valid` is a further check of a value of the right kind (a problem text, or None when fine).
     """
 
@@ -52,6 +53,7 @@ class Spec:
     viewer: tuple[float, float] | None = None
     result: bool = True
     metavar: str | None = None
+    label: str | None = None
     valid: Callable[[Any], str | None] | None = None
 
     @property
@@ -190,7 +192,8 @@ class Settings:
     cache: bool = setting(True, kind=bool, negated=True, flags=("--no-cache",), panel="Execution", result=False,
                           help="Rebuild the hierarchy instead of reusing the on-disk cache.")  # fmt: skip
     fingertip: bool = setting(True, kind=bool, negated=True, flags=("--no-collision",), panel="Fingertip",
-                              result=False, help="Skip the python-fcl fingertip collision checks.")  # fmt: skip
+                              result=False, label="fingertip collision check",
+                              help="Skip the python-fcl fingertip collision checks.")  # fmt: skip
     finger_radius: float | None = setting(None, kind=float, low=0.0, low_open=True, optional=True,
                                           flags=("--finger-radius",), panel="Fingertip", result=False,
                                           help="Fingertip sphere radius, input mesh units "

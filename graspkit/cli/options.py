@@ -90,7 +90,9 @@ def _option(name: str, spec: Spec, optional: bool) -> inspect.Parameter:
         if spec.high is not None and not spec.high_open:
             extra["max"] = spec.high
     if optional:
-        helptext = f"{helptext} (default: the result's, or {_shown(getattr(DEFAULTS, name))})"
+        if spec.negated and spec.label:
+            helptext = spec.label[0].upper() + spec.label[1:] + "."
+        helptext = f"{helptext.rstrip('.')} (default: the result's, or {_shown(getattr(DEFAULTS, name))})."
         default = None
     if optional or spec.optional:
         kind = kind | None

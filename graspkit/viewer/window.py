@@ -23,6 +23,7 @@ from open3d.visualization import gui, rendering
 
 from graspkit import render as rd
 from graspkit.errors import GraspkitError
+from graspkit.settings import SPECS
 from graspkit.viewer import scene as sc
 from graspkit.viewer.state import Viewer, panel_text, run_items, search_fields
 
@@ -197,7 +198,7 @@ class ViewerWindow:
             grid.add_child(e)
             self.edits[f.name] = e
         search.add_child(grid)
-        self.finger_box = gui.Checkbox("fingertip collision check")
+        self.finger_box = gui.Checkbox(SPECS["fingertip"].label or "fingertip")
         self.finger_box.checked = s.fingertip
         self.finger_box.set_on_checked(lambda checked: self.apply_settings())
         search.add_child(self.finger_box)
