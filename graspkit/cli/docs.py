@@ -19,7 +19,11 @@ The options that are settings are declared once, on `graspkit.Settings` (`graspk
 their flags, ranges, defaults and help here, in `--help`, in `Settings.check` and in the viewer
 come from that one declaration. In Python the same settings are keywords of `graspkit.synthesize`
 (`mu=0.5`); an error there names the keyword (`mu: must be ...`), on the command line the flag
-(`--mu: must be ...`).
+(`--mu: must be ...`). In Python, settings may also be given as a mapping of fields
+(`synthesize(mesh, {"mu": 0.5})`), and numbers as any integer or real number, numpy scalars
+included (`contacts=np.int64(3)`, `mu=np.float32(0.5)`; stored as Python `int`/`float`, so
+results and batch keys are the same); `True`/`False`, text, NaN and infinities are refused for
+numbers. The ranges below are the ones `Settings.check` enforces (`(0, inf)`: above zero).
 """
 
 
