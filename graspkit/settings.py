@@ -97,7 +97,9 @@ class Spec:
             if not isinstance(value, bool):
                 return f"must be True or False, got {value!r}"
         elif self.kind is str:
-            if not isinstance(value, str) or (self.choices and value not in self.choices):
+            if not isinstance(value, str):
+                return f"must be text, got {value!r}"
+            if self.choices and value not in self.choices:
                 return f"unknown value {value!r}; choose {' or '.join(self.choices)}"
         elif self.kind is dict:
             if not isinstance(value, dict) or not all(isinstance(v, dict) for v in value.values()):

@@ -111,6 +111,7 @@ def test_other_checks_name_the_keyword():
         ({"neighborhood": "9"}, "neighborhood: ring order must be 1..4, got 9"),
         ({"options": {"quality": 3}}, "options: options must map a group"),
         ({"exhaustive": 1}, "exhaustive: must be True or False"),
+        ({"objective": 1}, "objective: must be text, got 1"),
         ({"time_budget": math.inf}, "time_budget: must be a finite number in (0, inf)"),
     ):
         with pytest.raises(GraspkitError) as err:
