@@ -18,7 +18,7 @@ import numpy as np
 from graspkit.hierarchy import Hierarchy
 from graspkit.mesh import Mesh
 from graspkit.quality import FORCE_CLOSURE_TOL
-from graspkit.settings import Settings
+from graspkit.settings import DEFAULTS, Settings
 
 #: file suffixes read as a saved result rather than a mesh
 RESULT_SUFFIXES = (".json",)
@@ -84,8 +84,8 @@ class Session:
             return cls.open_result(path, overrides)
         from graspkit.cache import load_hierarchy
 
-        levels = 4 if levels is None else levels
-        top_faces = 100 if top_faces is None else top_faces
+        levels = DEFAULTS.levels if levels is None else levels
+        top_faces = DEFAULTS.top_faces if top_faces is None else top_faces
         model, hierarchy, loading = load_hierarchy(path, levels, top_faces)
         base = settings or Settings()
         return cls(path, model, hierarchy, replace(base, **(overrides or {})), levels, top_faces, None, loading)
