@@ -36,6 +36,8 @@ class Spec:
     off (``--no-collision`` sets `fingertip` False). `viewer` gives the viewer's number-field
     limits when its Search panel shows the setting; `result` whether it goes into ``params``.
     `label` names a negated bool by what it turns on (the viewer's checkbox, ``--collision``);
+    `parse_range`: the command line refuses a value outside a closed range while parsing (typer's
+    min/max); False leaves it to `Settings.check`, whose message names the setting's flag.
     `valid` is a further check of a value of the right kind (a problem text, or None when fine).
     """
 
@@ -54,6 +56,7 @@ class Spec:
     result: bool = True
     metavar: str | None = None
     label: str | None = None
+    parse_range: bool = True
     valid: Callable[[Any], str | None] | None = None
 
     @property
@@ -201,8 +204,9 @@ class Settings:
                                           help="Fingertip sphere radius, input mesh units "
                                                "(default: 0.05 x the object radius).")  # fmt: skip
     finger_length: float = setting(0.0, kind=float, low=0.0, flags=("--finger-length",), panel="Fingertip",
-                                   result=False, help="Capsule length behind the fingertip along the approach, "
-                                                      "input units (0: a sphere).")  # fmt: skip
+                                   result=False, parse_range=False,
+                                   help="Capsule length behind the fingertip along the approach, input units "
+                                        "(0: a sphere).")  # fmt: skip
 
     def __post_init__(self) -> None:
         """Numbers (numpy scalars, ints for floats) stored as plain Python numbers, so JSON and hashes agree."""

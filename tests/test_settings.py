@@ -215,7 +215,8 @@ def test_run_and_batch_options_are_the_declarations():
         assert opt.opts == list(spec.flags) and opt.help == spec.help, name
         assert opt.rich_help_panel == spec.panel
         if spec.kind in (int, float):
-            assert opt.min == (None if spec.low_open else spec.low) and opt.max == spec.high, name
+            closed = spec.parse_range and not spec.low_open
+            assert opt.min == (spec.low if closed else None) and opt.max == spec.high, name
             assert opt.default == getattr(DEFAULTS, name)
         if name != "workers":  # batch's --workers is its Dask workers'
             b = batch[key]

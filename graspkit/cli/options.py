@@ -84,7 +84,7 @@ def _option(name: str, spec: Spec, optional: bool) -> inspect.Parameter:
     if name == "options":
         default = []
     extra: dict[str, Any] = {}
-    if spec.kind in (int, float):
+    if spec.kind in (int, float) and spec.parse_range:
         if spec.low is not None and not spec.low_open:
             extra["min"] = spec.low
         if spec.high is not None and not spec.high_open:
