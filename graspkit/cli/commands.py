@@ -25,7 +25,7 @@ from graspkit.cli.options import (
     settings_options,
 )
 from graspkit.errors import GraspkitError
-from graspkit.settings import Settings
+from graspkit.settings import DEFAULTS, SPECS, Settings
 
 # --------------------------------------------------------------------------- run
 
@@ -268,13 +268,17 @@ def experiment(
         100, "--runs", min=1, help="Runs per mesh and setting (heuristic: kmeans start sets of 20)."
     ),
     out: str = typer.Option("experiments", "--out", "-o", help="Directory for NAME.csv, NAME.json and the PNGs."),
-    seed: int = typer.Option(0, "--seed", min=0, help="Seed of run 0; run i uses seed + i."),
+    seed: int = typer.Option(
+        DEFAULTS.seed, "--seed", min=SPECS["seed"].low, help="Seed of run 0; run i uses seed + i."
+    ),
     levels: str | None = typer.Option(
         None,
         "--levels",
         help="Coarsening steps: a comma list for `levels` (default 0,1,2,3,4,6,8,10), else one number (default 4; `neighbors` 10).",
     ),
-    top_faces: int = typer.Option(100, "--top-faces", min=4, help="Faces o wanted at the top level."),
+    top_faces: int = typer.Option(
+        DEFAULTS.top_faces, "--top-faces", min=SPECS["top_faces"].low, help="Faces o wanted at the top level."
+    ),
     samples: int = typer.Option(50_000, "--samples", min=1, help="`sampling`: reachable grasps per batch."),
     contacts: str | None = typer.Option(None, "--contacts", help="`contacts`: comma list of m (default 3,4,5)."),
     restarts: int = typer.Option(64, "--restarts", min=1, help="`best-known`: restarts of its many-restart method."),
