@@ -23,6 +23,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from graspkit import extras
+
 GROUP = "graspkit.renderer"
 #: fallback when graspkit's own entry points are not installed (e.g. a stale editable install)
 BUILTIN = {"open3d": "graspkit.render:Open3DRenderer", "osmesa": "graspkit.render:OSMesaRenderer"}
@@ -278,6 +280,7 @@ class OSMesaRenderer:
         self._windows: dict[tuple[int, int], Any] = {}
 
     def _window(self, width: int, height: int) -> Any:
+        extras.require("vtkmodules", "osmesa", "--renderer osmesa")
         from vtkmodules import vtkRenderingOpenGL2  # noqa: F401  (registers the OpenGL classes)
         from vtkmodules.vtkRenderingCore import vtkRenderWindow
 
@@ -293,6 +296,7 @@ class OSMesaRenderer:
         return self._windows[key]
 
     def render(self, scene: Scene, camera: Camera) -> np.ndarray:
+        extras.require("vtkmodules", "osmesa", "--renderer osmesa")
         from vtkmodules.util.numpy_support import numpy_to_vtk, numpy_to_vtkIdTypeArray, vtk_to_numpy
         from vtkmodules.vtkCommonCore import vtkPoints
         from vtkmodules.vtkCommonDataModel import vtkCellArray, vtkPolyData

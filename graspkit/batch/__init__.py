@@ -18,6 +18,7 @@ import types
 from collections.abc import Callable, Iterable
 from typing import Any
 
+from graspkit import extras
 from graspkit.errors import GraspkitError
 from graspkit.settings import Settings
 
@@ -60,6 +61,10 @@ def batch(
     from graspkit.batch import inputs as inputs_mod
     from graspkit.batch.task import Spec
 
+    for module in extras.EXTRAS["batch"]:  # before any output: a missing Dask is a one-line error
+        extras.require(module, "batch", "graspkit batch")
+    if frame:
+        extras.require("pandas", "parquet", "graspkit.batch(frame=True)")
     base = (settings or Settings()).replace(**changes)
     base.check()
     for label, value, ok in (("--timeout", timeout, timeout is None or (isinstance(timeout, int | float) and timeout > 0)),
@@ -107,8 +112,7 @@ def batch(
     if progress:
         say(table(final))
     if frame:
-        import pandas as pd
-
+        pd = extras.require("pandas", "parquet", "graspkit.batch(frame=True)")
         return pd.DataFrame(final, columns=list(store.COLUMNS))
     return final
 
@@ -129,8 +133,7 @@ def _bytes(limit: str | int | None) -> int | None:
         return None
     if isinstance(limit, int):
         return limit
-    from dask.utils import parse_bytes
-
+    parse_bytes = extras.require("dask.utils", "batch", "graspkit batch").parse_bytes
     try:
         return int(parse_bytes(limit))
     except (ValueError, TypeError):

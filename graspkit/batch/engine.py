@@ -16,6 +16,7 @@ import uuid
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any, TextIO
 
+from graspkit import extras
 from graspkit.batch import store
 from graspkit.batch.task import Spec
 
@@ -44,9 +45,9 @@ def connect(client: Any = None, scheduler: str | None = None, workers: int = 0, 
     The LocalCluster has `workers` single-threaded worker processes (0: one per core) with
     `memory_limit` each, and lets a task outlive ``retries`` worker deaths before ``KilledWorker``.
     """
-    import dask
-    from distributed import Client, LocalCluster
-
+    dask = extras.require("dask", "batch", "graspkit batch")
+    distributed = extras.require("distributed", "batch", "graspkit batch")
+    Client, LocalCluster = distributed.Client, distributed.LocalCluster
     if client is not None:
         yield client
         return
@@ -90,7 +91,7 @@ def execute(client: Any, specs: Sequence[Spec], retries: int = 2, progress: Prog
     Larger files go first (Dask `priority`): longest tasks first keeps the workers busy to the end
     instead of leaving one large mesh running alone on one worker.
     """
-    from distributed import as_completed
+    as_completed = extras.require("distributed", "batch", "graspkit batch").as_completed
 
     from graspkit.batch import task
 

@@ -18,7 +18,8 @@ import os
 import re
 from typing import Any
 
-from graspkit import files
+from graspkit import extras, files
+from graspkit.errors import MissingExtra
 from graspkit.files import atomic_write
 from graspkit.settings import Settings
 
@@ -136,10 +137,10 @@ class Store:
         target = os.path.join(self.out, "summary.csv")
         atomic_write(target, lambda fh: fh.write(buf.getvalue()))
         written = [target]
-        try:
-            import pyarrow as pa
-            import pyarrow.parquet as pq
-        except ImportError:
+        try:  # summary.parquet only with the parquet extra
+            pa = extras.require("pyarrow", "parquet", "summary.parquet")
+            pq = extras.require("pyarrow.parquet", "parquet", "summary.parquet")
+        except MissingExtra:
             return written
         table = pa.table({c: [row.get(c) for row in rows] for c in COLUMNS})
         parquet = os.path.join(self.out, "summary.parquet")

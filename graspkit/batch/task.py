@@ -20,6 +20,7 @@ import warnings
 from dataclasses import dataclass
 from typing import Any
 
+from graspkit import extras
 from graspkit.batch import store
 from graspkit.errors import GraspkitError
 from graspkit.files import atomic_write
@@ -229,8 +230,7 @@ def _memory_limit(spec: Spec) -> int | None:
     if spec.memory_limit:
         return spec.memory_limit
     try:
-        from distributed import get_worker
-
+        get_worker = extras.require("distributed", "batch", "graspkit batch").get_worker
         limit = get_worker().memory_manager.memory_limit
         return int(limit) if limit else None
     except (ImportError, ValueError, AttributeError):
@@ -240,8 +240,7 @@ def _memory_limit(spec: Spec) -> int | None:
 def worker_label() -> str:
     """The Dask worker's address (or this process's pid outside Dask)."""
     try:
-        from distributed import get_worker
-
+        get_worker = extras.require("distributed", "batch", "graspkit batch").get_worker
         return str(get_worker().address)
     except (ImportError, ValueError):
         return f"pid{os.getpid()}"
