@@ -1,32 +1,57 @@
 """graspkit: multilevel contact-level grasp synthesis (Hang, Stork, Pokorny, Kragic, ICRA 2014).
 
     import graspkit
-    result = graspkit.synthesize("meshes/bean.off", reach=0.5)   # or an Open3D/trimesh mesh, (V, F)
+    result = graspkit.synthesize()                  # the packaged bean; or a path, an Open3D/trimesh mesh, (V, F)
+    result = graspkit.synthesize("part.stl", reach=0.5, restarts=8)
     result.grasp.points, result.grasp.normals, result.grasp.quality
 
-The names below are imported on first use, so ``import graspkit`` (and the command line) stays
-fast; see `graspkit.api` for the facade, `graspkit.settings` for every parameter and
+`synthesize(..., progress=f)` calls ``f(done, total, run)`` after every run, with `Run` the run's
+record (its seed, start faces, final faces, objective, quality, reachability, per-level records,
+``feasible``; ``total`` is None under a time budget). Errors are `GraspkitError` (a `ValueError`),
+`MeshNotFound` (also a `FileNotFoundError`) and `MissingExtra` (also an `ImportError`, naming the
+``pip install`` of the optional part).
+
+The names below are imported on first use (PEP 562), so ``import graspkit`` and the command line
+stay fast; type checkers see them through the ``TYPE_CHECKING`` imports, which name the same
+objects. See `graspkit.api` for the facade, `graspkit.settings` for every parameter and
 `graspkit.plugin` for writing strategies.
 """
 
-from typing import Any
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
 
+#: each public name and the module it lives in
 _EXPORTS = {
     "load": "graspkit.api",
     "synthesize": "graspkit.api",
     "sample": "graspkit.api",
     "close": "graspkit.api",
+    "default_mesh": "graspkit.api",
     "batch": "graspkit.batch",
     "Settings": "graspkit.settings",
     "Result": "graspkit.result",
     "Grasp": "graspkit.result",
     "RunRecord": "graspkit.result",
+    "Run": "graspkit.multilevel",
     "Mesh": "graspkit.mesh",
     "GraspkitError": "graspkit.errors",
+    "MeshNotFound": "graspkit.errors",
+    "MissingExtra": "graspkit.errors",
     "register": "graspkit.plugin",
 }
+
+if TYPE_CHECKING:  # the same names, for type checkers (tests/test_package.py checks they match _EXPORTS)
+    from graspkit.api import close, default_mesh, load, sample, synthesize
+    from graspkit.batch import batch
+    from graspkit.errors import GraspkitError, MeshNotFound, MissingExtra
+    from graspkit.mesh import Mesh
+    from graspkit.multilevel import Run
+    from graspkit.plugin import register
+    from graspkit.result import Grasp, Result, RunRecord
+    from graspkit.settings import Settings
 
 
 def __getattr__(name: str) -> Any:
@@ -43,4 +68,22 @@ def __dir__() -> list[str]:
     return sorted([*globals(), *_EXPORTS])
 
 
-__all__ = ["__version__", *_EXPORTS]
+__all__ = [
+    "Grasp",
+    "GraspkitError",
+    "Mesh",
+    "MeshNotFound",
+    "MissingExtra",
+    "Result",
+    "Run",
+    "RunRecord",
+    "Settings",
+    "__version__",
+    "batch",
+    "close",
+    "default_mesh",
+    "load",
+    "register",
+    "sample",
+    "synthesize",
+]

@@ -14,6 +14,10 @@ A mesh can be a file path, a `graspkit.mesh.Mesh`, an Open3D ``TriangleMesh``, a
 
 from __future__ import annotations
 
+import atexit
+import contextlib
+import functools
+import importlib.resources
 import os
 import time
 from collections.abc import Callable
@@ -402,9 +406,18 @@ def synthesize(
     return finish(prep, runs, timings, restarts=s.restarts if s.time_budget is None else len(runs))
 
 
+@functools.cache
 def default_mesh() -> str:
-    """The bean graspkit ships (``meshes/bean.off``), the default mesh of every command."""
-    return os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "meshes", "bean.off")
+    """The path of the bean graspkit ships (package data ``graspkit/data/bean.off``), every command's default.
+
+    Read through `importlib.resources`, so it works from a wheel, a zip or a clone; when the
+    package is not on a file system the bean is extracted once to a temporary file that lives
+    until the interpreter exits.
+    """
+    resource = importlib.resources.files("graspkit").joinpath("data", "bean.off")
+    extracted = contextlib.ExitStack()  # a temporary copy only outside a file system; removed at exit
+    atexit.register(extracted.close)
+    return os.fspath(extracted.enter_context(importlib.resources.as_file(resource)))
 
 
 def _strategy_list(settings: Settings) -> str:

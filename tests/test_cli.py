@@ -75,7 +75,7 @@ def test_same_seed_same_grasp_and_stdout_json(small_mesh):
 def test_default_mesh_is_the_shipped_one():
     res = graspkit("run", *FAST, "--json", "-", "--quiet", cwd="/")
     assert res.returncode == 0, res.stderr
-    assert json.loads(res.stdout)["mesh"]["path"].endswith(os.path.join("meshes", "bean.off"))
+    assert json.loads(res.stdout)["mesh"]["path"].endswith(os.path.join("graspkit", "data", "bean.off"))
 
 
 @pytest.mark.parametrize(

@@ -15,7 +15,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field, fields
 from typing import Any
 
-from graspkit.errors import GraspkitError
+from graspkit.errors import GraspkitError, MeshNotFound
 from graspkit.settings import Settings
 
 #: the mesh formats a folder is searched for
@@ -47,7 +47,7 @@ def discover(inputs: Iterable[str | os.PathLike], base: Settings | None = None) 
         if os.path.isdir(p):
             jobs.extend(Job(f, {}, f) for f in _walk(p))
         elif not os.path.exists(p):
-            raise GraspkitError(p, "no such file or directory")
+            raise MeshNotFound(p, "no such file or directory")
         elif p.lower().endswith(CSV_SUFFIXES + JSONL_SUFFIXES):
             jobs.extend(read_manifest(p, base))
         else:

@@ -18,7 +18,7 @@ import os
 import stat
 from collections.abc import Callable
 
-from graspkit.errors import GraspkitError
+from graspkit.errors import GraspkitError, MeshNotFound
 from graspkit.readers.common import Arrays
 from graspkit.readers.obj import parse_obj
 from graspkit.readers.off import parse_off
@@ -73,7 +73,7 @@ def _stat_regular(path: str) -> None:
     try:
         mode = os.stat(path).st_mode
     except FileNotFoundError:
-        raise GraspkitError(path, "no such file") from None
+        raise MeshNotFound(path) from None
     except OSError as exc:
         raise GraspkitError(path, f"cannot be read ({exc.strerror})") from None
     _check_regular(path, mode)

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from graspkit import render as rd
-from graspkit.errors import GraspkitError
+from graspkit.errors import GraspkitError, MeshNotFound
 from graspkit.hierarchy import Hierarchy
 
 
@@ -30,7 +30,7 @@ class Report:
 def load_result(path: str) -> dict[str, Any]:
     """Read and check a graspkit result JSON; GraspkitError naming the file otherwise."""
     if not os.path.exists(path):
-        raise GraspkitError(path, "no such file")
+        raise MeshNotFound(path)
     if os.path.isdir(path):
         raise GraspkitError(path, "is a directory, not a result JSON file")
     try:
