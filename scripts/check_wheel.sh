@@ -18,8 +18,10 @@ WORK="$(mktemp -d "${TMPDIR:-/tmp}/graspkit-wheel.XXXXXX")"
 case "$WORK/" in "$ROOT"/*) echo "check_wheel: the temporary directory $WORK is inside the checkout" >&2; exit 1 ;; esac
 if [[ -z "${KEEP:-}" ]]; then trap 'rm -rf "$WORK"' EXIT; else echo "check_wheel: keeping $WORK"; fi
 
+FAILED=()
 step() { echo "check_wheel: $*"; }
-fail() { echo "check_wheel: FAILED: $*" >&2; exit 1; }
+fail() { echo "check_wheel: FAILED: $*" >&2; exit 1; }  # building and installing: nothing to check after
+miss() { echo "check_wheel: FAILED: $*" >&2; FAILED+=("$*"); }  # using it: record, go on with the next check
 
 # 1. the source: exactly the files git knows (tracked or new, not ignored), so no stale build/ leaks in
 step "copying the checkout's files to $WORK/src"
@@ -56,17 +58,17 @@ cd "$WORK/use"
 unset PYTHONPATH
 
 step "graspkit --version"
-version="$("$GK" --version)" || fail "graspkit --version"
-[[ "$version" == *0.* ]] || fail "graspkit --version printed '$version'"
+version="$("$GK" --version)" || miss "graspkit --version"
+[[ "$version" == *0.* ]] || miss "graspkit --version printed '$version'"
 echo "  $version"
 
 step "graspkit run --help"
-"$GK" run --help >"$WORK/help.txt" || fail "graspkit run --help"
-grep -q -- "--reach" "$WORK/help.txt" || fail "graspkit run --help does not list --reach"
+"$GK" run --help >"$WORK/help.txt" || miss "graspkit run --help"
+grep -q -- "--reach" "$WORK/help.txt" || miss "graspkit run --help does not list --reach"
 
 step "graspkit run (bare: the packaged bean)"
-"$GK" run --json run.json || fail "graspkit run"
-"$VPY" - <<'EOF' || fail "graspkit run's result"
+"$GK" run --json run.json || miss "graspkit run"
+"$VPY" - <<'EOF' || miss "graspkit run's result"
 import json, os, sysconfig
 doc = json.load(open("run.json"))
 path = doc["mesh"]["path"]
@@ -79,18 +81,18 @@ EOF
 
 step "the README's Python example"
 "$VPY" -c "import graspkit; r = graspkit.synthesize(); print('  Q =', r.grasp.quality); assert r.grasp.quality > 0" \
-    || fail "graspkit.synthesize()"
+    || miss "graspkit.synthesize()"
 
 step "graspkit batch without the batch extra"
-if "$VPY" -c "import dask" 2>/dev/null; then fail "dask is importable: the core install should not pull it"; fi
+if "$VPY" -c "import dask" 2>/dev/null; then miss "dask is importable: the core install should not pull it"; fi
 set +e
 "$GK" batch "$("$VPY" -c 'import graspkit; print(graspkit.default_mesh())')" --out batch-out 2>"$WORK/batch.err"
 code=$?
 set -e
 expected="graspkit: error: graspkit batch: needs the batch extra: pip install 'graspkit[batch]'"
-[[ $code -eq 2 ]] || { cat "$WORK/batch.err" >&2; fail "graspkit batch exited $code, not 2"; }
-[[ "$(cat "$WORK/batch.err")" == "$expected" ]] || { cat "$WORK/batch.err" >&2; fail "graspkit batch's message"; }
-[[ ! -e batch-out ]] || fail "graspkit batch wrote batch-out"
+[[ $code -eq 2 ]] || { cat "$WORK/batch.err" >&2; miss "graspkit batch exited $code, not 2"; }
+[[ "$(cat "$WORK/batch.err")" == "$expected" ]] || { cat "$WORK/batch.err" >&2; miss "graspkit batch's message"; }
+[[ ! -e batch-out ]] || miss "graspkit batch wrote batch-out"
 "$VPY" -c "
 import graspkit
 try:
@@ -99,17 +101,22 @@ except ImportError as exc:
     assert isinstance(exc, graspkit.MissingExtra) and 'graspkit[batch]' in str(exc), exc
 else:
     raise SystemExit('graspkit.batch ran without Dask')
-" || fail "graspkit.batch without the extra"
+" || miss "graspkit.batch without the extra"
 
 step "mypy --strict against the installed package"
-"$VPY" -m pip install -q "mypy>=1.10" || fail "pip install mypy"
-cp "$ROOT/examples/typed_example.py" typed_example.py
+"$VPY" -m pip install -q "mypy>=1.10" || miss "pip install mypy"
+cp "$WORK/src/examples/typed_example.py" typed_example.py
 printf 'import graspkit\nreveal_type(graspkit.synthesize)\nreveal_type(graspkit.Run)\n' >reveal.py
 "$VPY" -m mypy --strict --no-incremental typed_example.py reveal.py >"$WORK/mypy.txt" 2>&1 \
-    || { cat "$WORK/mypy.txt" >&2; fail "mypy --strict"; }
-grep "Revealed type" "$WORK/mypy.txt"
-if grep "Revealed type" "$WORK/mypy.txt" | grep -q '"Any"'; then fail "a top-level name is Any to mypy"; fi
-[[ "$(grep -c 'Revealed type' "$WORK/mypy.txt")" -eq 2 ]] || fail "mypy revealed no types"
-"$VPY" typed_example.py || fail "examples/typed_example.py"
+    || { cat "$WORK/mypy.txt" >&2; miss "mypy --strict"; }
+grep "Revealed type" "$WORK/mypy.txt" || true
+if grep "Revealed type" "$WORK/mypy.txt" | grep -q '"Any"'; then miss "a top-level name is Any to mypy"; fi
+[[ "$(grep -c 'Revealed type' "$WORK/mypy.txt")" -eq 2 ]] || miss "mypy revealed no types"
+"$VPY" typed_example.py || miss "examples/typed_example.py"
 
+if [[ ${#FAILED[@]} -gt 0 ]]; then
+    printf 'check_wheel: %d check(s) failed:\n' "${#FAILED[@]}" >&2
+    printf '  %s\n' "${FAILED[@]}" >&2
+    exit 1
+fi
 step "all passed"
