@@ -58,9 +58,13 @@ cd "$WORK/use"
 unset PYTHONPATH
 
 step "graspkit --version"
-version="$("$GK" --version)" || miss "graspkit --version"
-[[ "$version" == *0.* ]] || miss "graspkit --version printed '$version'"
-echo "  $version"
+if version="$("$GK" --version)"; then
+    expected_version="$("$VPY" -c 'import importlib.metadata as m; print(m.version("graspkit"))')"
+    [[ "$version" == *"$expected_version"* ]] || miss "graspkit --version printed '$version', not $expected_version"
+    echo "  $version"
+else
+    miss "graspkit --version"
+fi
 
 step "graspkit run --help"
 "$GK" run --help >"$WORK/help.txt" || miss "graspkit run --help"
