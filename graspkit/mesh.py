@@ -8,6 +8,8 @@ and the farthest vertex at distance 1 (Sec. V), with the transform kept for repo
 from __future__ import annotations
 
 import functools
+import math
+import numbers
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -23,7 +25,11 @@ SUPPORTED_SUFFIXES = (".off", ".ply", ".obj", ".stl")
 
 @dataclass(frozen=True)
 class Mesh:
-    """A cleaned, outward-oriented triangle mesh in normalised coordinates."""
+    """A cleaned, outward-oriented triangle mesh in normalised coordinates.
+
+    Built directly, every field is checked (`check_arrays` for the arrays): bad ones raise a
+    GraspkitError naming the field, instead of a SciPy or arithmetic error deep inside a run.
+    """
 
     vertices: np.ndarray  # (V, 3) float64, normalised
     faces: np.ndarray  # (F, 3) int64, outward (counter-clockwise seen from outside)
@@ -32,6 +38,31 @@ class Mesh:
     scale: float  # input units per normalised unit
     notes: tuple[str, ...] = field(default=())
     source_faces: np.ndarray | None = None  # (F,) index of each face in the input file
+
+    def __post_init__(self) -> None:
+        what = "graspkit.Mesh"
+        vertices, faces = check_arrays(self.vertices, self.faces, what)
+        if not isinstance(self.closed, bool | np.bool_):
+            raise GraspkitError(what, f"closed must be a bool, got {type(self.closed).__name__}")
+        centroid = _numeric(self.centroid, what, "centroid")
+        if centroid.shape != (3,) or not np.isfinite(centroid).all():
+            raise GraspkitError(what, f"centroid must be 3 finite numbers, got shape {centroid.shape}")
+        if isinstance(self.scale, bool) or not isinstance(self.scale, numbers.Real):
+            raise GraspkitError(what, f"scale must be a real number, got {type(self.scale).__name__}")
+        if not (math.isfinite(self.scale) and self.scale > 0):
+            raise GraspkitError(what, f"scale must be positive and finite, got {self.scale!r}")
+        if isinstance(self.notes, str) or not all(isinstance(n, str) for n in self.notes):
+            raise GraspkitError(what, "notes must be a sequence of strings")
+        source = self.source_faces
+        if source is not None:
+            source = np.asarray(source)
+            if source.shape != (len(faces),) or (source.size and source.dtype.kind not in "iu"):
+                raise GraspkitError(what, f"source_faces must be {len(faces)} integers, one per face")
+            source = source.astype(np.int64, copy=False)
+        for name, value in (("vertices", vertices), ("faces", faces), ("closed", bool(self.closed)),
+                            ("centroid", centroid), ("scale", float(self.scale)), ("notes", tuple(self.notes)),
+                            ("source_faces", source)):  # fmt: skip
+            object.__setattr__(self, name, value)
 
     @property
     def midpoints(self) -> np.ndarray:
@@ -107,14 +138,54 @@ def is_closed(faces: np.ndarray, edges: tuple[np.ndarray, np.ndarray] | None = N
 
 
 def center_of_mass(vertices: np.ndarray, faces: np.ndarray, closed: bool) -> np.ndarray:
-    """Centre of mass z of Sec. III-B: solid centroid if closed, else surface centroid."""
-    tri = vertices[faces]
+    """Centre of mass z of Sec. III-B: solid centroid if closed, else surface centroid.
+
+    Computed about the bounding-box centre (float64), so that coordinates far from the origin do
+    not cancel in the tetrahedra of the divergence theorem; a closed mesh whose volume is
+    negligible against its extent (a flat, doubly covered sheet) falls back to the surface centroid.
+    """
+    ref = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0)) if len(vertices) else np.zeros(3)
+    tri = vertices[faces] - ref
     if closed:
         vol = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) / 6.0
-        if abs(vol.sum()) > 1e-12:
-            return (vol[:, None] * tri.sum(axis=1) / 4.0).sum(axis=0) / vol.sum()
-    area = face_areas(vertices, faces)
-    return (area[:, None] * tri.mean(axis=1)).sum(axis=0) / area.sum()
+        extent = float(np.ptp(tri.reshape(-1, 3), axis=0).max()) if len(tri) else 0.0
+        if abs(vol.sum()) > 1e-12 * extent**3:
+            return ref + (vol[:, None] * tri.sum(axis=1) / 4.0).sum(axis=0) / vol.sum()
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    return ref + (area[:, None] * tri.mean(axis=1)).sum(axis=0) / area.sum()
+
+
+def _numeric(a: Any, source: str, what: str) -> np.ndarray:
+    """`a` as a float64 array; GraspkitError unless it holds real numbers (no strings, bools, objects)."""
+    try:
+        arr = np.asarray(a)
+    except (TypeError, ValueError) as exc:
+        raise GraspkitError(source, f"{what} must be a numeric array: {exc}") from None
+    if arr.size and arr.dtype.kind not in "fiu":
+        raise GraspkitError(source, f"{what} must hold real numbers, got dtype {arr.dtype}")
+    return arr.astype(np.float64, copy=False)
+
+
+def check_arrays(vertices: Any, faces: Any, source: str = "<arrays>") -> tuple[np.ndarray, np.ndarray]:
+    """(vertices (V, 3) float64, faces (F, 3) int64) of an in-memory mesh, or a GraspkitError
+    naming `source` and the problem: wrong dtype (strings, bools, objects), shape, non-finite
+    coordinates, no faces, or face indices outside the vertices."""
+    v = _numeric(vertices, source, "vertices")
+    if v.ndim != 2 or v.shape[1] != 3:
+        raise GraspkitError(source, f"vertices must be a (V, 3) array, got shape {v.shape}")
+    if not np.isfinite(v).all():
+        raise GraspkitError(source, "has non-finite (NaN or infinite) vertex coordinates")
+    try:
+        f = np.asarray(faces)
+    except (TypeError, ValueError) as exc:
+        raise GraspkitError(source, f"faces must be an integer array: {exc}") from None
+    if f.ndim != 2 or f.shape[1] != 3 or (f.size and f.dtype.kind not in "iu"):
+        raise GraspkitError(source, f"faces must be a (F, 3) integer array, got shape {f.shape} {f.dtype}")
+    if not len(f):
+        raise GraspkitError(source, "has no triangles")
+    if f.min() < 0 or f.max() >= len(v):
+        raise GraspkitError(source, f"face indices must lie in 0..{len(v) - 1}, found {int(f.min())}..{int(f.max())}")
+    return v, f.astype(np.int64, copy=False)
 
 
 def read_arrays(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
@@ -233,28 +304,222 @@ def consistent_orientation(
     return out, True
 
 
-def orient_outward(
-    vertices: np.ndarray, faces: np.ndarray, closed: bool, edges: tuple[np.ndarray, np.ndarray] | None = None
-) -> tuple[np.ndarray, list[str]]:
-    """Orient faces consistently and outward by the sign of the enclosed volume.
+#: directions of the parity rays of `inside_closed` (fixed, so every run decides alike; generic, so
+#: that rays along the axes and lattice directions of modelled shapes do not graze their edges)
+PARITY_RAYS = np.array(
+    [
+        [-0.647418, -0.724653, -0.236068],
+        [-0.010585, 0.849263, 0.527864],
+        [0.483352, -0.514605, -0.708204],
+        [-0.995634, 0.074888, 0.055728],
+        [0.450235, 0.354183, 0.819660],
+    ]
+)
 
-    For an open mesh the volume is taken about the vertex centroid, a heuristic that holds for
-    scans with holes; the note says so.
+
+def edge_components(faces: np.ndarray, edges: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """(F,) component of each face: faces joined through edges shared by exactly two faces.
+
+    Components are numbered 0, 1, ... in the order of their lowest face index.
     """
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+
+    ids, uses = edges or edge_ids(faces)
+    half = np.flatnonzero(uses[ids] == 2)
+    pairs = half[np.argsort(ids[half], kind="stable")].reshape(-1, 2) // 3
+    n = len(faces)
+    graph = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, labels = connected_components(graph, directed=False)
+    _, first = np.unique(labels, return_index=True)
+    rank = np.empty(len(first), dtype=np.int64)
+    rank[np.argsort(first)] = np.arange(len(first))
+    return rank[labels]
+
+
+def closed_components(labels: np.ndarray, edges: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """(C,) True for a component every edge of which is shared by exactly two faces."""
+    ids, uses = edges
+    bad_face = np.zeros(len(labels), dtype=bool)
+    np.logical_or.at(bad_face, np.arange(len(ids)) // 3, uses[ids] != 2)
+    count = int(labels.max()) + 1 if len(labels) else 0
+    return np.bincount(labels, weights=bad_face, minlength=count) == 0
+
+
+def inside_closed(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(P,) True for the points inside the closed surface (vertices, faces), by ray parity.
+
+    Each point casts the five `PARITY_RAYS` (Open3D's raycasting scene counts every crossing); a
+    point is inside when most rays cross the surface an odd number of times, so one ray that
+    grazes an edge or a vertex (and miscounts) does not change the verdict. Winding is ignored.
+    """
+    if not len(points):
+        return np.zeros(0, dtype=bool)
+    from graspkit.hierarchy import import_open3d
+
+    o3d = import_open3d()
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(np.ascontiguousarray(vertices, np.float32), np.ascontiguousarray(faces, np.uint32))
+    k = len(PARITY_RAYS)
+    rays = np.empty((len(points), k, 6), dtype=np.float32)
+    rays[:, :, :3] = points[:, None, :]
+    rays[:, :, 3:] = PARITY_RAYS[None]
+    counts = scene.count_intersections(o3d.core.Tensor(rays.reshape(-1, 6))).numpy().reshape(-1, k)
+    return (counts % 2).sum(axis=1) > k // 2
+
+
+@dataclass(frozen=True)
+class Nesting:
+    """How the components of a mesh lie in each other (`nesting`).
+
+    `labels` (F,): each face's component; `closed` (C,): which components are closed;
+    `covered` (F,): faces whose midpoint lies inside a closed component other than their own
+    (inside material or a sealed cavity: no fingertip reaches them from outside);
+    `enclosers[c]`: the closed components that hold every face midpoint of component c;
+    `overlaps`: (c, k) pairs where component c lies partly, not wholly, inside closed component k.
+    """
+
+    labels: np.ndarray
+    closed: np.ndarray
+    covered: np.ndarray
+    enclosers: tuple[tuple[int, ...], ...]
+    overlaps: tuple[tuple[int, int], ...] = ()
+
+    @property
+    def count(self) -> int:
+        return len(self.closed)
+
+    def depth(self, c: int) -> int:
+        """How many closed components enclose component c (even: it bounds material from
+        outside; odd: it is the wall of a cavity)."""
+        return len(self.enclosers[c])
+
+
+def nesting(vertices: np.ndarray, faces: np.ndarray, edges: tuple[np.ndarray, np.ndarray] | None = None) -> Nesting:
+    """The components of a mesh and which face midpoints lie inside which closed component.
+
+    A face is tested against a closed component only when its midpoint is in that component's
+    bounding box, and only meshes with two or more components, one of them closed, cast rays.
+    """
+    edges = edges or edge_ids(faces)
+    labels = edge_components(faces, edges)
+    closed = closed_components(labels, edges)
+    count = len(closed)
+    covered = np.zeros(len(faces), dtype=bool)
+    holds: dict[int, set[int]] = {c: set() for c in range(count)}
+    partly: set[tuple[int, int]] = set()
+    if count > 1 and closed.any():
+        mid = vertices[faces].mean(axis=1)
+        per = np.bincount(labels, minlength=count)
+        for k in np.flatnonzero(closed):
+            own = labels == k
+            corners = vertices[faces[own]].reshape(-1, 3)
+            low, high = corners.min(axis=0), corners.max(axis=0)
+            cand = np.flatnonzero(~own & np.all((mid >= low) & (mid <= high), axis=1))
+            if not len(cand):
+                continue
+            used, local = np.unique(faces[own], return_inverse=True)
+            inside = cand[inside_closed(vertices[used], local.reshape(-1, 3), mid[cand])]
+            covered[inside] = True
+            hits = np.bincount(labels[inside], minlength=count)
+            for c in np.flatnonzero(hits):
+                if hits[c] == per[c]:
+                    holds[int(c)].add(int(k))
+                else:
+                    partly.add((int(c), int(k)))
+    enclosers = tuple(tuple(sorted(holds[c])) for c in range(count))
+    return Nesting(labels, closed, covered, enclosers, tuple(sorted(partly)))
+
+
+def _conflicting(faces: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """The components that `consistent_orientation` cannot orient (non-orientable ones)."""
+    bad = [c for c in np.unique(labels) if not consistent_orientation(faces[labels == c])[1]]
+    return np.asarray(bad, dtype=np.int64)
+
+
+def _vote(vertices: np.ndarray, faces: np.ndarray, centre: np.ndarray) -> float:
+    """Area-weighted vote of faces whose normal points away from `centre`, in [-1, 1]."""
+    tri = vertices[faces]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # length: twice the area
+    area = np.linalg.norm(n, axis=1)
+    away = np.sign(np.einsum("ij,ij->i", n, tri.mean(axis=1) - centre))
+    return float((area * away).sum() / max(area.sum(), 1e-300))
+
+
+def orient_outward(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    closed: bool,
+    edges: tuple[np.ndarray, np.ndarray] | None = None,
+    nest: Nesting | None = None,
+) -> tuple[np.ndarray, list[str]]:
+    """Orient every connected component on its own: consistently, then outward.
+
+    A closed component is outward when its own signed volume is positive, unless it lies inside
+    an odd number of other closed components: then it is the wall of a sealed cavity, whose
+    normals face the cavity (away from the material), so its signed volume is negative (the
+    even-odd rule; a solid nested in a solid cannot be told from a cavity). An open component
+    is outward when most of its area faces away from its own vertex centroid (area-weighted
+    vote of sign(n . (midpoint - centroid))); a tie (a flat patch) is decided about the whole
+    mesh's vertex centroid, else the component is kept as read. `closed` is kept for callers;
+    each component's closedness is its own. `nest`: `nesting(vertices, faces, edges)` if known.
+    """
+    del closed
     notes: list[str] = []
+    edges = edges or edge_ids(faces)
+    nest = nest or nesting(vertices, faces, edges)
+    labels, count = nest.labels, nest.count
     oriented, ok = consistent_orientation(faces, edges)
-    if ok:
-        flips = int(np.any(oriented != faces, axis=1).sum())
-        if flips:
-            notes.append(f"re-oriented {flips} faces for consistency")
-        faces = oriented
-    else:
-        notes.append("faces cannot be oriented consistently (non-orientable surface); kept as read")
-    if signed_volume(vertices - vertices.mean(axis=0), faces) < 0:
-        faces = faces[:, [0, 2, 1]]
-        notes.append("flipped all faces to point outward")
-    if not closed:
-        notes.append("mesh is open: outward side chosen by signed volume about the centroid")
+    if not ok:  # orient what can be; a non-orientable component is kept as read
+        bad = _conflicting(faces, labels)
+        oriented = faces.copy()
+        for c in np.setdiff1d(np.arange(count), bad):
+            rows = labels == c
+            oriented[rows] = consistent_orientation(faces[rows])[0]
+        for c in bad:
+            what = "faces" if count == 1 else f"component {c + 1} of {count}:"
+            notes.append(f"{what} cannot be oriented consistently (non-orientable surface); kept as read")
+    flips = int(np.any(oriented != faces, axis=1).sum())
+    if flips:
+        notes.append(f"re-oriented {flips} faces for consistency")
+    faces = oriented.copy()
+    name = (lambda c: "the mesh") if count == 1 else (lambda c: f"component {c + 1} of {count}")
+    opened = []
+    for c in range(count):
+        rows = np.flatnonzero(labels == c)
+        part = faces[rows]
+        if nest.closed[c]:
+            corners = vertices[part].reshape(-1, 3)
+            ref = 0.5 * (corners.min(axis=0) + corners.max(axis=0))
+            extent = float(np.ptp(corners, axis=0).max())
+            volume = signed_volume(vertices - ref, part)
+            want = -1.0 if nest.depth(c) % 2 else 1.0
+            flip = abs(volume) > 1e-12 * extent**3 and volume * want < 0
+            if nest.depth(c) % 2:
+                around = ", ".join(str(k + 1) for k in nest.enclosers[c])
+                notes.append(f"{name(c)} lies inside component {around}: the wall of a sealed cavity, oriented to "
+                             f"face the cavity{' (flipped)' if flip else ''}")  # fmt: skip
+                flip_note = None
+            else:
+                flip_note = "flipped all faces to point outward" if count == 1 else f"{name(c)} had inverted winding: flipped"
+        else:
+            opened.append(c)
+            used = np.unique(part)
+            vote = _vote(vertices, part, vertices[used].mean(axis=0))
+            if abs(vote) < 1e-9:
+                vote = _vote(vertices, part, vertices.mean(axis=0))
+            flip = vote < -1e-9
+            flip_note = "flipped all faces to point outward" if count == 1 else f"{name(c)} had inverted winding: flipped"
+        if flip:
+            faces[rows] = part[:, [0, 2, 1]]
+            if flip_note:
+                notes.append(flip_note)
+    if opened:
+        rule = "outward side chosen by an area-weighted vote of the faces facing away from its centroid"
+        which = "mesh is open" if count == 1 else f"{len(opened)} of {count} components are open"
+        notes.append(f"{which}: {rule}")
+    for c, k in sorted({(min(p), max(p)) for p in nest.overlaps if nest.closed[p[0]]}):
+        notes.append(f"components {c + 1} and {k + 1} intersect: the centre of mass counts their common volume twice")
     return faces, notes
 
 
@@ -268,27 +533,80 @@ def normalise(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     return shifted / scale, centroid, scale
 
 
-def prepare(vertices: np.ndarray, faces: np.ndarray, source: str = "<arrays>") -> Mesh:
-    """Clean, orient and normalise raw arrays into a Mesh.
+def local_frame(vertices: np.ndarray, source: str = "<arrays>") -> tuple[np.ndarray, np.ndarray, int, int]:
+    """(local, centre, e1, e2) with vertices = (local * 2**e2 + centre) * 2**e1 and |local| < 1.
 
-    Coordinates far from 1 in magnitude (beyond 1e100 or below 1e-100) are first scaled by a
-    power of two, which is exact, so that areas and volumes neither overflow nor underflow; the
-    factor goes into the reported scale and centroid.
+    The power-of-two factors are exact, so no coordinate scale (2^-1000 .. 2^1000) overflows or
+    underflows in areas and volumes; subtracting the bounding-box centre is exact for a mesh far
+    from the origin (Sterbenz), so large offsets keep every bit of the shape. GraspkitError when
+    every vertex is at one point.
     """
-    v = np.asarray(vertices, float)
-    if not np.isfinite(v).all():
-        raise GraspkitError(source, "has non-finite (NaN or infinite) vertex coordinates")
-    peak = float(np.abs(v).max()) if v.size else 0.0
-    shift = -int(np.frexp(peak)[1]) if peak > 1e100 or 0 < peak < 1e-100 else 0
-    vertices, faces, kept, notes = clean_indexed(np.ldexp(v, shift), np.asarray(faces, np.int64))
-    if len(faces) == 0:
+    peak = float(np.abs(vertices).max())
+    e1 = int(np.frexp(peak)[1]) if peak > 0 else 0
+    scaled = np.ldexp(vertices, -e1)
+    centre = 0.5 * (scaled.min(axis=0) + scaled.max(axis=0))
+    offset = scaled - centre
+    span = float(np.abs(offset).max())
+    if not span > 0:
+        raise GraspkitError(source, "has zero extent: every vertex is at one point")
+    e2 = int(np.frexp(span)[1])
+    return np.ldexp(offset, -e2), centre, e1, e2
+
+
+def _input_frame(
+    centre: np.ndarray, mean: np.ndarray, radius: float, e1: int, e2: int, source: str
+) -> tuple[np.ndarray, float]:
+    """(centroid, scale) of `Mesh` in input units from the local frame; GraspkitError when the
+    mesh's size is not a normal float (it could not be reported in input units)."""
+    tiny, huge = float(np.finfo(np.float64).tiny), float(np.finfo(np.float64).max)
+    try:
+        scale = math.ldexp(radius, e1 + e2)
+    except OverflowError:
+        scale = math.inf
+    if not scale <= huge:
+        raise GraspkitError(source, f"coordinates span more than the largest float ({huge:.3g}): cannot be represented")
+    if scale < tiny:
+        raise GraspkitError(
+            source, f"coordinates span only {scale:.3g}, below the smallest normal float ({tiny:.3g}): cannot be represented"
+        )
+    return np.ldexp(centre + np.ldexp(mean, e2), e1), scale
+
+
+def exterior_faces(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(F,) True for the faces a fingertip can reach from outside: those whose midpoint lies
+    inside no closed component other than their own (`nesting`). Excluded are the walls of sealed
+    cavities (a shell inside a shell, anything inside them) and the parts of a closed component
+    buried in another one. Faces of open components and of a single component are all exterior."""
+    return ~nesting(vertices, faces).covered
+
+
+def prepare(vertices: Any, faces: Any, source: str = "<arrays>") -> Mesh:
+    """Check, clean, orient and normalise raw arrays into a Mesh.
+
+    Works in `local_frame` (exact powers of two and the bounding-box centre), so the scale and
+    offset of the coordinates cost no precision; components are oriented on their own
+    (`orient_outward`) and faces no fingertip can reach from outside are noted
+    (`exterior_faces`). GraspkitError on bad input.
+    """
+    v, f = check_arrays(vertices, faces, source)
+    local, centre, e1, e2 = local_frame(v, source)
+    local, f, kept, notes = clean_indexed(local, f)
+    if len(f) == 0:
         raise GraspkitError(source, "has no triangles with non-zero area")
-    edges = edge_ids(faces)
-    closed = is_closed(faces, edges)
-    faces, orient_notes = orient_outward(vertices, faces, closed, edges)
-    normalised, centroid, scale = normalise(vertices)
-    centroid, scale = np.ldexp(centroid, -shift), float(np.ldexp(scale, -shift))
-    return Mesh(normalised, faces, closed, centroid, scale, tuple(notes + orient_notes), kept)
+    normalised, mean, radius = normalise(local)
+    edges = edge_ids(f)
+    closed = is_closed(f, edges)
+    nest = nesting(normalised, f, edges)
+    f, orient_notes = orient_outward(normalised, f, closed, edges, nest)
+    notes += orient_notes
+    hidden = int(nest.covered.sum())
+    if hidden:
+        notes.append(
+            f"excluded {hidden} of {len(f)} faces from the contact candidates: they lie inside another closed "
+            "component (a sealed cavity or an overlap), where no fingertip reaches"
+        )
+    centroid, scale = _input_frame(centre, mean, radius, e1, e2, source)
+    return Mesh(normalised, f, closed, centroid, scale, tuple(notes), kept)
 
 
 def load(path: str | os.PathLike) -> Mesh:
