@@ -75,18 +75,9 @@ def _arrays(source: Any, label: str) -> tuple[np.ndarray, np.ndarray]:
             label, f"cannot read a mesh from a {type(source).__name__}: give a path, a Mesh, an Open3D "
             "TriangleMesh, a trimesh.Trimesh or (vertices, faces) arrays"
         )  # fmt: skip
-    try:
-        v = np.asarray(vertices, dtype=np.float64)
-        f = np.asarray(faces)
-    except (TypeError, ValueError) as exc:
-        raise GraspkitError(label, f"vertices and faces must be numeric arrays: {exc}") from None
-    if v.ndim != 2 or v.shape[1] != 3:
-        raise GraspkitError(label, f"vertices must be a (V, 3) array, got shape {v.shape}")
-    if f.ndim != 2 or f.shape[1] != 3 or (f.size and f.dtype.kind not in "iu"):
-        raise GraspkitError(label, f"faces must be a (F, 3) integer array, got shape {f.shape} {f.dtype}")
-    if f.size and (f.min() < 0 or f.max() >= len(v)):
-        raise GraspkitError(label, f"face indices must lie in 0..{len(v) - 1}")
-    return v, f.astype(np.int64)
+    from graspkit.mesh import check_arrays
+
+    return check_arrays(vertices, faces, label)
 
 
 def mesh_and_hierarchy(
@@ -246,7 +237,8 @@ def fingertip_masks(
     finger = _finger(model, settings)
     known = None if cache_key is None else cache.load_masks(cache_key, finger, hierarchy)
     level0 = early.result(hierarchy, finger) if early is not None and known is None else None
-    feas = collision.level_masks(hierarchy, finger, allowed=known, level0=level0)
+    exterior = None if known is not None else _exterior(hierarchy)
+    feas = collision.level_masks(hierarchy, finger, allowed=known, level0=level0, exterior=exterior)
     if cache_key is not None and known is None:
         cache.save_masks(cache_key, finger, feas.allowed)
     for lv, ok in enumerate(feas.allowed):
@@ -266,8 +258,31 @@ def fingertip_masks(
     return feas
 
 
+def _exterior(hierarchy: Hierarchy) -> np.ndarray | None:
+    """Level-0 faces a fingertip can reach from outside (`mesh.exterior_faces`), None when all can.
+
+    Recomputed from level 0 (cheap unless the mesh has several components, one of them closed),
+    so a hierarchy from the cache needs to carry nothing more; the mesh's notes count the rest.
+    """
+    from graspkit.mesh import exterior_faces
+
+    lv0 = hierarchy.levels[0]
+    exterior = exterior_faces(lv0.vertices, lv0.faces)
+    return None if exterior.all() else exterior
+
+
+def exterior_masks(hierarchy: Hierarchy) -> list[np.ndarray] | None:
+    """The allowed-face masks without a fingertip model: the faces reachable from outside on every
+    level (coarse levels by the fingertip masks' rule), None when every face is."""
+    from graspkit import collision
+
+    exterior = _exterior(hierarchy)
+    return None if exterior is None else collision.derived_masks(hierarchy, exterior)
+
+
 def problem(hierarchy: Hierarchy, strategies: Strategies, feas: Feasibility | None = None) -> Problem:
-    """The multilevel problem: the strategies on the hierarchy, restricted to where a fingertip fits."""
+    """The multilevel problem: the strategies on the hierarchy, restricted to where a fingertip fits
+    (`feas`) or, with the fingertip model off, to the faces reachable from outside."""
     from graspkit import collision, multilevel
 
     if feas is not None:
@@ -275,7 +290,7 @@ def problem(hierarchy: Hierarchy, strategies: Strategies, feas: Feasibility | No
     return multilevel.Problem(
         hierarchy,
         strategies,
-        allowed=None if feas is None else feas.allowed,
+        allowed=exterior_masks(hierarchy) if feas is None else feas.allowed,
         grasp_filter=None if feas is None else feas.grasp_filter,
     )
 
@@ -586,6 +601,7 @@ __all__ = [
     "close",
     "collision_info",
     "default_mesh",
+    "exterior_masks",
     "fingertip_masks",
     "finish",
     "load",

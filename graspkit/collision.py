@@ -570,10 +570,13 @@ def level_masks(
     clock: Callable[[], float] | None = None,
     allowed: list[np.ndarray] | None = None,
     level0: tuple[np.ndarray, float] | None = None,
+    exterior: np.ndarray | None = None,
 ) -> Feasibility:
     """Check every level-0 face with fcl once, derive the coarse levels' masks, build the filter;
     with `allowed` (masks computed before, e.g. cached) only the filter is built; with `level0`
-    ((verdicts, seconds), e.g. from a `Level0Check`) the level-0 check is not repeated."""
+    ((verdicts, seconds), e.g. from a `Level0Check`) the level-0 check is not repeated.
+    `exterior` (level-0 faces reachable from outside, `mesh.exterior_faces`) is and-ed into the
+    level-0 verdicts before the coarse levels are derived from them."""
     import time
 
     clock = clock or time.perf_counter
@@ -590,6 +593,8 @@ def level_masks(
         model = model or ObjectModel(lv0.vertices, lv0.faces)
         ok0 = ~model.collides(lv0.midpoints, lv0.normals, finger)
         seconds = [clock() - t0]
+    if exterior is not None:
+        ok0 = ok0 & exterior
     allowed = [ok0]
     area0 = face_areas(lv0.vertices, lv0.faces)
     for lv in hierarchy.levels[1:]:
@@ -597,6 +602,14 @@ def level_masks(
         allowed.append(coarse_feasible(lv0.features, ok0, area0, lv.features))
         seconds.append(clock() - t)
     return Feasibility(finger, allowed, PairFilter(hierarchy, finger), (lv0.vertices, lv0.faces), seconds, False, model)
+
+
+def derived_masks(hierarchy: Hierarchy, ok0: np.ndarray) -> list[np.ndarray]:
+    """Per-level allowed masks from level-0 verdicts `ok0`, coarse levels by `coarse_feasible`."""
+    lv0 = hierarchy.levels[0]
+    area0 = face_areas(lv0.vertices, lv0.faces)
+    ok0 = np.asarray(ok0, dtype=bool)
+    return [ok0, *(coarse_feasible(lv0.features, ok0, area0, lv.features) for lv in hierarchy.levels[1:])]
 
 
 def grasp_report(feas: Feasibility, hierarchy: Hierarchy, faces: np.ndarray, scale: float) -> dict[str, Any]:

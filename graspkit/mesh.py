@@ -488,6 +488,7 @@ def orient_outward(
     for c in range(count):
         rows = np.flatnonzero(labels == c)
         part = faces[rows]
+        flip_note = "flipped all faces to point outward" if count == 1 else f"{name(c)} had inverted winding: flipped"
         if nest.closed[c]:
             corners = vertices[part].reshape(-1, 3)
             ref = 0.5 * (corners.min(axis=0) + corners.max(axis=0))
@@ -499,9 +500,7 @@ def orient_outward(
                 around = ", ".join(str(k + 1) for k in nest.enclosers[c])
                 notes.append(f"{name(c)} lies inside component {around}: the wall of a sealed cavity, oriented to "
                              f"face the cavity{' (flipped)' if flip else ''}")  # fmt: skip
-                flip_note = None
-            else:
-                flip_note = "flipped all faces to point outward" if count == 1 else f"{name(c)} had inverted winding: flipped"
+                flip_note = ""
         else:
             opened.append(c)
             used = np.unique(part)
@@ -509,7 +508,6 @@ def orient_outward(
             if abs(vote) < 1e-9:
                 vote = _vote(vertices, part, vertices.mean(axis=0))
             flip = vote < -1e-9
-            flip_note = "flipped all faces to point outward" if count == 1 else f"{name(c)} had inverted winding: flipped"
         if flip:
             faces[rows] = part[:, [0, 2, 1]]
             if flip_note:
@@ -567,7 +565,8 @@ def _input_frame(
         raise GraspkitError(source, f"coordinates span more than the largest float ({huge:.3g}): cannot be represented")
     if scale < tiny:
         raise GraspkitError(
-            source, f"coordinates span only {scale:.3g}, below the smallest normal float ({tiny:.3g}): cannot be represented"
+            source,
+            f"coordinates span only {scale:.3g}, below the smallest normal float ({tiny:.3g}): cannot be represented",
         )
     return np.ldexp(centre + np.ldexp(mean, e2), e1), scale
 

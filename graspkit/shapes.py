@@ -54,6 +54,30 @@ def box(size: tuple[float, float, float] = (1.0, 1.0, 1.0), divisions: int = 4) 
     return uniq, inv.reshape(-1)[f]
 
 
+def combine(*parts: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """One (vertices, faces) mesh of several, each part's faces re-indexed into the joint vertices."""
+    offsets = np.cumsum([0] + [len(v) for v, _ in parts[:-1]])
+    return (
+        np.vstack([np.asarray(v, dtype=np.float64) for v, _ in parts]),
+        np.vstack([np.asarray(f, dtype=np.int64) + o for (_, f), o in zip(parts, offsets, strict=True)]),
+    )
+
+
+def inverted(part: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """The same triangles with the opposite winding (normals flipped)."""
+    v, f = part
+    return v, np.asarray(f)[:, [0, 2, 1]]
+
+
+def hollow_box(size: float = 2.0, wall: float = 0.3, divisions: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    """A closed cube of side `size` with a sealed cubic cavity, `wall` thick: two components, the
+    outer shell wound outward and the cavity's wall wound to face the cavity (into its own inside)."""
+    inner = size - 2.0 * wall
+    if not 0 < inner < size:
+        raise ValueError(f"wall {wall} does not fit a box of side {size}")
+    return combine(box((size,) * 3, divisions), inverted(box((inner,) * 3, max(1, divisions - 1))))
+
+
 def bean(subdivisions: int = 4) -> tuple[np.ndarray, np.ndarray]:
     """A closed, gently concave bean (a pinched ellipsoid), the example graspkit ships."""
     v, f = icosphere(subdivisions)
