@@ -180,7 +180,7 @@ def test_a_ball_in_a_hollow_ball_is_outward_and_excluded():
     assert np.all(d[part == 0] > 0) and np.all(d[part == 1] < 0)
     assert np.all(into(m, np.array([0.4, 0, 0]))[part == 2] > 0)
     assert np.array_equal(meshmod.exterior_faces(m.vertices, m.faces), part == 0)
-    volumes = np.array([8.0, -1.5**3, 0.125])  # relative to the unit icosphere's volume
+    volumes = np.array([8.0, -(1.5**3), 0.125])  # relative to the unit icosphere's volume
     want = (volumes[2] * 0.4) / volumes.sum()
     assert np.allclose(m.to_input(m.center_of_mass), [want, 0, 0], atol=1e-12)
 
