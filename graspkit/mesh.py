@@ -395,6 +395,12 @@ class Nesting:
         return len(self.enclosers[c])
 
 
+def groups(labels: np.ndarray, count: int) -> list[np.ndarray]:
+    """The face indices of each of `count` components, ascending, from per-face `labels`."""
+    order = np.argsort(labels, kind="stable")
+    return np.split(order, np.cumsum(np.bincount(labels, minlength=count))[:-1])
+
+
 def nesting(vertices: np.ndarray, faces: np.ndarray, edges: tuple[np.ndarray, np.ndarray] | None = None) -> Nesting:
     """The components of a mesh and which face midpoints lie inside which closed component.
 
@@ -409,32 +415,53 @@ def nesting(vertices: np.ndarray, faces: np.ndarray, edges: tuple[np.ndarray, np
     holds: dict[int, set[int]] = {c: set() for c in range(count)}
     partly: set[tuple[int, int]] = set()
     if count > 1 and closed.any():
-        mid = vertices[faces].mean(axis=1)
-        per = np.bincount(labels, minlength=count)
-        for k in np.flatnonzero(closed):
-            own = labels == k
-            corners = vertices[faces[own]].reshape(-1, 3)
-            low, high = corners.min(axis=0), corners.max(axis=0)
-            cand = np.flatnonzero(~own & np.all((mid >= low) & (mid <= high), axis=1))
-            if not len(cand):
-                continue
-            used, local = np.unique(faces[own], return_inverse=True)
-            inside = cand[inside_closed(vertices[used], local.reshape(-1, 3), mid[cand])]
-            covered[inside] = True
-            hits = np.bincount(labels[inside], minlength=count)
-            for c in np.flatnonzero(hits):
-                if hits[c] == per[c]:
-                    holds[int(c)].add(int(k))
-                else:
-                    partly.add((int(c), int(k)))
+        corners = vertices[faces]
+        mid = corners.mean(axis=1)
+        members = groups(labels, count)
+        starts = np.cumsum([0] + [len(g) for g in members[:-1]])
+        order = np.concatenate(members)
+        low = np.minimum.reduceat(corners.min(axis=1)[order], starts)
+        high = np.maximum.reduceat(corners.max(axis=1)[order], starts)
+        shut = np.flatnonzero(closed)
+        rows = max(1, (1 << 22) // count)  # bounding-box tests a chunk: about 12 MB of booleans
+        for chunk in np.array_split(shut, max(1, -(-len(shut) // rows))):
+            meets = np.all((low[None] <= high[chunk, None]) & (high[None] >= low[chunk, None]), axis=2)
+            for k, row in zip(chunk, meets, strict=True):
+                row[k] = False
+                if not row.any():
+                    continue
+                near = np.concatenate([members[c] for c in np.flatnonzero(row)])
+                cand = near[np.all((mid[near] >= low[k]) & (mid[near] <= high[k]), axis=1)]
+                if len(cand):
+                    _inside_component(vertices, faces, members, labels, k, cand, mid, covered, holds, partly)
     enclosers = tuple(tuple(sorted(holds[c])) for c in range(count))
     return Nesting(labels, closed, covered, enclosers, tuple(sorted(partly)))
 
 
-def _conflicting(faces: np.ndarray, labels: np.ndarray) -> np.ndarray:
-    """The components that `consistent_orientation` cannot orient (non-orientable ones)."""
-    bad = [c for c in np.unique(labels) if not consistent_orientation(faces[labels == c])[1]]
-    return np.asarray(bad, dtype=np.int64)
+def _inside_component(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    members: list[np.ndarray],
+    labels: np.ndarray,
+    k: int,
+    cand: np.ndarray,
+    mid: np.ndarray,
+    covered: np.ndarray,
+    holds: dict[int, set[int]],
+    partly: set[tuple[int, int]],
+) -> None:
+    """`nesting`'s step for closed component k: mark the candidate faces inside it, and record
+    which components it holds wholly (`holds`) or partly (`partly`)."""
+    count = len(members)
+    used, local = np.unique(faces[members[k]], return_inverse=True)
+    inside = cand[inside_closed(vertices[used], local.reshape(-1, 3), mid[cand])]
+    covered[inside] = True
+    hits = np.bincount(labels[inside], minlength=count)
+    for c in np.flatnonzero(hits):
+        if hits[c] == len(members[c]):
+            holds[int(c)].add(int(k))
+        else:
+            partly.add((int(c), int(k)))
 
 
 def _vote(vertices: np.ndarray, faces: np.ndarray, centre: np.ndarray) -> float:
@@ -470,30 +497,31 @@ def orient_outward(
     nest = nest or nesting(vertices, faces, edges)
     labels, count = nest.labels, nest.count
     oriented, ok = consistent_orientation(faces, edges)
+    members = groups(labels, count)
     if not ok:  # orient what can be; a non-orientable component is kept as read
-        bad = _conflicting(faces, labels)
         oriented = faces.copy()
-        for c in np.setdiff1d(np.arange(count), bad):
-            rows = labels == c
-            oriented[rows] = consistent_orientation(faces[rows])[0]
-        for c in bad:
-            what = "faces" if count == 1 else f"component {c + 1} of {count}:"
-            notes.append(f"{what} cannot be oriented consistently (non-orientable surface); kept as read")
+        for c, rows in enumerate(members):
+            part, part_ok = consistent_orientation(faces[rows])
+            if part_ok:
+                oriented[rows] = part
+            else:
+                what = "faces" if count == 1 else f"component {c + 1} of {count}:"
+                notes.append(f"{what} cannot be oriented consistently (non-orientable surface); kept as read")
     flips = int(np.any(oriented != faces, axis=1).sum())
     if flips:
         notes.append(f"re-oriented {flips} faces for consistency")
     faces = oriented.copy()
     name = (lambda c: "the mesh") if count == 1 else (lambda c: f"component {c + 1} of {count}")
     opened = []
-    for c in range(count):
-        rows = np.flatnonzero(labels == c)
+    for c, rows in enumerate(members):
         part = faces[rows]
         flip_note = "flipped all faces to point outward" if count == 1 else f"{name(c)} had inverted winding: flipped"
         if nest.closed[c]:
-            corners = vertices[part].reshape(-1, 3)
-            ref = 0.5 * (corners.min(axis=0) + corners.max(axis=0))
-            extent = float(np.ptp(corners, axis=0).max())
-            volume = signed_volume(vertices - ref, part)
+            tri = vertices[part]
+            ref = 0.5 * (tri.min(axis=(0, 1)) + tri.max(axis=(0, 1)))
+            extent = float((tri.max(axis=(0, 1)) - tri.min(axis=(0, 1))).max())
+            tri = tri - ref
+            volume = float(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6.0)
             want = -1.0 if nest.depth(c) % 2 else 1.0
             flip = abs(volume) > 1e-12 * extent**3 and volume * want < 0
             if nest.depth(c) % 2:
