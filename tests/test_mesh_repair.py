@@ -111,6 +111,32 @@ def test_random_motions_scales_flips_and_duplicates_keep_normals_into_the_materi
         assert any("duplicate faces" in n for n in m.notes)
 
 
+def test_every_contact_on_two_spheres_points_into_its_sphere():
+    v, f, split = two_spheres()
+    result = graspkit.synthesize((v, f), restarts=4, **FAST)
+    centres = np.array([[0.0, 0, 0], [3.0, 0, 0]])
+    for run in result.runs:
+        g = run.grasp
+        centre = centres[(g.faces >= split).astype(int)]
+        assert np.all(np.einsum("ij,ij->i", g.normals, centre - g.points_input) > 0)
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**32 - 1), exponent=st.integers(-300, 300), flip_inner=st.booleans())
+def test_a_moved_hollow_box_always_excludes_exactly_its_cavity_wall(seed, exponent, flip_inner):
+    rng = np.random.default_rng(seed)
+    outer_part, inner_part = box((2.0,) * 3, 3), box((1.4,) * 3, 2)
+    v, f = combine(outer_part, inner_part if flip_inner else inverted(inner_part))
+    rot, scale = random_rotation(rng), 2.0**exponent
+    move = rng.normal(size=3) * 10 * scale
+    m = meshmod.prepare(v @ rot.T * scale + move, f)
+    part = input_component(m, len(outer_part[1]))
+    assert np.array_equal(meshmod.exterior_faces(m.vertices, m.faces), part == 0)
+    d = into(m, move) / scale
+    assert np.all(d[part == 0] > 0) and np.all(d[part == 1] < 0)
+    assert f"excluded {int((part == 1).sum())} of {len(m.faces)} faces" in " ".join(m.notes)
+
+
 def test_duplicated_faces_do_not_shift_the_centre_of_mass():
     v, f, _ = two_spheres(False)
     clean = meshmod.prepare(v, f)
@@ -220,14 +246,17 @@ def test_no_run_on_a_hollow_box_touches_the_cavity(fingertip):
     assert prep.problem.allowed[0][~inner_level0].any()
 
 
-def test_the_cavity_exclusion_holds_on_a_cached_hierarchy(tmp_path):
+@pytest.mark.parametrize("fingertip", [False, True])
+def test_the_cavity_exclusion_holds_on_a_cached_hierarchy(tmp_path, fingertip):
     v, f = hollow_box(2.0, 0.3, 4)
     outer = len(box((2.0,) * 3, 4)[1])
-    path = tmp_path / "hollow.off"
-    write_off(str(path), v, f)
-    s = graspkit.Settings(fingertip=False, **FAST)
+    path = tmp_path / f"hollow-{fingertip}.off"
+    write_off(str(path), v * (1.25 if fingertip else 1.5), f)  # bytes of their own: an entry of their own
+    s = graspkit.Settings(fingertip=fingertip, **FAST)
     first, second = api.prepare(str(path), s), api.prepare(str(path), s)
     assert first.loading["cache"] == "miss" and second.loading["cache"] == "hit"
+    if fingertip:
+        assert not first.feas.cached and second.feas.cached  # the second run's masks come from the cache
     for prep in (first, second):
         inner = np.asarray(prep.model.source_faces) >= outer
         assert not prep.problem.allowed[0][inner].any()
