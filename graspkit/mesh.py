@@ -124,8 +124,16 @@ def directed_edges(faces: np.ndarray) -> np.ndarray:
 
 
 def edge_ids(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Undirected edge id of each directed edge (as `directed_edges`) and each edge's face count."""
-    _, _, inverse = unique_rows(np.sort(directed_edges(faces), axis=1))
+    """Undirected edge id of each directed edge (as `directed_edges`) and each edge's face count.
+
+    Ids follow the lexicographic order of (lower, higher) vertex, found as one integer key per
+    edge (lower * V + higher), which sorts faster than rows.
+    """
+    if not len(faces):
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    ends = np.sort(directed_edges(faces), axis=1).astype(np.int64)
+    _, inverse = np.unique(ends[:, 0] * (int(ends.max()) + 1) + ends[:, 1], return_inverse=True)
+    inverse = inverse.reshape(-1)
     return inverse, np.bincount(inverse)
 
 

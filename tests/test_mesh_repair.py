@@ -353,10 +353,11 @@ def test_unrepresentable_scales_are_refused_in_one_line(vertices, words):
     assert words in str(err.value) and "\n" not in str(err.value) and str(err.value).startswith("tiny.off: ")
 
 
-def test_a_run_at_scale_1e90_prints_no_warning(tmp_path):
+@pytest.mark.parametrize("factor", [1e90, 1e-300])
+def test_a_run_at_an_extreme_scale_prints_no_warning(tmp_path, factor):
     v, f = icosphere(2)
-    path = tmp_path / "huge.off"
-    write_off(str(path), v * [1.5, 1.0, 0.7] * 1e90, f)
+    path = tmp_path / "scaled.off"
+    write_off(str(path), v * [1.5, 1.0, 0.7] * factor, f)
     proc = subprocess.run(
         [sys.executable, "-W", "error", "-m", "graspkit", "run", str(path), *CLI_FAST, "--json", "-"],
         capture_output=True, text=True,
@@ -364,7 +365,7 @@ def test_a_run_at_scale_1e90_prints_no_warning(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert "Warning" not in proc.stderr
     doc = json.loads(proc.stdout)
-    assert math.isclose(doc["mesh"]["normalization"]["scale"], 1.5e90, rel_tol=1e-12)
+    assert math.isclose(doc["mesh"]["normalization"]["scale"], 1.5 * factor, rel_tol=1e-12)
 
 
 # --------------------------------------------------------------------------- checked construction
