@@ -481,6 +481,43 @@ def _vote(vertices: np.ndarray, faces: np.ndarray, centre: np.ndarray) -> float:
     return float((area * away).sum() / max(area.sum(), 1e-300))
 
 
+def _listed(components: list[int], limit: int = 8) -> str:
+    """'2, 5 and 7' (1-based), or the first `limit` and how many more."""
+    names = [str(c + 1) for c in components[:limit]]
+    if len(components) > limit:
+        return ", ".join(names) + f" and {len(components) - limit} more"
+    return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
+
+
+def _orientation_notes(
+    nest: Nesting, inverted: list[int], cavities: list[tuple[int, bool]], opened: list[int]
+) -> list[str]:
+    """`orient_outward`'s notes: flipped components, cavity walls, open components, overlaps."""
+    count, notes = nest.count, []
+    if inverted and count == 1:
+        notes.append("flipped all faces to point outward")
+    elif len(inverted) == 1:
+        notes.append(f"component {inverted[0] + 1} of {count} had inverted winding: flipped")
+    elif inverted:
+        notes.append(f"components {_listed(inverted)} of {count} had inverted winding: flipped")
+    for c, flip in cavities[:8]:
+        around = _listed(list(nest.enclosers[c]))
+        notes.append(f"component {c + 1} of {count} lies inside component {around}: the wall of a sealed cavity, "
+                     f"oriented to face the cavity{' (flipped)' if flip else ''}")  # fmt: skip
+    if len(cavities) > 8:
+        notes.append(f"{len(cavities) - 8} more components are walls of sealed cavities, oriented to face them")
+    if opened:
+        rule = "outward side chosen by an area-weighted vote of the faces facing away from its centroid"
+        which = "mesh is open" if count == 1 else f"{len(opened)} of {count} components are open"
+        notes.append(f"{which}: {rule}")
+    pairs = sorted({(min(p), max(p)) for p in nest.overlaps if nest.closed[p[0]]})
+    for c, k in pairs[:8]:
+        notes.append(f"components {c + 1} and {k + 1} intersect: the centre of mass counts their common volume twice")
+    if len(pairs) > 8:
+        notes.append(f"{len(pairs) - 8} more pairs of components intersect")
+    return notes
+
+
 def orient_outward(
     vertices: np.ndarray,
     faces: np.ndarray,
@@ -519,42 +556,29 @@ def orient_outward(
     if flips:
         notes.append(f"re-oriented {flips} faces for consistency")
     faces = oriented.copy()
-    name = (lambda c: "the mesh") if count == 1 else (lambda c: f"component {c + 1} of {count}")
-    opened = []
+    opened, inverted, cavities = [], [], []
     for c, rows in enumerate(members):
         part = faces[rows]
-        flip_note = "flipped all faces to point outward" if count == 1 else f"{name(c)} had inverted winding: flipped"
         if nest.closed[c]:
             tri = vertices[part]
-            ref = 0.5 * (tri.min(axis=(0, 1)) + tri.max(axis=(0, 1)))
-            extent = float((tri.max(axis=(0, 1)) - tri.min(axis=(0, 1))).max())
-            tri = tri - ref
+            low, high = tri.min(axis=(0, 1)), tri.max(axis=(0, 1))
+            tri = tri - 0.5 * (low + high)
             volume = float(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6.0)
             want = -1.0 if nest.depth(c) % 2 else 1.0
-            flip = abs(volume) > 1e-12 * extent**3 and volume * want < 0
+            flip = abs(volume) > 1e-12 * float((high - low).max()) ** 3 and volume * want < 0
             if nest.depth(c) % 2:
-                around = ", ".join(str(k + 1) for k in nest.enclosers[c])
-                notes.append(f"{name(c)} lies inside component {around}: the wall of a sealed cavity, oriented to "
-                             f"face the cavity{' (flipped)' if flip else ''}")  # fmt: skip
-                flip_note = ""
+                cavities.append((c, flip))
         else:
             opened.append(c)
-            used = np.unique(part)
-            vote = _vote(vertices, part, vertices[used].mean(axis=0))
+            vote = _vote(vertices, part, vertices[np.unique(part)].mean(axis=0))
             if abs(vote) < 1e-9:
                 vote = _vote(vertices, part, vertices.mean(axis=0))
             flip = vote < -1e-9
         if flip:
             faces[rows] = part[:, [0, 2, 1]]
-            if flip_note:
-                notes.append(flip_note)
-    if opened:
-        rule = "outward side chosen by an area-weighted vote of the faces facing away from its centroid"
-        which = "mesh is open" if count == 1 else f"{len(opened)} of {count} components are open"
-        notes.append(f"{which}: {rule}")
-    for c, k in sorted({(min(p), max(p)) for p in nest.overlaps if nest.closed[p[0]]}):
-        notes.append(f"components {c + 1} and {k + 1} intersect: the centre of mass counts their common volume twice")
-    return faces, notes
+            if not nest.depth(c) % 2 or not nest.closed[c]:
+                inverted.append(c)
+    return faces, notes + _orientation_notes(nest, inverted, cavities, opened)
 
 
 def normalise(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
