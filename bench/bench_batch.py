@@ -69,7 +69,7 @@ def on_cluster(paths: list[str], levels: int, workers: int, out: Path, cache: Pa
     `graspkit batch --workers N` starts (`engine.connect`), started before the clock runs."""
     import psutil
 
-    from graspkit.batch import engine
+    from graspkit.batching import engine
 
     t_start = time.perf_counter()
     with engine.connect(workers=workers, dashboard=False) as client:
@@ -100,7 +100,7 @@ def on_cluster(paths: list[str], levels: int, workers: int, out: Path, cache: Pa
 
 
 def _plain_worker(paths, levels, out, queue, results, start) -> None:  # type: ignore[no-untyped-def]
-    from graspkit.batch import store, task
+    from graspkit.batching import store, task
     from graspkit.settings import Settings
 
     s = Settings().replace(levels=levels)
@@ -117,7 +117,7 @@ def plain(paths: list[str], levels: int, procs: int, out: Path, cache: Path) -> 
     what this machine gives the workload itself on `procs` cores, warm-up not timed."""
     import multiprocessing as mp
 
-    from graspkit.batch import store
+    from graspkit.batching import store
 
     os.environ["GRASPKIT_CACHE"] = str(cache)
     st = store.Store(out).create()

@@ -18,7 +18,7 @@ _EXPORTS = {
     "synthesize": "graspkit.api",
     "sample": "graspkit.api",
     "close": "graspkit.api",
-    "batch": "graspkit.batch",
+    "batch": "graspkit.batching",
     "Settings": "graspkit.settings",
     "Result": "graspkit.result",
     "Grasp": "graspkit.result",

@@ -21,7 +21,7 @@ import pytest
 
 import graspkit
 from graspkit import files, shapes
-from graspkit.batch import inputs, store
+from graspkit.batching import inputs, store
 from graspkit.errors import GraspkitError
 from graspkit.result import Result
 
@@ -184,7 +184,7 @@ def test_sweep_removes_only_temporary_files_of_writers_that_are_gone(tmp_path):
 
 
 def test_a_search_killed_mid_write_leaves_no_temporary_file(tmp_path, monkeypatch):
-    from graspkit.batch import task
+    from graspkit.batching import task
 
     mesh = tmp_path / "m.off"
     shapes.write_off(str(mesh), *shapes.bean(2))
@@ -360,7 +360,7 @@ class Crash:
 
 
 def test_task_turns_a_plugin_exception_into_a_row_and_a_dead_search_into_a_retryable_error(tmp_path):
-    from graspkit.batch import task
+    from graspkit.batching import task
 
     mesh = tmp_path / "m.off"
     shapes.write_off(str(mesh), *shapes.bean(2))
@@ -398,7 +398,7 @@ class RecordsThreads:
 
 
 def test_the_search_process_is_single_threaded(tmp_path):
-    from graspkit.batch import task
+    from graspkit.batching import task
 
     mesh = tmp_path / "m.off"
     shapes.write_off(str(mesh), *shapes.bean(2))

@@ -130,7 +130,7 @@ def test_the_program_exits_with_mains_code_after_the_exit_handlers(code, rc, err
 def test_batch_workers_and_the_matcher_import_open3d_without_its_plotting_packages():
     # a batch worker's warm-up (the first thing each Dask worker does) and a k-d tree match, each
     # in a fresh interpreter: both import Open3D, neither its plotly/dash front end
-    warm = "from graspkit.batch import task\nfrom graspkit.settings import Settings\ntask._preload(Settings())\n"
+    warm = "from graspkit.batching import task\nfrom graspkit.settings import Settings\ntask._preload(Settings())\n"
     match = (
         "import numpy as np\nfrom graspkit.matching import FaceMatcher\n"
         "assert FaceMatcher(np.eye(6)).match(np.eye(6)[[2]]).tolist() == [2]\n"

@@ -7,7 +7,7 @@ field, so `run`, `sample`, `close`, `view` and `batch` share names, defaults and
 `graspkit --help` starts fast.
 """
 
-from graspkit.batch.command import batch_command
+from graspkit.batching.command import batch_command
 from graspkit.cli import commands
 from graspkit.cli.app import app, interrupted, main
 

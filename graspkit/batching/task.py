@@ -20,7 +20,7 @@ import warnings
 from dataclasses import dataclass
 from typing import Any
 
-from graspkit.batch import store
+from graspkit.batching import store
 from graspkit.errors import GraspkitError
 from graspkit.files import atomic_write
 from graspkit.settings import Settings
@@ -38,10 +38,15 @@ class Spec:
     timeout: float | None = None  # seconds per mesh
     cache_dir: str | None = None  # hierarchy cache directory shared by the workers
     memory_limit: int | None = None  # bytes of the search process; None: the Dask worker's limit
+    stop: str | None = None  # name of the batch's Dask Event: once set, the search is killed (an interrupt)
 
 
 class SearchCrashed(RuntimeError):
     """The search process died without an answer (killed, out of memory, segfault)."""
+
+
+class Stopped(RuntimeError):
+    """The batch was interrupted: the search was killed and wrote nothing."""
 
 
 def run(spec: Spec) -> dict[str, Any]:
@@ -70,6 +75,8 @@ def run(spec: Spec) -> dict[str, Any]:
     if how == "timeout":
         reason = f"{spec.path}: timed out after {spec.timeout:g} s (search process killed)"
         return _failure(spec, worker, store.TIMEOUT, reason, seconds)
+    if how == "stopped":
+        raise Stopped(f"{spec.path}: the batch was interrupted (search process killed)")
     if how.startswith("memory"):
         reason = f"{spec.path}: the search used more than {how.split(':')[1]} of memory (search process killed)"
         return _failure(spec, worker, store.FAILED, reason, seconds)
@@ -175,8 +182,12 @@ def _wait(pid: int, rfd: int, spec: Spec, memory_limit: int | None) -> tuple[byt
     deadline = None if spec.timeout is None else time.monotonic() + spec.timeout
     chunks: list[bytes] = []
     proc = _process(pid) if memory_limit else None
+    stopped = _stop_watch(spec.stop)
     how = ""
     while True:
+        if stopped():
+            how = "stopped"
+            break
         wait = 0.2 if deadline is None else max(0.0, min(0.2, deadline - time.monotonic()))
         ready, _, _ = select.select([rfd], [], [], wait)
         if ready:
@@ -200,6 +211,30 @@ def _wait(pid: int, rfd: int, spec: Spec, memory_limit: int | None) -> tuple[byt
         return b"", f"killed by {signal.Signals(os.WTERMSIG(status)).name}"  # a partial row is no row
     code = os.WEXITSTATUS(status)
     return (b"".join(chunks), "ok") if code == 0 else (b"", f"exit code {code}")
+
+
+def _stop_watch(name: str | None, every: float = 1.0) -> Any:
+    """A function telling whether the batch's stop Event `name` is set (asked at most every `every` s)."""
+    if name is None:
+        return lambda: False
+    try:
+        from distributed import Event
+
+        event = Event(name)
+    except Exception:  # noqa: BLE001 (outside a Dask worker: nothing can stop it but the deadline)
+        return lambda: False
+    last = [time.monotonic()]
+
+    def stopped() -> bool:
+        if time.monotonic() - last[0] < every:
+            return False
+        last[0] = time.monotonic()
+        try:
+            return bool(event.is_set())
+        except Exception:  # noqa: BLE001 (the scheduler is gone: the worker is ending too)
+            return False
+
+    return stopped
 
 
 def _kill(pid: int) -> None:
@@ -277,4 +312,4 @@ def _preload(settings: Settings) -> None:
     _PRELOADED.add(tag)
 
 
-__all__ = ["SearchCrashed", "Spec", "compute", "run", "worker_label"]
+__all__ = ["SearchCrashed", "Spec", "Stopped", "compute", "run", "worker_label"]

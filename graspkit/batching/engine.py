@@ -9,6 +9,7 @@ process kept crashing past ``retries``, becomes a ``crashed`` row; nothing else 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import os
 import sys
 import time
@@ -16,10 +17,13 @@ import uuid
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any, TextIO
 
-from graspkit.batch import store
-from graspkit.batch.task import Spec
+from graspkit.batching import store
+from graspkit.batching.task import Spec
+from graspkit.errors import GraspkitError
 
 Log = Callable[[str], None]
+#: how long to try reaching a scheduler given with --scheduler
+CONNECT_TIMEOUT = "10s"
 
 #: Dask settings of the LocalCluster graspkit starts (its workers inherit them). Dask's defaults
 #: poll for a dashboard and for debugging: the worker's statistical profiler samples every 10 ms,
@@ -51,26 +55,39 @@ def connect(client: Any = None, scheduler: str | None = None, workers: int = 0, 
         yield client
         return
     if scheduler is not None:
-        with Client(scheduler, timeout="20s") as c:
+        try:
+            c = Client(scheduler, timeout=CONNECT_TIMEOUT)
+        except (OSError, TimeoutError, ValueError, TypeError) as exc:  # refused, unreachable, not an address
+            why = " ".join(str(exc).split()) or type(exc).__name__
+            raise GraspkitError("--scheduler", f"cannot connect to the Dask scheduler {scheduler}: {why}") from None
+        with c:
             _announce(c, log)
             yield c
         return
-    import os
-
     n = workers or os.cpu_count() or 1
     # one thread per worker process for numba too (Dask's nanny already sets OMP/MKL/OPENBLAS to 1)
     environ = {**dask.config.get("distributed.nanny.pre-spawn-environ", {}), "NUMBA_NUM_THREADS": 1}
     with dask.config.set({**QUIET, "distributed.scheduler.allowed-failures": retries,
                           "distributed.nanny.pre-spawn-environ": environ}):  # fmt: skip
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                               memory_limit=memory_limit or "auto", dashboard_address=":0" if dashboard else None,
-                               silence_logs=40)  # fmt: skip
+        try:
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                   memory_limit=memory_limit or "auto", dashboard_address=":0" if dashboard else None,
+                                   silence_logs=40)  # fmt: skip
+        except RuntimeError as exc:
+            script = getattr(sys.modules.get("__main__"), "__file__", None)
+            if script is None or "failed to start" not in str(exc):
+                raise
+            raise GraspkitError(
+                script, "Dask's worker processes failed to start; a script that calls graspkit.batch must do so "
+                'under `if __name__ == "__main__":` (each worker imports the script again)',
+            ) from None
         try:
             with Client(cluster) as c:
                 _announce(c, log)
                 yield c
         finally:
-            cluster.close()
+            with contextlib.suppress(Exception):  # an interrupted close must not bury the interrupt
+                cluster.close(timeout=10)
 
 
 def _announce(client: Any, log: Log | None) -> None:
@@ -90,25 +107,39 @@ def execute(client: Any, specs: Sequence[Spec], retries: int = 2, progress: Prog
     Larger files go first (Dask `priority`): longest tasks first keeps the workers busy to the end
     instead of leaving one large mesh running alone on one worker.
     """
-    from distributed import as_completed
+    from distributed import Event, as_completed
 
-    from graspkit.batch import task
+    from graspkit.batching import task
 
+    stop = Event(f"graspkit-stop-{uuid.uuid4().hex}", client=client)
     futures = {}
-    for i, spec in enumerate(specs):
-        fut = client.submit(task.run, spec, key=f"graspkit-{spec.name}-{uuid.uuid4().hex[:12]}", pure=False,
-                            retries=retries, priority=_size(spec.path))  # fmt: skip
-        futures[fut] = i
-    rows: list[dict[str, Any] | None] = [None] * len(specs)
-    for fut in as_completed(futures):
-        i = futures[fut]
-        rows[i] = _row(fut, specs[i])
-        fut.release()
-        if on_row is not None:
-            on_row(rows[i])  # type: ignore[arg-type]
-        if progress is not None:
-            progress.update(rows[i])  # type: ignore[arg-type]
+    try:
+        for i, spec in enumerate(specs):
+            spec = dataclasses.replace(spec, stop=stop.name)
+            fut = client.submit(task.run, spec, key=f"graspkit-{spec.name}-{uuid.uuid4().hex[:12]}", pure=False,
+                                retries=retries, priority=_size(spec.path))  # fmt: skip
+            futures[fut] = i
+        rows: list[dict[str, Any] | None] = [None] * len(specs)
+        for fut in as_completed(futures):
+            i = futures[fut]
+            rows[i] = _row(fut, specs[i])
+            fut.release()
+            if on_row is not None:
+                on_row(rows[i])  # type: ignore[arg-type]
+            if progress is not None:
+                progress.update(rows[i])  # type: ignore[arg-type]
+    except BaseException:  # interrupted: searches still running on the workers stop and write nothing more
+        cancel(client, stop, list(futures))
+        raise
     return [r for r in rows if r is not None]
+
+
+def cancel(client: Any, stop: Any, futures: list[Any]) -> None:
+    """Tell running tasks to kill their searches (`task.run` watches `stop`) and drop the queued ones."""
+    with contextlib.suppress(Exception):  # the cluster may already be gone
+        stop.set()
+    with contextlib.suppress(Exception):
+        client.cancel(futures, force=True)
 
 
 def _size(path: str) -> int:

@@ -14,7 +14,6 @@ from __future__ import annotations
 import os
 import statistics
 import sys
-import types
 from collections.abc import Callable, Iterable
 from typing import Any
 
@@ -56,9 +55,9 @@ def batch(
     process dies is retried up to `retries` times. `cache_dir` shares the hierarchy cache.
     Returns a list of dicts (`store.COLUMNS`), or a pandas DataFrame with `frame`.
     """
-    from graspkit.batch import engine, store
-    from graspkit.batch import inputs as inputs_mod
-    from graspkit.batch.task import Spec
+    from graspkit.batching import engine, store
+    from graspkit.batching import inputs as inputs_mod
+    from graspkit.batching.task import Spec
 
     base = (settings or Settings()).replace(**changes)
     base.check()
@@ -73,31 +72,41 @@ def batch(
     if not jobs:
         raise GraspkitError(" ".join(map(str, inputs)) or "inputs", "no meshes found (.off .ply .obj .stl)")
     out = os.fspath(out)
-    if os.path.exists(out) and not os.path.isdir(out):
-        raise GraspkitError(out, "exists and is not a directory")
+    if client is None and scheduler is None:
+        _check_main_guard()
+    limit = _bytes(memory_limit)
     st = store.Store(out).create()
     st.sweep()  # temporary files of writers that died (a crashed or killed earlier run)
-    limit = _bytes(memory_limit)
     cache = None if cache_dir is None else os.path.abspath(os.fspath(cache_dir))
     rows: list[dict[str, Any] | None] = []
     todo: list[tuple[int, Spec]] = []
     for job in jobs:
         s = job.settings(base)
         name = store.result_name(job.path)
+        if job.problem is not None:  # a FIFO, a device, a link loop: never opened, never sent to a worker
+            rows.append(_unreadable(job, name))
+            continue
         row = st.previous(name, job.path, s, timeout, retry_failed)
         rows.append(row)
         if row is None:
             todo.append((len(rows) - 1, Spec(job.path, name, job.origin, s, st.out, timeout, cache, limit)))
     say = log or ((lambda msg: print(msg, file=sys.stderr)) if progress else (lambda msg: None))
+    for damaged in st.damaged:
+        say(f"graspkit: batch: {damaged}: not a record graspkit wrote (damaged or foreign): its mesh runs again")
     say(f"graspkit: batch: {len(jobs)} mesh(es), {len(jobs) - len(todo)} already done, {len(todo)} to run")
     if todo:
         done = [r for r in rows if r is not None]
+        n_workers = _workers(workers, len(todo), say) if client is None and scheduler is None else workers
         try:
-            with engine.connect(client, scheduler, workers, memory_limit, retries, dashboard and progress, say) as c:
+            with engine.connect(client, scheduler, n_workers, memory_limit, retries, dashboard and progress, say) as c:
                 bar = engine.Progress(len(todo), engine.slots_of(c)) if progress else None
                 fresh = engine.execute(c, [spec for _, spec in todo], retries, bar, on_row=_saver(st, done))
-        except BaseException:  # interrupted or the cluster went away: keep a summary of what finished
+        except BaseException as exc:  # interrupted or the cluster went away: keep a summary of what finished
             st.write_summary(done)
+            if isinstance(exc, KeyboardInterrupt):
+                say(f"graspkit: batch: interrupted: {len(done)} of {len(jobs)} mesh(es) done, the rest stopped; "
+                    f"{os.path.join(st.out, 'summary.csv')} lists them; run the same batch again to resume "
+                    "(finished meshes are reused)")  # fmt: skip
             raise
         for (i, _), row in zip(todo, fresh, strict=True):
             rows[i] = row
@@ -111,6 +120,43 @@ def batch(
 
         return pd.DataFrame(final, columns=list(store.COLUMNS))
     return final
+
+
+def _unreadable(job: Any, name: str) -> dict[str, Any]:
+    """The failed row of a job whose file cannot be read (see `inputs.unreadable`)."""
+    from graspkit.batching import store
+
+    return {"name": name, "path": job.path, "content_hash": "", "faces": None, "status": store.FAILED,
+            "error": job.problem, "seconds": 0.0, "worker": "", "reused": False, "key": "", "origin": job.origin}  # fmt: skip
+
+
+def _workers(asked: int, tasks: int, say: Callable[[str], None]) -> int:
+    """Worker processes of the LocalCluster: what was asked, at most one per core and per mesh to run (said once)."""
+    cores = os.cpu_count() or 1
+    n = min(asked or cores, cores, tasks)
+    if asked and asked > n:
+        say(f"graspkit: batch: --workers {asked} capped at {n} (one per core and per mesh to run; "
+            "more processes than cores only add memory)")  # fmt: skip
+    return n
+
+
+def _check_main_guard() -> None:
+    """Refuse to start a LocalCluster from a module being imported by a worker process it spawned.
+
+    Dask starts each worker with multiprocessing's spawn, which imports the calling script again
+    as ``__mp_main__``: a script that calls `graspkit.batch` at its top level, without an
+    ``if __name__ == "__main__":`` guard, would start a cluster in every worker (Dask's own error
+    is "Nanny failed to start").
+    """
+    import multiprocessing
+
+    main = sys.modules.get("__main__")
+    if multiprocessing.parent_process() is not None and getattr(main, "__name__", "") == "__mp_main__":
+        raise GraspkitError(
+            getattr(main, "__file__", None) or "graspkit.batch",
+            'graspkit.batch was called while a Dask worker imported this script; put the call under '
+            '`if __name__ == "__main__":` (worker processes import the script again)',
+        )
 
 
 def _saver(st: Any, rows: list[dict[str, Any]]) -> Callable[[dict[str, Any]], None]:
@@ -139,12 +185,12 @@ def _bytes(limit: str | int | None) -> int | None:
 
 def table(rows: list[dict[str, Any]], slowest: int = 5) -> str:
     """The final table: counts per status, share force-closed and reachable, median Q, slowest meshes."""
-    from graspkit.batch.store import OK
+    from graspkit.batching.store import OK
 
     counts: dict[str, int] = {}
     for r in rows:
         counts[r["status"]] = counts.get(r["status"], 0) + 1
-    ok = [r for r in rows if r["status"] == OK]
+    ok = [r for r in rows if r["status"] == OK]  # no-grasp rows have a result but no grasp: not in the shares
     reused = sum(bool(r.get("reused")) for r in rows)
     lines = [f"graspkit: batch: {len(rows)} mesh(es): " + ", ".join(f"{n} {s}" for s, n in sorted(counts.items()))
              + f" ({reused} reused from earlier runs)"]  # fmt: skip
@@ -164,13 +210,3 @@ def table(rows: list[dict[str, Any]], slowest: int = 5) -> str:
 
 __all__ = ["batch", "table"]
 
-
-class _CallableModule(types.ModuleType):
-    """Importing a submodule (``graspkit.batch.store``) binds ``graspkit.batch`` to this package
-    rather than the function; calling the package calls `batch`, so ``graspkit.batch(...)`` always works."""
-
-    def __call__(self, *args: Any, **kwargs: Any) -> Any:
-        return batch(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule

@@ -105,8 +105,11 @@ def batch_command(
 
     Every `graspkit run` option applies to every mesh; a manifest line can override them per
     mesh. Rerunning skips meshes whose result has the same content hash and parameters.
+    Exit code: 0 every mesh has a grasp, 3 some have none (status no-grasp), 1 some failed,
+    timed out or crashed, 2 bad options or inputs, 130 interrupted (rerun to resume).
     """
-    from graspkit.batch import batch
+    from graspkit.batching import batch
+    from graspkit.batching.store import NO_GRASP, OK
 
     values = {k: v for k, v in locals().items() if k in Settings.__dataclass_fields__ and k != "workers"}
     try:
@@ -117,5 +120,8 @@ def batch_command(
     except GraspkitError as exc:
         fail(str(exc))
         return
-    if any(r["status"] != "ok" for r in rows):
+    statuses = {r["status"] for r in rows}
+    if statuses - {OK, NO_GRASP}:
         raise typer.Exit(1)
+    if NO_GRASP in statuses:
+        raise typer.Exit(3)

@@ -9,6 +9,7 @@ against `Settings` when read, so a bad line is one error naming ``file:line`` be
 from __future__ import annotations
 
 import csv
+import io
 import json
 import os
 from collections.abc import Iterable, Sequence
@@ -22,6 +23,8 @@ from graspkit.settings import Settings
 MESH_SUFFIXES = (".off", ".ply", ".obj", ".stl")
 #: manifest formats
 CSV_SUFFIXES, JSONL_SUFFIXES = (".csv",), (".jsonl", ".ndjson", ".json")
+#: the largest manifest read (bytes)
+MANIFEST_BYTES = 256 << 20
 #: settings a manifest may not change: the batch engine owns them
 NOT_PER_MESH = ("workers", "cache", "options")
 
@@ -33,6 +36,7 @@ class Job:
     path: str
     overrides: dict[str, Any] = field(default_factory=dict)
     origin: str = ""  # "manifest.csv:3", or the path itself
+    problem: str | None = None  # why the file cannot be read (a FIFO, a device, a link loop): a failed row
 
     def settings(self, base: Settings) -> Settings:
         return base.replace(**self.overrides) if self.overrides else base
@@ -45,19 +49,39 @@ def discover(inputs: Iterable[str | os.PathLike], base: Settings | None = None) 
     for item in inputs:
         p = os.fspath(item)
         if os.path.isdir(p):
-            jobs.extend(Job(f, {}, f) for f in _walk(p))
-        elif not os.path.exists(p):
+            jobs.extend(_job(f, {}, f) for f in _walk(p))
+        elif not os.path.lexists(p):
             raise GraspkitError(p, "no such file or directory")
         elif p.lower().endswith(CSV_SUFFIXES + JSONL_SUFFIXES):
             jobs.extend(read_manifest(p, base))
         else:
-            jobs.append(Job(os.path.abspath(p), {}, p))
+            jobs.append(_job(os.path.abspath(p), {}, p))
     return _dedupe(jobs)
 
 
+def _job(path: str, overrides: dict[str, Any], origin: str) -> Job:
+    """A job, with the reason its file cannot be read when it is no regular file (checked without opening it)."""
+    return Job(path, overrides, origin, unreadable(path))
+
+
+def unreadable(path: str) -> str | None:
+    """Why `path` cannot be read as a mesh (missing, a FIFO, a device, a directory, a link loop), or None.
+
+    Only ``stat`` is used: a named pipe or a link to /dev/zero is never opened, so it cannot hang.
+    """
+    from graspkit.readers import _stat_regular
+
+    try:
+        _stat_regular(path)
+    except GraspkitError as exc:
+        return str(exc)
+    return None
+
+
 def _walk(folder: str) -> list[str]:
+    """Mesh files under `folder`, sorted; linked directories are not followed (a link loop cannot recurse)."""
     out = []
-    for root, dirs, files in os.walk(folder):
+    for root, dirs, files in os.walk(folder, followlinks=False):
         dirs[:] = sorted(d for d in dirs if not d.startswith("."))
         out.extend(os.path.abspath(os.path.join(root, f)) for f in files if f.lower().endswith(MESH_SUFFIXES))
     return sorted(out)
@@ -81,11 +105,15 @@ def _dedupe(jobs: list[Job]) -> list[Job]:
 
 def read_manifest(path: str, base: Settings) -> list[Job]:
     """The jobs of a CSV or JSON-lines manifest, each override checked (errors name file:line)."""
+    from graspkit.readers import read_bytes
+
+    data = read_bytes(path)  # a regular file only: a FIFO or device named as a manifest cannot hang the batch
+    if len(data) > MANIFEST_BYTES:
+        raise GraspkitError(path, f"manifest is {len(data)} bytes, more than the {MANIFEST_BYTES} read")
     try:
-        with open(path, encoding="utf-8", newline="") as fh:
-            text = fh.read()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise GraspkitError(path, f"cannot read the manifest: {exc}") from None
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise GraspkitError(path, f"cannot read the manifest: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     folder = os.path.dirname(os.path.abspath(path))
     rows = _csv_rows(path, text) if path.lower().endswith(CSV_SUFFIXES) else _jsonl_rows(path, text)
     jobs = []
@@ -94,6 +122,8 @@ def read_manifest(path: str, base: Settings) -> list[Job]:
         mesh = row.pop("path", None)
         if not isinstance(mesh, str) or not mesh.strip():
             raise GraspkitError(where, "no 'path'")
+        if any(ord(c) < 32 or ord(c) == 127 for c in mesh):
+            raise GraspkitError(where, f"the path {mesh!r} holds a control character (a newline?)")
         mesh = os.path.join(folder, os.path.expanduser(mesh.strip()))
         overrides = {k: v for k, v in row.items() if v is not None}
         overrides = dict(_convert(where, k, v) for k, v in overrides.items())
@@ -101,15 +131,23 @@ def read_manifest(path: str, base: Settings) -> list[Job]:
             base.replace(**overrides).check()
         except GraspkitError as exc:
             raise GraspkitError(where, str(exc)) from None
-        jobs.append(Job(os.path.abspath(mesh), overrides, where))
+        jobs.append(_job(os.path.abspath(mesh), overrides, where))
     return jobs
 
 
 def _csv_rows(path: str, text: str) -> list[tuple[int, dict[str, Any]]]:
-    reader = csv.reader(text.splitlines())
+    """The rows of a CSV manifest with their line numbers; a quoted cell may hold a newline (then refused as a path)."""
+    reader = csv.reader(io.StringIO(text, newline=""))
     header: list[str] | None = None
     out = []
-    for line, cells in enumerate(reader, start=1):
+    while True:
+        line = reader.line_num + 1
+        try:
+            cells = next(reader)
+        except StopIteration:
+            break
+        except csv.Error as exc:
+            raise GraspkitError(f"{path}:{line}", f"not valid CSV ({exc})") from None
         if not cells or all(not c.strip() for c in cells) or cells[0].lstrip().startswith("#"):
             continue
         if header is None:
@@ -132,8 +170,14 @@ def _jsonl_rows(path: str, text: str) -> list[tuple[int, dict[str, Any]]]:
             obj = json.loads(raw)
         except json.JSONDecodeError as exc:
             raise GraspkitError(f"{path}:{line}", f"not valid JSON ({exc.msg})") from None
+        except (RecursionError, ValueError) as exc:  # nested too deeply, or an integer too long to convert
+            kind = "nested too deeply" if isinstance(exc, RecursionError) else str(exc).split(";")[0]
+            raise GraspkitError(f"{path}:{line}", f"not usable JSON ({kind})") from None
         if not isinstance(obj, dict):
             raise GraspkitError(f"{path}:{line}", "each line must be a JSON object with 'path'")
+        for k, v in obj.items():
+            if not isinstance(v, str | int | float | bool) and v is not None:
+                raise GraspkitError(f"{path}:{line}", f"{k}: a value must be a string, number or boolean, got {type(v).__name__}")
         out.append((line, {_key(k): v for k, v in obj.items()}))
     return out
 
@@ -191,4 +235,4 @@ def paths_of(jobs: Sequence[Job]) -> list[str]:
     return [j.path for j in jobs]
 
 
-__all__ = ["MESH_SUFFIXES", "Job", "discover", "read_manifest"]
+__all__ = ["MESH_SUFFIXES", "Job", "discover", "read_manifest", "unreadable"]

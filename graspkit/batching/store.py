@@ -14,20 +14,28 @@ import csv
 import hashlib
 import io
 import json
+import math
 import os
 import re
+import stat
 from typing import Any
 
 from graspkit import files
+from graspkit.errors import GraspkitError
 from graspkit.files import atomic_write
 from graspkit.settings import Settings
 
 #: the summary's columns, in order
 COLUMNS = ("name", "path", "content_hash", "faces", "status", "error", "Q", "R", "objective", "force_closed",
            "reachable", "evaluations", "seconds", "cpu_seconds", "peak_mb", "worker", "reused", "key", "origin")  # fmt: skip
-#: statuses: a result was written / the input or a strategy was rejected / over --timeout /
-#: the search process or its worker died more often than the retries allow
-OK, FAILED, TIMEOUT, CRASHED = "ok", "failed", "timeout", "crashed"
+#: statuses: a result was written / a result was written but its best grasp is not force-closed and
+#: reachable (the mesh admits none the search found, e.g. a flat patch) / the input or a strategy was
+#: rejected / over --timeout / the search process or its worker died more often than the retries allow
+OK, NO_GRASP, FAILED, TIMEOUT, CRASHED = "ok", "no-grasp", "failed", "timeout", "crashed"
+#: statuses whose mesh has a result document in results/
+WITH_RESULT = (OK, NO_GRASP)
+#: the largest record file read back (bytes): anything bigger was not written by graspkit
+RECORD_BYTES = 64 << 20
 #: failures a rerun repeats by default (the others are deterministic for the same key)
 TRANSIENT = (CRASHED,)
 
@@ -41,7 +49,10 @@ def result_name(path: str) -> str:
 def content_hash(path: str) -> str:
     """SHA-256 of a file's bytes (OSError if it cannot be read)."""
     h = hashlib.sha256()
-    with open(path, "rb") as fh:
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
+    with os.fdopen(fd, "rb") as fh:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):  # a FIFO or device would never end
+            raise OSError(f"{path} is not a regular file")
         for block in iter(lambda: fh.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
@@ -71,10 +82,25 @@ class Store:
         self.out = os.path.abspath(os.fspath(out))
         self.results = os.path.join(self.out, "results")
         self.failures = os.path.join(self.out, "failures")
+        #: record files found damaged or foreign by `previous` (their meshes are recomputed)
+        self.damaged: list[str] = []
 
     def create(self) -> Store:
+        """Make DIR, results/ and failures/; GraspkitError naming DIR when they cannot be made or written."""
         for d in (self.out, self.results, self.failures):
-            os.makedirs(d, exist_ok=True)
+            if os.path.lexists(d) and not os.path.isdir(d):
+                raise GraspkitError(d, "exists and is not a directory")
+            if not os.path.isdir(d):
+                try:
+                    os.makedirs(d)
+                except OSError as exc:
+                    raise GraspkitError(d, f"cannot create the output directory ({exc.strerror or exc})") from None
+            probe = os.path.join(d, files.temp_prefix() + "probe")
+            try:  # os.access alone does not see a read-only file system, nor what root may not write
+                os.close(os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
+                os.unlink(probe)
+            except OSError as exc:
+                raise GraspkitError(d, f"the output directory is not writable ({exc.strerror or exc})") from None
         return self
 
     def sweep(self, pid: int | None = None, now: float | None = None) -> list[str]:
@@ -94,25 +120,32 @@ class Store:
         The mesh is hashed only when its size or mtime differ from what the record saw.
         """
         for record_path, is_result in ((self.result_path(name), True), (self.failure_path(name), False)):
+            if not os.path.lexists(record_path):
+                continue
             doc = _read(record_path)
             info = (doc or {}).get("batch")
-            if not isinstance(info, dict):
+            row = _reusable(doc, is_result)
+            if not isinstance(info, dict) or row is None:
+                self.damaged.append(record_path)
                 continue
             try:
                 st = os.stat(path)
                 same_file = (info.get("size"), info.get("mtime_ns")) == (st.st_size, st.st_mtime_ns)
-                digest = info["content_hash"] if same_file else content_hash(path)
+                digest = info.get("content_hash") if same_file else content_hash(path)
             except OSError:
                 return None
+            if not isinstance(digest, str):
+                self.damaged.append(record_path)
+                continue
             if info.get("key") != key(digest, settings):
                 continue
             if is_result:
-                return {**row_of_result(doc), "reused": True}
+                return {**row, "reused": True}
             if retry_failed or info.get("status") in TRANSIENT:
                 return None
-            if info.get("status") == TIMEOUT and (timeout is None or timeout > float(info.get("timeout") or 0)):
+            if info.get("status") == TIMEOUT and (timeout is None or timeout > _number(info.get("timeout"))):
                 return None
-            return {**info["row"], "reused": True}
+            return {**row, "reused": True}
         return None
 
     def write_failure(self, name: str, row: dict[str, Any], info: dict[str, Any]) -> None:
@@ -156,20 +189,89 @@ def _cell(value: Any) -> Any:
 
 
 def _read(path: str) -> dict[str, Any] | None:
+    """The JSON object in record file `path`, or None when it is not one graspkit could have written.
+
+    Only a regular file is read (a FIFO or a link to /dev/zero left in DIR is never opened
+    blocking, nor read past `RECORD_BYTES`); deep nesting, huge integers and NaN are refused.
+    """
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_NOFOLLOW", 0)
     try:
-        with open(path, encoding="utf-8") as fh:
-            doc = json.load(fh)
-    except (OSError, ValueError):
+        fd = os.open(path, flags)
+    except OSError:
+        return None
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode) or st.st_size > RECORD_BYTES:
+            return None
+        with os.fdopen(fd, "rb", closefd=False) as fh:
+            data = fh.read(RECORD_BYTES + 1)
+    except OSError:
+        return None
+    finally:
+        os.close(fd)
+    try:
+        doc = json.loads(data.decode("utf-8"), parse_constant=_no_constant)
+    except (ValueError, RecursionError, UnicodeDecodeError):
         return None
     return doc if isinstance(doc, dict) else None
 
 
+def _no_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not a number graspkit writes")
+
+
+def _number(value: Any) -> float:
+    """A finite number read from a record (ValueError otherwise)."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ValueError(f"not a finite number: {value!r}")
+    return float(value)
+
+
+def _reusable(doc: dict[str, Any] | None, is_result: bool) -> dict[str, Any] | None:
+    """The summary row a record stands for, or None when the record is damaged (the mesh is recomputed)."""
+    if doc is None:
+        return None
+    try:
+        if is_result:
+            return row_of_result(doc)
+        info = doc["batch"]
+        row = dict(info["row"])
+        if row.get("status") not in (FAILED, TIMEOUT, CRASHED) or not isinstance(row.get("error"), str):
+            return None
+        if info.get("status") == TIMEOUT:
+            _number(info.get("timeout"))
+        return row
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError):
+        return None
+
+
+def status_of(grasp: dict[str, Any]) -> tuple[str, str]:
+    """(status, error) of a result's best grasp: ``ok``, or ``no-grasp`` with the reason."""
+    if grasp["force_closed"] and grasp["reachable"]:
+        return OK, ""
+    if not grasp["force_closed"]:
+        return NO_GRASP, "no force-closed grasp found"
+    return NO_GRASP, f"no reachable force-closed grasp found (best R {float(grasp['reachability']):.3g})"
+
+
 def row_of_result(doc: dict[str, Any]) -> dict[str, Any]:
-    """The summary row of a batch result document."""
+    """The summary row of a batch result document (KeyError, TypeError or ValueError if it is damaged)."""
     g, info = doc["grasp"], doc["batch"]
+    status, error = status_of(g)
+    infeasible = doc.get("infeasible")
+    if not g["force_closed"] and isinstance(infeasible, dict) and isinstance(infeasible.get("reason"), str):
+        error = infeasible["reason"]
+    for k in ("quality", "reachability", "objective"):
+        _number(g[k])
+    for k in ("name", "path", "content_hash", "key", "worker"):
+        if not isinstance(info[k], str):
+            raise TypeError(k)
+    faces = doc["mesh"]["faces_per_level"][0]
+    if isinstance(faces, bool) or not isinstance(faces, int) or faces < 1:
+        raise ValueError("faces")
     return {
         "name": info["name"], "path": info["path"], "content_hash": info["content_hash"],
-        "faces": doc["mesh"]["faces_per_level"][0], "status": OK, "error": "", "Q": g["quality"],
+        "faces": faces, "status": status, "error": error, "Q": g["quality"],
         "R": g["reachability"], "objective": g["objective"], "force_closed": g["force_closed"],
         "reachable": g["reachable"], "evaluations": doc["evaluations"], "seconds": info["seconds"],
         "cpu_seconds": info.get("cpu_seconds"), "peak_mb": info.get("peak_mb"),
@@ -177,4 +279,5 @@ def row_of_result(doc: dict[str, Any]) -> dict[str, Any]:
     }  # fmt: skip
 
 
-__all__ = ["COLUMNS", "CRASHED", "FAILED", "OK", "TIMEOUT", "Store", "content_hash", "key", "result_name"]
+__all__ = ["COLUMNS", "CRASHED", "FAILED", "NO_GRASP", "OK", "TIMEOUT", "Store", "content_hash", "key", "result_name",
+           "status_of"]
