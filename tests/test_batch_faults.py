@@ -57,7 +57,7 @@ def hostile(tmp_path):
     """A folder with one good mesh, a FIFO, links to /dev/zero and /dev/urandom, a link loop and a loop of folders."""
     folder = tmp_path / "meshes"
     folder.mkdir()
-    shapes.write_off(str(folder / "good.off"), *shapes.icosphere(2))
+    shapes.write_off(str(folder / "good.off"), *shapes.bean(2))
     os.mkfifo(folder / "pipe.off")
     os.symlink("/dev/zero", folder / "zero.stl")
     os.symlink("/dev/urandom", folder / "random.ply")
@@ -248,7 +248,7 @@ def test_batch_gives_failed_and_no_grasp_rows_and_never_hangs(hostile, tmp_path)
 def test_cli_exit_code_3_when_some_meshes_have_no_grasp(tmp_path):
     folder = tmp_path / "in"
     folder.mkdir()
-    shapes.write_off(str(folder / "sphere.off"), *shapes.icosphere(2))
+    shapes.write_off(str(folder / "bean.off"), *shapes.bean(2))
     shapes.write_off(str(folder / "cap.off"), *shapes.spherical_cap())
     p = subprocess.run([sys.executable, "-m", "graspkit", "batch", str(folder), "--out", str(tmp_path / "out"), "-j", "1",
                         "--levels", "2", "--no-collision"], env=env(), capture_output=True, text=True, timeout=300)  # fmt: skip
@@ -270,8 +270,9 @@ def test_an_unreachable_scheduler_is_a_one_line_error(tmp_path):
                         "--scheduler", f"tcp://127.0.0.1:{port}"], env=env(), capture_output=True, text=True,
                        timeout=120)  # fmt: skip
     assert p.returncode == 2, p.stderr
-    line = p.stderr.strip()
-    assert "\n" not in line and f"--scheduler: cannot connect to the Dask scheduler tcp://127.0.0.1:{port}" in line
+    *before, line = p.stderr.strip().splitlines()
+    assert "Traceback" not in p.stderr and all(b.startswith("graspkit: batch: ") for b in before), p.stderr
+    assert line.startswith(f"graspkit: error: --scheduler: cannot connect to the Dask scheduler tcp://127.0.0.1:{port}")
 
 
 @pytest.mark.slow

@@ -11,6 +11,7 @@ Only paths and settings travel through the scheduler, never mesh arrays.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import select
@@ -39,6 +40,10 @@ class Spec:
     cache_dir: str | None = None  # hierarchy cache directory shared by the workers
     memory_limit: int | None = None  # bytes of the search process; None: the Dask worker's limit
     stop: str | None = None  # name of the batch's Dask Event: once set, the search is killed (an interrupt)
+
+
+#: the key of the message a search process that raised sends before it exits
+CRASH = "graspkit-search-crashed"
 
 
 class SearchCrashed(RuntimeError):
@@ -80,7 +85,9 @@ def run(spec: Spec) -> dict[str, Any]:
     if how.startswith("memory"):
         reason = f"{spec.path}: the search used more than {how.split(':')[1]} of memory (search process killed)"
         return _failure(spec, worker, store.FAILED, reason, seconds)
-    raise SearchCrashed(f"{spec.path}: the search process died ({how}; out of memory or killed) on {worker}")
+    if how.startswith(("killed by", "exit code")):
+        raise SearchCrashed(f"{spec.path}: the search process died ({how}; out of memory or killed) on {worker}")
+    raise SearchCrashed(f"{spec.path}: the search process failed on {worker}: {how}")
 
 
 def compute(spec: Spec, worker: str) -> dict[str, Any]:
@@ -171,8 +178,10 @@ def _child(spec: Spec, worker: str, wfd: int) -> None:
         view = memoryview(data)
         while view:
             view = view[os.write(wfd, view) :]
-    except BaseException:  # noqa: BLE001 (the parent reports a silent child as a crash)
+    except BaseException as exc:  # noqa: BLE001 (the parent reports it as a crash, with this reason)
         code = 1
+        with contextlib.suppress(BaseException):
+            os.write(wfd, json.dumps({CRASH: _one_line(f"{type(exc).__name__}: {exc}")}).encode())
     finally:
         os._exit(code)
 
@@ -210,7 +219,12 @@ def _wait(pid: int, rfd: int, spec: Spec, memory_limit: int | None) -> tuple[byt
     if os.WIFSIGNALED(status):
         return b"", f"killed by {signal.Signals(os.WTERMSIG(status)).name}"  # a partial row is no row
     code = os.WEXITSTATUS(status)
-    return (b"".join(chunks), "ok") if code == 0 else (b"", f"exit code {code}")
+    if code == 0:
+        return b"".join(chunks), "ok"
+    try:
+        return b"", str(json.loads(b"".join(chunks))[CRASH])
+    except (ValueError, KeyError, TypeError):
+        return b"", f"exit code {code}"
 
 
 def _stop_watch(name: str | None, every: float = 1.0) -> Any:
