@@ -101,8 +101,11 @@ def test_batch_isolates_failures_survives_a_killed_worker_and_resumes(dataset, c
     assert set(got) == {*GOOD, "bad", "slow"}
     for name in GOOD:
         row = got[name]
-        assert row["status"] == "ok", row
+        assert row["status"] in ("ok", "no-grasp"), row
         res = Result.from_json(out / "results" / f"{row['name']}.json")  # complete and checked
+        # ok exactly when the best grasp is force-closed and reachable (a sphere has no grasp within r = 0.5)
+        assert row["status"] == ("ok" if res.grasp.force_closed and res.grasp.reachable else "no-grasp"), row
+        assert (row["status"] == "ok") == (name not in ("sphere", "sphere3")), row
         assert res.doc["batch"]["content_hash"] == store.content_hash(row["path"])
         assert res.grasp.quality == pytest.approx(row["Q"])
     assert got["bad"]["status"] == "failed" and "bad.off" in got["bad"]["error"] and "OFF" in got["bad"]["error"]
