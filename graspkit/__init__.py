@@ -30,7 +30,7 @@ _EXPORTS = {
     "sample": "graspkit.api",
     "close": "graspkit.api",
     "default_mesh": "graspkit.api",
-    "batch": "graspkit.batch",
+    "batch": "graspkit.batching",
     "Settings": "graspkit.settings",
     "Result": "graspkit.result",
     "Grasp": "graspkit.result",
@@ -45,7 +45,7 @@ _EXPORTS = {
 
 if TYPE_CHECKING:  # the same names, for type checkers (tests/test_package.py checks they match _EXPORTS)
     from graspkit.api import close, default_mesh, load, sample, synthesize
-    from graspkit.batch import batch
+    from graspkit.batching import batch
     from graspkit.errors import GraspkitError, MeshNotFound, MissingExtra
     from graspkit.mesh import Mesh
     from graspkit.multilevel import Run

@@ -21,7 +21,7 @@ import pytest
 
 import graspkit
 from graspkit import files, shapes
-from graspkit.batch import inputs, store
+from graspkit.batching import inputs, store
 from graspkit.errors import GraspkitError
 from graspkit.result import Result
 
@@ -101,8 +101,11 @@ def test_batch_isolates_failures_survives_a_killed_worker_and_resumes(dataset, c
     assert set(got) == {*GOOD, "bad", "slow"}
     for name in GOOD:
         row = got[name]
-        assert row["status"] == "ok", row
+        assert row["status"] in ("ok", "no-grasp"), row
         res = Result.from_json(out / "results" / f"{row['name']}.json")  # complete and checked
+        # ok exactly when the best grasp is force-closed and reachable (a sphere has no grasp within r = 0.5)
+        assert row["status"] == ("ok" if res.grasp.force_closed and res.grasp.reachable else "no-grasp"), row
+        assert (row["status"] == "ok") == (name not in ("sphere", "sphere3")), row
         assert res.doc["batch"]["content_hash"] == store.content_hash(row["path"])
         assert res.grasp.quality == pytest.approx(row["Q"])
     assert got["bad"]["status"] == "failed" and "bad.off" in got["bad"]["error"] and "OFF" in got["bad"]["error"]
@@ -184,7 +187,7 @@ def test_sweep_removes_only_temporary_files_of_writers_that_are_gone(tmp_path):
 
 
 def test_a_search_killed_mid_write_leaves_no_temporary_file(tmp_path, monkeypatch):
-    from graspkit.batch import task
+    from graspkit.batching import task
 
     mesh = tmp_path / "m.off"
     shapes.write_off(str(mesh), *shapes.bean(2))
@@ -360,7 +363,7 @@ class Crash:
 
 
 def test_task_turns_a_plugin_exception_into_a_row_and_a_dead_search_into_a_retryable_error(tmp_path):
-    from graspkit.batch import task
+    from graspkit.batching import task
 
     mesh = tmp_path / "m.off"
     shapes.write_off(str(mesh), *shapes.bean(2))
@@ -398,7 +401,7 @@ class RecordsThreads:
 
 
 def test_the_search_process_is_single_threaded(tmp_path):
-    from graspkit.batch import task
+    from graspkit.batching import task
 
     mesh = tmp_path / "m.off"
     shapes.write_off(str(mesh), *shapes.bean(2))
