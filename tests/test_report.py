@@ -217,23 +217,26 @@ def test_cli_run_with_report(tmp_path):
     assert (tmp_path / "rep" / "index.html").exists()
 
 
-def test_publish_swaps_an_existing_report_whole_and_keeps_other_files(tmp_path):
+def test_publish_swaps_an_existing_report_whole_and_refuses_other_files(tmp_path):
+    from graspkit.errors import GraspkitError
     from graspkit.report import publish
 
     out = tmp_path / "rep"
     out.mkdir()
     (out / "grasp_1.png").write_text("old image")
-    (out / "index.html").write_text("old index")
-    (out / "notes.txt").write_text("the user's own file")
+    (out / "index.html").write_text("<title>graspkit report: old</title>")
     new = tmp_path / ".graspkit-report-x"
     new.mkdir()
     (new / "grasp_1.png").write_text("new image")
     (new / "index.html").write_text("new index")
     publish(str(new), str(out), ["grasp_1.png", "index.html"])
     assert (out / "grasp_1.png").read_text() == "new image" and (out / "index.html").read_text() == "new index"
-    assert (out / "notes.txt").read_text() == "the user's own file"
     assert sorted(p.name for p in new.iterdir()) == ["grasp_1.png", "index.html"]  # the old report, for cleanup
     assert (new / "grasp_1.png").read_text() == "old image"
+    (out / "notes.txt").write_text("the user's own file")
+    with pytest.raises(GraspkitError, match=r"notes\.txt"):
+        publish(str(new), str(out), ["grasp_1.png", "index.html"])
+    assert (out / "notes.txt").read_text() == "the user's own file" and (out / "grasp_1.png").read_text() == "new image"
 
 
 def test_stale_report_folders_of_dead_processes_are_removed(tmp_path):

@@ -54,6 +54,13 @@ from graspkit.settings import Settings
 # --------------------------------------------------------------------------- run
 
 
+def closed_stdout_is_a_sink() -> None:
+    """A closed standard output (``>&-``) leaves ``sys.stdout`` None: make it a sink so the
+    summary and the exit's flush work, after `check_output` has refused ``--json -`` on it."""
+    if sys.stdout is None:
+        sys.stdout = open(os.devnull, "w", encoding="utf-8")  # noqa: SIM115 (lives as long as the process)
+
+
 @app.command()
 def run(
     mesh: MeshArg = None,
@@ -102,6 +109,7 @@ def run(
     try:
         settings = settings_from(opt, no_collision=no_collision, no_cache=no_cache, **values)
         check_output(json_out, (path,))
+        closed_stdout_is_a_sink()
         check_report(report_dir, renderer)
         if (
             json_out not in (None, "-")
@@ -113,6 +121,7 @@ def run(
     except GraspkitError as exc:
         if interrupted(exc):  # Ctrl-C inside a C extension's import surfaces as another error
             raise KeyboardInterrupt from None
+        closed_stdout_is_a_sink()
         fail(str(exc))
         return
     if json_out is not None:
@@ -260,10 +269,12 @@ def sample(
     path = str(mesh) if mesh is not None else api.default_mesh()
     try:
         check_output(json_out, (path,))
+        closed_stdout_is_a_sink()
         settings = settings_from(contacts=contacts, mu=mu, cone_edges=cone_edges, reach=reach, alpha=alpha,
                                  seed=seed, exhaustive=exhaustive)  # fmt: skip
         res = api.sample(path, settings, samples=samples, batches=batches, log=None if quiet else echo_err)
     except GraspkitError as exc:
+        closed_stdout_is_a_sink()
         fail(str(exc))
         return
     if json_out is not None:
@@ -309,11 +320,13 @@ def close(
     path = str(mesh) if mesh is not None else api.default_mesh()
     try:
         check_output(json_out, (path,))
+        closed_stdout_is_a_sink()
         settings = settings_from(opt, no_collision=True, contacts=contacts, mu=mu, cone_edges=cone_edges, reach=reach,
                                  alpha=alpha, levels=levels, top_faces=top_faces, init=init, seed=seed,
                                  restarts=restarts)  # fmt: skip
         res = api.close(path, settings, approach=approach)
     except GraspkitError as exc:
+        closed_stdout_is_a_sink()
         fail(str(exc))
         return
     if json_out is not None:

@@ -1,13 +1,19 @@
-"""Writing a report whole or not at all: built in a temporary directory, then swapped into place."""
+"""Writing a report whole or not at all: built in a temporary directory, then swapped into place.
+
+The report directory may be new, empty (it is kept and filled) or a previous report (swapped
+whole); one holding anything graspkit did not write is refused before any work, and a link is
+followed to its directory, never replaced (`graspkit.files`).
+"""
 
 from __future__ import annotations
 
 import os
-import shutil
+import re
 import tempfile
 from collections.abc import Callable
 from typing import Any
 
+from graspkit import files
 from graspkit import render as rd
 from graspkit.errors import GraspkitError
 from graspkit.hierarchy import Hierarchy
@@ -27,15 +33,16 @@ def write(
     log: Callable[[str], None] = lambda msg: None,
 ) -> Report:
     """Write the report into `out_dir` (created if needed) atomically: all files or none."""
-    check_out_dir(out_dir)
+    real = check_out_dir(out_dir)
     if renderer != "auto" and renderer not in rd.available():
         raise GraspkitError(
             "--renderer", f"unknown renderer {renderer!r}; available: auto, {', '.join(rd.available())}"
         )
-    parent = os.path.dirname(os.path.abspath(out_dir))
+    parent = os.path.dirname(os.path.abspath(real))
     remove_stale(parent)
-    tmp = tempfile.mkdtemp(prefix=f".graspkit-report-{os.getpid()}-", dir=parent)
+    tmp = ""
     try:
+        tmp = tempfile.mkdtemp(prefix=f".graspkit-report-{os.getpid()}-", dir=parent)
         report = Report(out_dir)
         jobs = build_jobs(doc, hierarchy, width, height, report)
         images = render_jobs(jobs, renderer, report, log)
@@ -58,85 +65,72 @@ def write(
         report.files.append("index.html")
         publish(tmp, out_dir, report.files)
     finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+        if tmp:
+            files.remove_owned(tmp, owned)
     return report
+
+
+#: the names a report's files have (`figures.build_jobs`, `plots.plots`, `html.index_html`)
+_NAMES = re.compile(r"(grasp|path|landscape)_\d+\.png|(hierarchy|objective|evaluations|steps)\.png|index\.html")
+#: what index.html of a graspkit report starts with (html.index_html)
+_PAGE = b"<title>graspkit report:"
+
+
+def owned(path: str) -> bool:
+    """Whether `path` in a report directory is a file a graspkit report writes: a report's PNG, or
+    its index.html (which must be graspkit's page), or a temporary file of graspkit's."""
+    name = os.path.basename(path)
+    if os.path.islink(path) or not os.path.isfile(path):
+        return False
+    if name.startswith(files.TEMP_PREFIX):
+        return True
+    if _NAMES.fullmatch(name) is None:
+        return False
+    if name != "index.html":
+        return True
+    try:
+        with open(path, "rb") as fh:
+            return _PAGE in fh.read(4096)
+    except OSError:
+        return False
 
 
 def remove_stale(parent: str) -> None:
     """Delete the temporary report directories in `parent` left by graspkit processes that died
-    (killed while building a report); their names carry the process id."""
-    import re
-
+    (killed while building a report); their names carry the process id. Only a report's own
+    files are deleted: a directory holding anything else stays."""
     try:
         names = os.listdir(parent)
     except OSError:
         return
     for name in names:
         match = re.fullmatch(r"\.graspkit-report-(\d+)-.+", name)
-        if match is None:
+        if match is None or os.path.islink(os.path.join(parent, name)):
             continue
         try:
             os.kill(int(match.group(1)), 0)
             continue  # still running: not ours to remove
         except ProcessLookupError:
-            shutil.rmtree(os.path.join(parent, name), ignore_errors=True)
+            files.remove_owned(os.path.join(parent, name), owned)
         except (PermissionError, OverflowError):
             continue
 
 
-def check_out_dir(out_dir: str) -> None:
-    """Fail before any work if the report directory cannot be made or written."""
-    parent = os.path.dirname(os.path.abspath(out_dir))
-    if os.path.exists(out_dir) and not os.path.isdir(out_dir):
-        raise GraspkitError(out_dir, "exists and is not a directory")
-    if not os.path.isdir(parent):
-        raise GraspkitError(out_dir, "parent directory does not exist")
-    target = out_dir if os.path.isdir(out_dir) else parent
-    if not os.access(target, os.W_OK):
-        raise GraspkitError(out_dir, "directory is not writable")
+def check_out_dir(out_dir: str) -> str:
+    """Fail before any work if the report directory cannot be made or written, or holds files
+    graspkit did not write; the real directory (a link followed) the report goes to."""
     if not out_dir or len(os.path.basename(os.path.abspath(out_dir))) > 200:
         raise GraspkitError(out_dir or "--report", "empty or too long a directory name")
-    try:  # the report is built in a temporary directory beside it: prove that works now
-        os.rmdir(tempfile.mkdtemp(prefix=".graspkit-probe-", dir=parent))
-    except OSError as exc:
-        raise GraspkitError(out_dir, f"cannot write beside it in {parent}: {exc.strerror}") from None
+    return files.check_output_dir(out_dir, "--report", owned)
 
 
-def publish(tmp: str, out_dir: str, files: list[str]) -> None:
-    """Put the finished report in place whole: a new directory is renamed into place; an existing
-    one is swapped with it in one atomic exchange (Linux renameat2; else two renames), then the
-    files of the old directory that are not part of the report are moved back and the rest goes.
-    A kill at any moment leaves either the old report or the new one at `out_dir`, never a mix."""
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it private; a report directory is not
-    if not os.path.exists(out_dir):
-        os.replace(tmp, out_dir)
-        os.makedirs(tmp, exist_ok=True)  # so the caller's cleanup has something to remove
-        return
-    if not _exchange(tmp, out_dir):
-        aside = tempfile.mkdtemp(prefix=".graspkit-old-", dir=os.path.dirname(os.path.abspath(out_dir)))
-        os.rmdir(aside)
-        os.rename(out_dir, aside)
-        os.rename(tmp, out_dir)
-        os.rename(aside, tmp)
-    ours = set(files)
-    for name in os.listdir(tmp):  # `tmp` now holds the old directory: keep what is not the report's
-        if name not in ours and not os.path.exists(os.path.join(out_dir, name)):
-            os.replace(os.path.join(tmp, name), os.path.join(out_dir, name))
-
-
-def _exchange(a: str, b: str) -> bool:
-    """Atomically swap two paths (renameat2 with RENAME_EXCHANGE); False where unsupported."""
-    import ctypes
-    import sys
-
-    if not sys.platform.startswith("linux"):
-        return False
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        renameat2 = libc.renameat2
-    except (OSError, AttributeError):
-        return False
-    at_fdcwd, rename_exchange = -100, 2
-    return renameat2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0
+def publish(tmp: str, out_dir: str, names: list[str]) -> None:
+    """Put the finished report in `tmp` in place at `out_dir` whole (`files.publish_dir`): a new
+    directory is renamed into place, an empty one filled, a previous report swapped with it in one
+    atomic exchange (its files are then left in `tmp` for the caller to remove). A directory that
+    holds anything else is refused, and a kill at any moment leaves the old report or the new one
+    at `out_dir`, never a mix. `names` are the report's files (all in `tmp`)."""
+    missing = [n for n in names if not os.path.isfile(os.path.join(tmp, n))]
+    if missing:
+        raise GraspkitError(out_dir, f"report incomplete: {', '.join(missing)} not written")
+    files.publish_dir(tmp, out_dir, owned)

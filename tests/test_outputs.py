@@ -1,0 +1,252 @@
+"""Output paths with real files, links and signals: nothing graspkit did not write is replaced or
+removed, links are never replaced, errors that would show after the search are refused before it,
+and an interrupted write leaves no temporary files."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from graspkit import files
+from graspkit.errors import GraspkitError
+from graspkit.report import check_out_dir, publish, remove_stale
+from graspkit.shapes import bean, write_off
+
+HAS_VTK = importlib.util.find_spec("vtk") is not None
+ROOT = os.geteuid() == 0 if hasattr(os, "geteuid") else False
+FAST = ["--levels", "1", "--top-faces", "60", "--workers", "1", "--no-collision"]
+
+
+def cli(*args: str, timeout: float = 300, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "graspkit", *args], capture_output=True, text=True,
+                          timeout=timeout, **kw)  # fmt: skip
+
+
+@pytest.fixture
+def mesh(tmp_path):
+    path = tmp_path / "bean.off"
+    write_off(str(path), *bean(1))
+    return str(path)
+
+
+@pytest.fixture
+def secrets(tmp_path):
+    """A ~/.ssh-like directory of the user's files, and what it holds."""
+    d = tmp_path / "ssh"
+    d.mkdir()
+    (d / "id_rsa").write_text("PRIVATE KEY")
+    (d / "config").write_text("Host *")
+    return d, {"id_rsa": "PRIVATE KEY", "config": "Host *"}
+
+
+def contents(d) -> dict[str, str]:
+    return {p.name: p.read_bytes().decode(errors="replace") for p in sorted(d.iterdir())}
+
+
+def one_line_error(proc: subprocess.CompletedProcess, needle: str) -> None:
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0] and "Traceback" not in proc.stderr, proc.stderr
+    assert "best grasp" not in proc.stdout  # refused before the search, not after it
+
+
+def no_temporaries(d) -> None:
+    left = [p.name for p in d.iterdir() if p.name.startswith(".graspkit")]
+    assert not left, left
+
+
+# ---------------------------------------------------------------- report directories
+
+
+def test_report_into_a_link_to_the_users_directory_is_refused_and_nothing_moves(tmp_path, mesh, secrets):
+    d, held = secrets
+    link = tmp_path / "link"
+    link.symlink_to(d)
+    proc = cli("run", mesh, *FAST, "--report", str(link))
+    one_line_error(proc, "holds files graspkit did not write")
+    assert link.is_symlink() and os.readlink(link) == str(d)
+    assert contents(d) == held
+    no_temporaries(tmp_path)
+
+
+def test_report_check_refuses_a_non_empty_directory_a_file_and_a_dangling_link(tmp_path, secrets):
+    d, held = secrets
+    with pytest.raises(GraspkitError, match=r"config, id_rsa"):
+        check_out_dir(str(d))
+    (tmp_path / "f").write_text("x")
+    with pytest.raises(GraspkitError, match="not a directory"):
+        check_out_dir(str(tmp_path / "f"))
+    (tmp_path / "dangling").symlink_to(tmp_path / "nowhere")
+    with pytest.raises(GraspkitError, match="does not exist"):
+        check_out_dir(str(tmp_path / "dangling"))
+    assert not (tmp_path / "nowhere").exists() and contents(d) == held
+    index = d / "index.html"
+    index.write_text("<html>the user's page</html>")  # a report's name, not graspkit's page
+    (d / "id_rsa").unlink()
+    (d / "config").unlink()
+    with pytest.raises(GraspkitError, match="index.html"):
+        check_out_dir(str(d))
+
+
+def _fake_report(tmp: str, text: str) -> list[str]:
+    os.makedirs(tmp, exist_ok=True)
+    for name in ("grasp_1.png", "index.html"):
+        with open(os.path.join(tmp, name), "w") as fh:
+            fh.write(f"<title>graspkit report: {text}</title>" if name == "index.html" else text)
+    return ["grasp_1.png", "index.html"]
+
+
+def test_publish_through_a_link_fills_its_directory_and_keeps_the_link(tmp_path):
+    real = tmp_path / "real"
+    real.mkdir()
+    inode = real.stat().st_ino
+    link = tmp_path / "latest"
+    link.symlink_to(real)
+    tmp = str(tmp_path / ".graspkit-report-1-a")
+    publish(tmp, str(link), _fake_report(tmp, "first"))
+    assert link.is_symlink() and real.stat().st_ino == inode  # the user's empty directory is kept
+    assert (real / "grasp_1.png").read_text() == "first"
+    tmp2 = str(tmp_path / ".graspkit-report-1-b")
+    publish(tmp2, str(link), _fake_report(tmp2, "second"))
+    assert link.is_symlink() and (link / "grasp_1.png").read_text() == "second"
+    assert (tmp_path / ".graspkit-report-1-b" / "grasp_1.png").read_text() == "first"  # the old one, to remove
+
+
+def test_stale_report_directories_lose_only_graspkit_files(tmp_path):
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    stale = tmp_path / f".graspkit-report-{dead.pid}-abc"
+    _fake_report(str(stale), "old")
+    (stale / "notes.txt").write_text("somebody's")
+    remove_stale(str(tmp_path))
+    assert sorted(p.name for p in stale.iterdir()) == ["notes.txt"]
+    (stale / "notes.txt").unlink()
+    _fake_report(str(stale), "old")
+    remove_stale(str(tmp_path))
+    assert not stale.exists()
+
+
+# ---------------------------------------------------------------- result files
+
+
+def test_json_through_links_and_over_foreign_files(tmp_path, mesh):
+    victim = tmp_path / "authorized_keys"
+    victim.write_text("ssh-ed25519 AAAA")
+    link = tmp_path / "out.json"
+    link.symlink_to(victim)
+    one_line_error(cli("run", mesh, *FAST, "--json", str(link)), "was not written by graspkit")
+    assert link.is_symlink() and victim.read_text() == "ssh-ed25519 AAAA"
+    one_line_error(cli("run", mesh, *FAST, "--json", str(victim)), "was not written by graspkit")
+    assert victim.read_text() == "ssh-ed25519 AAAA"
+    dangling = tmp_path / "dangling.json"
+    dangling.symlink_to(tmp_path / "elsewhere.json")
+    one_line_error(cli("run", mesh, *FAST, "--json", str(dangling)), "does not exist")
+    assert not (tmp_path / "elsewhere.json").exists()
+    # a link to graspkit's own result: the result it points at is replaced, the link stays
+    target = tmp_path / "r.json"
+    target.write_text(json.dumps({"schema": "graspkit.result/1"}))
+    good = tmp_path / "good.json"
+    good.symlink_to(target)
+    proc = cli("run", mesh, *FAST, "--json", str(good), "-q")
+    assert proc.returncode == 0, proc.stderr
+    assert good.is_symlink() and json.loads(target.read_text())["grasp"]["faces"]
+    no_temporaries(tmp_path)
+
+
+@pytest.mark.parametrize(
+    ("name", "needle"),
+    [
+        ("x" * 300 + ".json", "file name too long"),
+        ("sub/", "ends with '/'"),
+        ("new.json/", "ends with '/'"),
+        ("adir", "is a directory"),
+        ("missing/r.json", "output directory does not exist"),
+    ],
+)
+def test_json_errors_are_refused_before_the_search(tmp_path, mesh, name, needle):
+    (tmp_path / "adir").mkdir()
+    (tmp_path / "sub").mkdir()
+    start = time.monotonic()
+    proc = cli("run", mesh, "--levels", "1", "--top-faces", "60", "--restarts", "400", "--json", f"{tmp_path}/{name}")
+    one_line_error(proc, needle)
+    assert "run 1" not in proc.stderr, proc.stderr  # no run started
+    assert time.monotonic() - start < 120
+    no_temporaries(tmp_path)
+
+
+@pytest.mark.skipif(ROOT, reason="running as root: permissions do not stop root from writing")
+def test_json_and_report_in_a_read_only_directory(tmp_path, mesh):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    try:
+        one_line_error(cli("run", mesh, *FAST, "--json", str(ro / "r.json")), "not writable")
+        one_line_error(cli("run", mesh, *FAST, "--report", str(ro / "rep")), "not writable")
+    finally:
+        ro.chmod(0o755)
+
+
+def test_a_closed_stdout_is_a_one_line_error(mesh):
+    proc = subprocess.run([sys.executable, "-m", "graspkit", "run", mesh, *FAST, "--json", "-"],
+                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, timeout=300,
+                          preexec_fn=lambda: os.close(1))  # fmt: skip
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.strip() == "graspkit: error: --json: standard output is closed; give a file name instead of '-'"
+
+
+def test_atomic_write_interrupted_keeps_the_old_file_and_no_temporary(tmp_path):
+    target = tmp_path / "r.json"
+    target.write_text("old")
+
+    def write(fh):
+        fh.write("half")
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        files.atomic_write(target, write)
+    assert target.read_text() == "old"
+    no_temporaries(tmp_path)
+    os.mkfifo(tmp_path / "fifo")
+    with pytest.raises(GraspkitError, match="not a regular file"):
+        files.atomic_write(tmp_path / "fifo", lambda fh: fh.write("x"))
+    no_temporaries(tmp_path)
+
+
+@pytest.mark.skipif(not HAS_VTK, reason="VTK is not installed: pip install 'graspkit[osmesa]'")
+def test_ctrl_c_while_a_report_is_written_leaves_the_old_report_and_no_temporaries(tmp_path, mesh):
+    rep = tmp_path / "rep"
+    rep.mkdir()
+    tmp = str(tmp_path / ".graspkit-report-1-x")
+    publish(tmp, str(rep), _fake_report(tmp, "old"))
+    files.remove_owned(tmp, lambda p: True)
+    before = contents(rep)
+    proc = subprocess.Popen([sys.executable, "-m", "graspkit", "run", mesh, *FAST, "--report", str(rep),
+                             "--renderer", "osmesa", "--width", "160", "--height", "120", "-q"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline and proc.poll() is None:
+            if any(p.name.startswith(".graspkit-report-") for p in tmp_path.iterdir()):
+                break
+            time.sleep(0.02)
+        assert proc.poll() is None, "the run ended before its report was started"
+        time.sleep(0.3)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    no_temporaries(tmp_path)
+    if proc.returncode == 130:
+        assert "interrupted" in err and "Traceback" not in err, err
+        assert contents(rep) == before
+    else:  # the report was finished before the signal arrived: then it is the new one, whole
+        assert proc.returncode == 0, err
+        assert "grasp_1.png" in contents(rep) and "landscape_1.png" in contents(rep)
