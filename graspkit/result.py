@@ -1,17 +1,24 @@
-"""The machine-readable result (schema graspkit.result/1) and its atomic writing."""
+"""The machine-readable result (schema graspkit.result/1): building it, writing it atomically and
+reading it back validated (`read_document`)."""
 
 from __future__ import annotations
 
 import copy
+import functools
 import json
+import math
 import os
+import re
+import stat
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from importlib import resources
 from typing import Any
 
 import numpy as np
 
+from graspkit.errors import GraspkitError
 from graspkit.files import atomic_write
 from graspkit.hierarchy import Hierarchy
 from graspkit.mesh import Mesh
@@ -149,9 +156,230 @@ def write_json(doc: dict[str, Any], target: str) -> None:
     """Write to `target` ('-' for stdout) atomically: a temporary file renamed into place."""
     text = json.dumps(doc, indent=2)
     if target == "-":
+        if sys.stdout is None or getattr(sys.stdout, "closed", False):
+            raise GraspkitError("--json", "standard output is closed; give a file name instead of '-'")
         sys.stdout.write(text + "\n")
         return
     atomic_write(target, lambda fh: fh.write(text + "\n"))
+
+
+# --------------------------------------------------------------------------- reading back
+
+#: the largest result file read (bytes): a million-run document is far below it
+MAX_BYTES = 256 * 1024 * 1024
+#: the deepest nesting of arrays and objects read (graspkit writes 6 levels)
+MAX_DEPTH = 32
+#: the most digits an integer may have (graspkit's are counts and indices)
+MAX_DIGITS = 19
+#: tolerance on a normal's length
+_UNIT_TOL = 1e-3
+
+
+class _Refused(ValueError):
+    """A number the reader refuses while parsing (too many digits, out of range)."""
+
+
+def _int(text: str) -> int:
+    if len(text.lstrip("-")) > MAX_DIGITS:
+        raise _Refused(f"an integer with {len(text.lstrip('-'))} digits (at most {MAX_DIGITS})")
+    return int(text)
+
+
+def _float(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value):
+        raise _Refused(f"the number {text[:30]} is out of range of a double")
+    return value
+
+
+def _constant(name: str) -> float:
+    raise _Refused(f"{name} is not a number JSON allows")
+
+
+@functools.lru_cache(maxsize=1)
+def schema() -> dict[str, Any]:
+    """The `graspkit.result/1` JSON Schema (shipped in graspkit/schema/result-1.json)."""
+    text = resources.files("graspkit").joinpath("schema", "result-1.json").read_text(encoding="utf-8")
+    return json.loads(text)
+
+
+@functools.lru_cache(maxsize=1)
+def _validator() -> Any:
+    import jsonschema
+
+    return jsonschema.Draft202012Validator(schema())
+
+
+def _where(path: Iterator[Any] | Any) -> str:
+    """A JSON path as ``runs[0].grasp.faces`` (``(document)`` for the top)."""
+    out = ""
+    for part in path:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out or "(document)"
+
+
+def _depth(raw: bytes) -> int:
+    """The deepest nesting of arrays/objects in JSON text `raw` (strings skipped), without recursion."""
+    import numpy as np
+
+    text = re.sub(rb'"(?:[^"\\]|\\.)*"', b'""', raw)
+    arr = np.frombuffer(text, dtype=np.uint8)
+    step = np.isin(arr, (ord("["), ord("{"))).astype(np.int64) - np.isin(arr, (ord("]"), ord("}")))
+    return int(np.cumsum(step).max()) if len(step) else 0
+
+
+def parse_document(raw: bytes, where: str = "result") -> dict[str, Any]:
+    """JSON text `raw` parsed safely (depth, integer and float limits, no NaN/Infinity) and checked
+    against the `graspkit.result/1` schema and `check_document`; GraspkitError naming `where`, the
+    field and the reason otherwise."""
+    if len(raw) > MAX_BYTES:
+        raise GraspkitError(where, f"is {len(raw)} bytes; a result is at most {MAX_BYTES}")
+    depth = _depth(raw)
+    if depth > MAX_DEPTH:
+        raise GraspkitError(where, f"nests {depth} levels of arrays/objects; a result has at most {MAX_DEPTH}")
+    try:
+        doc = json.loads(raw.decode("utf-8"), parse_int=_int, parse_float=_float, parse_constant=_constant)
+    except UnicodeDecodeError as exc:
+        raise GraspkitError(where, f"is not UTF-8 text (byte {exc.start})") from None
+    except json.JSONDecodeError as exc:
+        raise GraspkitError(where, f"not valid JSON (line {exc.lineno}: {exc.msg})") from None
+    except _Refused as exc:
+        raise GraspkitError(where, f"not a graspkit result: {exc}") from None
+    except RecursionError:
+        raise GraspkitError(where, "nests arrays/objects too deeply") from None
+    except ValueError as exc:  # e.g. Python's limit on integer string conversion
+        raise GraspkitError(where, f"not a graspkit result: {exc}") from None
+    return validate(doc, where)
+
+
+def read_document(path: str | os.PathLike) -> dict[str, Any]:
+    """The `graspkit.result/1` document in the file at `path`, validated: the one reader behind
+    `Result.from_json`, `graspkit view`, `graspkit report` and batch's resume.
+
+    Only a regular file of at most `MAX_BYTES` is read (never a FIFO or a device); then
+    `parse_document`. Any problem is one GraspkitError naming the file, the field and the reason.
+    """
+    where = os.fspath(path)
+    try:
+        st = os.stat(where)
+    except FileNotFoundError:
+        raise GraspkitError(where, "no such file") from None
+    except OSError as exc:
+        raise GraspkitError(where, f"cannot be read ({exc.strerror})") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise GraspkitError(where, "is a directory, not a result JSON file")
+    if not stat.S_ISREG(st.st_mode):
+        raise GraspkitError(where, "is not a regular file (a FIFO, socket or device); not read")
+    if st.st_size > MAX_BYTES:
+        raise GraspkitError(where, f"is {st.st_size} bytes; a result is at most {MAX_BYTES}")
+    try:
+        with open(where, "rb") as fh:
+            raw = fh.read(MAX_BYTES + 1)
+    except OSError as exc:
+        raise GraspkitError(where, f"cannot be read ({exc.strerror})") from None
+    return parse_document(raw, where)
+
+
+def validate(doc: Any, where: str = "result") -> dict[str, Any]:
+    """`doc` if it is a valid `graspkit.result/1` document (schema, then `check_document`)."""
+    if not isinstance(doc, dict) or not str(doc.get("schema", "")).startswith("graspkit.result/"):
+        raise GraspkitError(where, "not a graspkit result (no 'schema': 'graspkit.result/...')")
+    if doc["schema"] != SCHEMA:
+        raise GraspkitError(where, f"schema {doc['schema']!r} is not one this graspkit reads ({SCHEMA})")
+    import jsonschema
+
+    error = jsonschema.exceptions.best_match(_validator().iter_errors(doc))
+    if error is not None:
+        raise GraspkitError(where, f"{_where(error.absolute_path)}: {_message(error)}")
+    problem = check_document(doc)
+    if problem is not None:
+        raise GraspkitError(where, problem)
+    return doc
+
+
+def _message(error: Any) -> str:
+    """A jsonschema error's reason, shortened (its instance can be a whole run)."""
+    text = str(error.message)
+    return text if len(text) <= 160 else text[:157] + "..."
+
+
+def _finite(value: Any, path: str) -> str | None:
+    """The first number in `value` (nested lists) that is not finite, as ``path: reason``."""
+    stack = [(value, path)]
+    while stack:
+        v, p = stack.pop()
+        if isinstance(v, list):
+            stack.extend((x, f"{p}[{i}]") for i, x in enumerate(v))
+        elif isinstance(v, float) and not math.isfinite(v):
+            return f"{p}: {v} is not a finite number"
+    return None
+
+
+def _check_grasp(g: dict[str, Any], m: int, where: str) -> str | None:
+    for key in ("faces", "points", "normals", "points_input"):
+        if len(g[key]) != m:
+            return f"{where}.{key}: {len(g[key])} entries for {m} contacts (params.contacts)"
+    for key in ("points", "normals", "points_input", "quality", "reachability", "objective"):
+        bad = _finite(g[key], f"{where}.{key}")
+        if bad:
+            return bad
+    for i, n in enumerate(g["normals"]):
+        length = math.sqrt(sum(x * x for x in n))
+        if abs(length - 1.0) > _UNIT_TOL:
+            return f"{where}.normals[{i}]: length {length:.4g}, not a unit normal"
+    return None
+
+
+def check_document(doc: dict[str, Any]) -> str | None:
+    """What the schema cannot say, as ``field: reason`` (None: fine): arrays sized by
+    ``params.contacts``, finite numbers where graspkit needs them, level numbers the mesh has."""
+    params, mesh = doc["params"], doc["mesh"]
+    m = params["contacts"]
+    for key in ("mu", "reach", "alpha", "time_budget"):
+        bad = _finite(params.get(key), f"params.{key}")
+        if bad:
+            return bad
+    for key in ("center_of_mass",):
+        bad = _finite(mesh.get(key), f"mesh.{key}")
+        if bad:
+            return bad
+    norm = mesh.get("normalization") or {}
+    for key in ("centroid", "scale"):
+        bad = _finite(norm.get(key), f"mesh.normalization.{key}")
+        if bad:
+            return bad
+    problem = _check_grasp(doc["grasp"], m, "grasp")
+    if problem:
+        return problem
+    levels = len(mesh["faces_per_level"])
+    for i, run in enumerate(doc["runs"]):
+        problem = _check_grasp(run["grasp"], m, f"runs[{i}].grasp")
+        if problem:
+            return problem
+        start = run.get("start_faces", [])
+        if start and len(start) != m:
+            return f"runs[{i}].start_faces: {len(start)} entries for {m} contacts (params.contacts)"
+        for j, lv in enumerate(run["levels"]):
+            at = f"runs[{i}].levels[{j}]"
+            if lv["level"] >= levels:
+                return f"{at}.level: {lv['level']}, but mesh.faces_per_level has {levels} level(s)"
+            if lv["faces"] != mesh["faces_per_level"][lv["level"]]:
+                return f"{at}.faces: {lv['faces']}, but level {lv['level']} has {mesh['faces_per_level'][lv['level']]}"
+            n = lv["faces"]
+            for key in ("start_faces", "end_faces"):
+                faces = lv.get(key) or []
+                if faces and len(faces) != m:
+                    return f"{at}.{key}: {len(faces)} entries for {m} contacts"
+                if any(f >= n for f in faces):
+                    return f"{at}.{key}: a face index >= the level's {n} faces"
+            for k, step in enumerate(lv["path"]):
+                if len(step) != m or any(f >= n for f in step):
+                    return f"{at}.path[{k}]: not {m} face indices below the level's {n} faces"
+            for key in ("objective", "quality", "reachability", "seconds"):
+                bad = _finite(lv.get(key), f"{at}.{key}")
+                if bad:
+                    return bad
+    return None
 
 
 # --------------------------------------------------------------------------- typed access
@@ -277,10 +505,9 @@ class Result:
 
     @classmethod
     def from_json(cls, source: str | os.PathLike) -> Result:
-        """A result from a JSON file written by `to_json` or `graspkit run --json` (checked)."""
-        from graspkit import report
-
-        out = cls(report.load_result(os.fspath(source)))
+        """A result from a JSON file written by `to_json` or `graspkit run --json`, validated
+        (`read_document`: GraspkitError naming the file, the field and the reason)."""
+        out = cls(read_document(source))
         out._path = os.fspath(source)
         return out
 

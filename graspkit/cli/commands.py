@@ -54,6 +54,12 @@ from graspkit.settings import Settings
 # --------------------------------------------------------------------------- run
 
 
+def stop_interrupted() -> None:
+    """Ctrl-C: say so and end with exit code 130 (typer would end with 130 silently)."""
+    echo_err("graspkit: interrupted")
+    raise typer.Exit(130)
+
+
 def closed_stdout_is_a_sink() -> None:
     """A closed standard output (``>&-``) leaves ``sys.stdout`` None: make it a sink so the
     summary and the exit's flush work, after `check_output` has refused ``--json -`` on it."""
@@ -118,9 +124,12 @@ def run(
         ):
             raise GraspkitError(json_out, "--json and --report name the same path")
         res = api.synthesize(path, settings, progress=_progress_printer(log, settings), log=log)
+    except KeyboardInterrupt:
+        stop_interrupted()
+        return
     except GraspkitError as exc:
         if interrupted(exc):  # Ctrl-C inside a C extension's import surfaces as another error
-            raise KeyboardInterrupt from None
+            stop_interrupted()
         closed_stdout_is_a_sink()
         fail(str(exc))
         return
@@ -164,6 +173,10 @@ def write_result(res: Any, target: str) -> None:
     """Write the JSON atomically; a failure (disk full, vanished directory) is the one-line error."""
     try:
         res.to_json(target)
+    except KeyboardInterrupt:
+        stop_interrupted()
+    except GraspkitError as exc:
+        fail(str(exc))
     except OSError as exc:
         fail(f"{target}: cannot write: {exc.strerror or exc}")
 
@@ -186,6 +199,9 @@ def write_report(res: Any, out: str, renderer: str, width: int, height: int, qui
     log = (lambda msg: None) if quiet else echo_err
     try:
         rep = res.report(out, renderer, width, height, log)
+    except KeyboardInterrupt:
+        stop_interrupted()
+        return
     except GraspkitError as exc:
         fail(str(exc))
         return

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass, field
 from typing import Any
@@ -28,34 +27,10 @@ class Report:
 
 
 def load_result(path: str) -> dict[str, Any]:
-    """Read and check a graspkit result JSON; GraspkitError naming the file otherwise."""
-    if not os.path.exists(path):
-        raise GraspkitError(path, "no such file")
-    if os.path.isdir(path):
-        raise GraspkitError(path, "is a directory, not a result JSON file")
-    try:
-        with open(path, encoding="utf-8") as fh:
-            doc = json.load(fh)
-    except json.JSONDecodeError as exc:
-        raise GraspkitError(path, f"not valid JSON (line {exc.lineno}: {exc.msg})") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise GraspkitError(path, f"cannot be read ({exc})") from None
-    if not isinstance(doc, dict) or not str(doc.get("schema", "")).startswith("graspkit.result/"):
-        raise GraspkitError(path, "not a graspkit result (no 'schema': 'graspkit.result/...')")
-    try:
-        mesh_path = doc["mesh"]["path"]
-        params = doc["params"]
-        runs = doc["runs"]
-        for key in ("levels", "top_faces", "contacts", "reach", "alpha"):
-            params[key]
-        for run in runs:
-            for lv in run["levels"]:
-                lv["level"], lv["path"], lv["end_faces"], lv["faces"]
-    except (KeyError, TypeError) as exc:
-        raise GraspkitError(path, f"not a complete graspkit result (missing {exc})") from None
-    if not isinstance(mesh_path, str) or not runs:
-        raise GraspkitError(path, "not a complete graspkit result (no mesh path or no runs)")
-    return doc
+    """Read and validate a graspkit result JSON (`graspkit.result.read_document`)."""
+    from graspkit.result import read_document
+
+    return read_document(path)
 
 
 def rebuild(doc: dict[str, Any], result_path: str | None = None) -> tuple[Any, Hierarchy]:
@@ -70,8 +45,11 @@ def rebuild(doc: dict[str, Any], result_path: str | None = None) -> tuple[Any, H
     found = next((c for c in candidates if os.path.isfile(c)), None)
     if found is None:
         raise GraspkitError(where, f"its mesh {mesh_path} does not exist (the report re-loads the mesh)")
+    top = doc["params"].get("top_faces")
+    if top is None:
+        raise GraspkitError(where, "has no params.top_faces (a sampled result): its hierarchy cannot be re-built")
     try:
-        model, hierarchy, _ = load_hierarchy(found, int(doc["params"]["levels"]), int(doc["params"]["top_faces"]))
+        model, hierarchy, _ = load_hierarchy(found, int(doc["params"]["levels"]), int(top))
     except GraspkitError as exc:
         raise GraspkitError(where, f"its mesh {exc}") from None
     want = doc["mesh"].get("faces_per_level")

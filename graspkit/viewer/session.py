@@ -94,9 +94,10 @@ class Session:
     def open_result(cls, path: str, overrides: dict[str, Any] | None = None) -> Session:
         """A saved `graspkit.result/1`: its mesh and hierarchy are re-loaded as `graspkit report` does."""
         from graspkit import report
+        from graspkit.result import read_document
 
         t0 = time.perf_counter()
-        doc = report.load_result(path)
+        doc = read_document(path)
         model, hierarchy = report.rebuild(doc, path)
         settings = replace(Settings.from_result(doc), **(overrides or {}))
         mesh_path = doc["mesh"]["path"]
@@ -267,3 +268,36 @@ class Session:
 
             extra["annotate"] = annotate
         return result.build(self.path, self.model, self.hierarchy, runs, self.params(**params), timings, **extra)
+
+
+# --------------------------------------------------------------------------- saving
+
+
+def _png(path: str) -> bool:
+    """Whether the file at `path` is a PNG image (or empty): what a save may replace."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(8)
+    except OSError:
+        return False
+    return head in (b"", b"\x89PNG\r\n\x1a\n")
+
+
+def save_json(doc: dict[str, Any], path: str, inputs: tuple[str | None, ...] = ()) -> None:
+    """Write `doc` to `path` by `graspkit run --json`'s rules (`files.check_output`): a link is
+    followed, never replaced; only a graspkit result (or an empty file) is replaced; never an input."""
+    from graspkit import result
+    from graspkit.files import check_output
+
+    check_output(path, inputs, option="save JSON")
+    result.write_json(doc, path)
+
+
+def save_png(image: np.ndarray, path: str, inputs: tuple[str | None, ...] = ()) -> None:
+    """Write an (H, W, 3) uint8 image to `path` atomically; only a PNG (or an empty file) is replaced."""
+    from PIL import Image
+
+    from graspkit.files import atomic_write, check_output
+
+    check_output(path, inputs, option="save PNG", owned=_png)
+    atomic_write(path, lambda fh: Image.fromarray(np.ascontiguousarray(image)).save(fh, format="PNG"), "wb")

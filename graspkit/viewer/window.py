@@ -502,10 +502,10 @@ class ViewerWindow:
 
     def save_json(self, path: str) -> None:
         """Write the shown grasp as a graspkit.result/1 document."""
-        from graspkit import result
+        from graspkit.viewer.session import save_json
 
         try:
-            result.write_json(self.viewer.shown_document(), path)
+            save_json(self.viewer.shown_document(), path, (self.viewer.session.path,))
             self.viewer.message = f"wrote {path}"
         except (GraspkitError, OSError) as exc:
             self.viewer.message = f"save JSON failed: {exc}"
@@ -521,9 +521,14 @@ class ViewerWindow:
     def save_png(self, path: str) -> None:
         """Write the 3D view (`render_to_image`) as a PNG."""
 
+        from graspkit.viewer.session import save_png
+
         def write(img: np.ndarray) -> None:
-            ok = o3d.io.write_image(path, o3d.geometry.Image(np.ascontiguousarray(img)))
-            msg = f"wrote {path}" if ok else f"save PNG failed: cannot write {path}"
+            try:
+                save_png(img, path, (self.viewer.session.path,))
+                msg = f"wrote {path}"
+            except (GraspkitError, OSError) as exc:
+                msg = f"save PNG failed: {exc}"
             self._post(lambda: self._message(msg))
 
         self.capture(write)
@@ -627,11 +632,11 @@ class ViewerWindow:
             img = self.grab_window()
             if img is None:
                 img = box["view"]
-            from PIL import Image
+            from graspkit.viewer.session import save_png
 
             try:
-                Image.fromarray(img).save(path)
-            except OSError as exc:
+                save_png(img, path)
+            except (GraspkitError, OSError) as exc:
                 done(f"cannot write {path}: {exc}")
                 return
             done(None)
