@@ -4,15 +4,25 @@ The key is the SHA-256 of the mesh file's bytes with the parameters that shape t
 (coarsening steps, top faces) and a format version that changes whenever cleaning or coarsening
 does. The directory is $GRASPKIT_CACHE, else $XDG_CACHE_HOME/graspkit, else ~/.cache/graspkit.
 An unreadable or stale entry is rebuilt, never trusted; entries are written atomically.
+
+An entry file is ``graspkit-cache/1``, one JSON header line (the entry's record, each array's
+dtype and shape, the size and SHA-256 of what follows), then an uncompressed .npz. A reader
+checks the size and the SHA-256 of the stored bytes before it decompresses anything, caps each
+member at its declared shape, then checks every array against what a build gives (`check_entry`:
+shapes, dtypes, finite values, index ranges, the centre of mass) and rebuilds, saying why, when
+anything fails.
 """
 
 from __future__ import annotations
 
 import hashlib
+import io
 import json
+import math
 import os
 import stat
 import time
+import zipfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -24,8 +34,8 @@ from graspkit import hierarchy as hier
 from graspkit import mesh as meshmod
 from graspkit.files import atomic_write, sweep
 
-#: bump when mesh cleaning, normalisation or coarsening changes what they produce
-FORMAT = 4
+#: bump when mesh cleaning, normalisation or coarsening changes what they produce, or the entry format
+FORMAT = 5
 
 
 def cache_dir() -> Path:
@@ -62,6 +72,97 @@ class InvalidEntry(Exception):
     """A cache entry that does not prove it is the entry for this key."""
 
 
+#: the first line of an entry file
+MAGIC = b"graspkit-cache/1\n"
+#: the longest header line read (bytes)
+MAX_HEADER = 1 << 20
+#: bytes an .npy member may hold beyond its data (its own header)
+NPY_SLACK = 4096
+#: the dtypes an entry's arrays may have
+DTYPES = frozenset({"<f8", "<i8", "<i4", "|b1", "|u1"})
+
+
+def write_entry(target: str | os.PathLike, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
+    """Write an entry atomically: `MAGIC`, one JSON header line, then an uncompressed .npz.
+
+    The header records `meta`, every member's dtype and shape, the npz's size and its SHA-256,
+    so a reader can check the stored bytes before decompressing anything (`read_entry`).
+    """
+    arrays = {name: np.ascontiguousarray(a) for name, a in arrays.items()}
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    body = buf.getvalue()
+    header = {
+        "meta": meta,
+        "members": {name: [a.dtype.str, list(a.shape)] for name, a in arrays.items()},
+        "size": len(body),
+        "sha256": hashlib.sha256(body).hexdigest(),
+    }
+    line = json.dumps(header, separators=(",", ":")).encode() + b"\n"
+
+    def write(fh: Any) -> None:
+        fh.write(MAGIC)
+        fh.write(line)
+        fh.write(body)
+
+    atomic_write(target, write, "wb", private=True, own=True)
+
+
+def read_entry(target: str | os.PathLike, max_bytes: int) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """An entry's `meta` and arrays; InvalidEntry unless it is a regular file of at most
+    `max_bytes` whose stored bytes match the SHA-256 its header records (checked before anything
+    is decompressed) and whose members are exactly the declared arrays (each member's declared
+    uncompressed size capped by its declared dtype and shape)."""
+    st = os.lstat(target)
+    if not stat.S_ISREG(st.st_mode):
+        raise InvalidEntry("not a regular file")
+    if st.st_size > max_bytes:
+        raise InvalidEntry(f"{st.st_size} bytes, more than the {max_bytes} an entry for this mesh may have")
+    with open(target, "rb") as fh:
+        if fh.read(len(MAGIC)) != MAGIC:
+            raise InvalidEntry("not a graspkit cache entry (no header)")
+        line = fh.readline(MAX_HEADER)
+        body = fh.read(max_bytes + 1)
+    try:
+        header = json.loads(line)
+        meta, members, size, digest = header["meta"], header["members"], header["size"], header["sha256"]
+    except (ValueError, KeyError, TypeError, RecursionError):
+        raise InvalidEntry("its header is damaged") from None
+    if not isinstance(meta, dict) or not isinstance(members, dict) or len(body) != size:
+        raise InvalidEntry("its header does not describe its contents (damaged or cut short)")
+    if hashlib.sha256(body).hexdigest() != digest:
+        raise InvalidEntry("its stored bytes do not match their checksum (damaged)")
+    declared = 0
+    for name, spec in members.items():
+        if not (isinstance(spec, list) and len(spec) == 2 and spec[0] in DTYPES and isinstance(spec[1], list)
+                and all(isinstance(d, int) and 0 <= d < 1 << 40 for d in spec[1])):  # fmt: skip
+            raise InvalidEntry(f"member {name!r} is declared with a bad dtype or shape")
+        declared += int(np.prod(spec[1], dtype=np.int64)) * np.dtype(spec[0]).itemsize
+    if declared > max_bytes:
+        raise InvalidEntry(f"it declares {declared} bytes of arrays, more than {max_bytes}")
+    with zipfile.ZipFile(io.BytesIO(body)) as zf:
+        infos = {i.filename: i for i in zf.infolist()}
+        if set(infos) != {f"{n}.npy" for n in members}:
+            raise InvalidEntry("its members are not the declared arrays")
+        arrays = {}
+        for name, (dtype, shape) in members.items():
+            want = int(np.prod(shape, dtype=np.int64)) * np.dtype(dtype).itemsize
+            if infos[f"{name}.npy"].file_size > want + NPY_SLACK:  # checked before inflating it
+                raise InvalidEntry(f"member {name!r} is larger than its declared shape")
+            with zf.open(infos[f"{name}.npy"]) as member:
+                a = np.lib.format.read_array(member, allow_pickle=False)
+            if a.dtype.str != dtype or list(a.shape) != shape:
+                raise InvalidEntry(f"member {name!r} is not the declared {dtype} {shape}")
+            arrays[name] = a
+    return meta, arrays
+
+
+def entry_cap(source_bytes: int) -> int:
+    """The most bytes an entry for a mesh file of `source_bytes` bytes may have: a hierarchy
+    stores about 300 bytes per input face and a face takes at least 12 bytes in any format."""
+    return 64 * (1 << 20) + 64 * int(source_bytes)
+
+
 def _save(target: Path, entry_key: str, mesh: meshmod.Mesh, hierarchy: hier.Hierarchy) -> None:
     arrays: dict[str, np.ndarray] = {
         "vertices": mesh.vertices,
@@ -75,6 +176,7 @@ def _save(target: Path, entry_key: str, mesh: meshmod.Mesh, hierarchy: hier.Hier
         arrays[f"ip{i}"], arrays[f"ix{i}"] = lv.adjacency.indptr, lv.adjacency.indices
     for i, table in enumerate(hierarchy.nearest):
         arrays[f"nn{i}"] = table
+    arrays = {n: np.asarray(a, dtype=np.int64 if a.dtype.kind in "iu" else a.dtype) for n, a in arrays.items()}
     meta = {
         "closed": mesh.closed,
         "scale": mesh.scale,
@@ -84,26 +186,21 @@ def _save(target: Path, entry_key: str, mesh: meshmod.Mesh, hierarchy: hier.Hier
         "key": entry_key,
         "checksum": checksum(arrays),
     }
-    arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
     target.parent.mkdir(parents=True, exist_ok=True)
     sweep([str(target.parent)])  # what writers killed mid-write left here (a crashed run)
-    atomic_write(target, lambda fh: np.savez(fh, **arrays), "wb", private=True)
+    write_entry(target, arrays, meta)
 
 
-def _load(target: Path, entry_key: str) -> tuple[meshmod.Mesh, hier.Hierarchy]:
-    """The entry's mesh and hierarchy; InvalidEntry unless it records `entry_key`, its payload
-    matches its checksum and its indices are in range."""
-    if not stat.S_ISREG(os.stat(target).st_mode):
-        raise InvalidEntry("not a regular file")
-    with np.load(target, allow_pickle=False) as z:
-        meta = json.loads(z["meta"].tobytes().decode())
-        if meta.get("key") != entry_key:
-            raise InvalidEntry("it records another key (another mesh or parameters)")
-        payload = {name: z[name] for name in z.files if name != "meta"}
-        if meta.get("checksum") != checksum(payload):
-            raise InvalidEntry("its payload does not match its checksum")
-    z = payload  # every array read (and decompressed) once
-    _check_indices(z, int(meta["levels"]))
+def _load(target: Path, entry_key: str, steps: int, max_bytes: int) -> tuple[meshmod.Mesh, hier.Hierarchy]:
+    """The entry's mesh and hierarchy; InvalidEntry unless it records `entry_key`, its bytes and
+    payload match their checksums and every array is what a build gives (`check_entry`)."""
+    meta, z = read_entry(target, max_bytes)
+    if meta.get("key") != entry_key:
+        raise InvalidEntry("it records another key (another mesh or parameters)")
+    if meta.get("checksum") != checksum(z):
+        raise InvalidEntry("its payload does not match its checksum")
+    check_entry(meta, z, steps)
+    levels_n = int(meta["levels"])
     mesh = meshmod.Mesh(
         z["vertices"],
         z["faces"],
@@ -114,33 +211,87 @@ def _load(target: Path, entry_key: str) -> tuple[meshmod.Mesh, hier.Hierarchy]:
         z["source_faces"],
     )
     levels = []
-    for i in range(int(meta["levels"])):
+    for i in range(levels_n):
         v, f = z[f"v{i}"], z[f"f{i}"]
         n = len(f)
         adjacency = sp.csr_matrix((np.ones(len(z[f"ix{i}"])), z[f"ix{i}"], z[f"ip{i}"]), shape=(n, n))
         levels.append(hier.Level(v, f, v[f].mean(axis=1), -meshmod.face_normals(v, f), adjacency))
-    nearest = tuple(z[f"nn{i}"] for i in range(int(meta["levels"]) - 1))
+    nearest = tuple(z[f"nn{i}"] for i in range(levels_n - 1))
     return mesh, hier.Hierarchy(tuple(levels), z["center"], tuple(meta["hierarchy_notes"]), nearest)
 
 
-def _check_indices(z: dict[str, np.ndarray], levels: int) -> None:
-    """Face indices within their vertices, one source face per face, levels complete."""
-    if z["faces"].max(initial=-1) >= len(z["vertices"]) or z["faces"].min(initial=0) < 0:
-        raise InvalidEntry("face indices outside the vertices")
-    if len(z["source_faces"]) != len(z["faces"]):
-        raise InvalidEntry("source faces do not match the faces")
+def _shape(z: dict[str, np.ndarray], name: str, kind: str, shape: tuple[int | None, ...]) -> np.ndarray:
+    """Array `name` of `z`, checked: present, of dtype kind `kind` ('f' finite floats, 'i'
+    integers) and of `shape` (None: any length)."""
+    a = z.get(name)
+    if a is None:
+        raise InvalidEntry(f"{name} is missing")
+    if (
+        a.dtype.kind != kind
+        or a.ndim != len(shape)
+        or any(w is not None and w != d for w, d in zip(shape, a.shape, strict=True))
+    ):
+        raise InvalidEntry(f"{name} has dtype {a.dtype} and shape {a.shape}, not what a build stores")
+    if kind == "f" and not np.all(np.isfinite(a)):
+        raise InvalidEntry(f"{name} holds NaN or infinite values")
+    return a
+
+
+def _indices(a: np.ndarray, bound: int, what: str) -> None:
+    if len(a) and (a.min() < 0 or a.max() >= bound):
+        raise InvalidEntry(f"{what} outside 0..{bound - 1}")
+
+
+def check_entry(meta: dict[str, Any], z: dict[str, np.ndarray], steps: int) -> None:
+    """InvalidEntry unless the arrays and `meta` are a mesh and hierarchy a build could give:
+    dtypes and shapes, finite coordinates, a positive finite scale, indices in range, 1 to
+    `steps` + 1 levels with fewer faces each, level 0 the mesh itself, a valid adjacency per
+    level and the centre of mass the mesh's own."""
+    try:
+        levels, scale, closed = meta["levels"], meta["scale"], meta["closed"]
+        notes, hnotes = meta["notes"], meta["hierarchy_notes"]
+    except KeyError as exc:
+        raise InvalidEntry(f"its record lacks {exc}") from None
+    if isinstance(levels, bool) or not isinstance(levels, int) or not 1 <= levels <= steps + 1:
+        raise InvalidEntry(f"{levels!r} levels for {steps} coarsening steps")
+    if isinstance(scale, bool) or not isinstance(scale, int | float) or not (math.isfinite(scale) and scale > 0):
+        raise InvalidEntry(f"scale {scale!r} is not a positive finite number")
+    if not isinstance(closed, bool) or not all(isinstance(n, str) for n in (*notes, *hnotes)):
+        raise InvalidEntry("its record is damaged (closed flag or notes)")
+    v = _shape(z, "vertices", "f", (None, 3))
+    f = _shape(z, "faces", "i", (None, 3))
+    _shape(z, "centroid", "f", (3,))
+    center = _shape(z, "center", "f", (3,))
+    src = _shape(z, "source_faces", "i", (len(f),))
+    if not len(f):
+        raise InvalidEntry("it has no faces")
+    _indices(f, len(v), "face indices")
+    if len(src) and (src.min() < 0 or len(np.unique(src)) != len(src)):
+        raise InvalidEntry("source face indices are negative or repeated")
+    previous = None
     for i in range(levels):
-        for part in ("v", "f", "ip", "ix"):
-            if f"{part}{i}" not in z:
-                raise InvalidEntry(f"level {i} is incomplete")
-        if z[f"f{i}"].max(initial=-1) >= len(z[f"v{i}"]) or z[f"f{i}"].min(initial=0) < 0:
-            raise InvalidEntry(f"face indices of level {i} outside its vertices")
-    for i in range(levels - 1):
-        nn = z.get(f"nn{i}")
-        if nn is None or nn.ndim != 2 or len(nn) != len(z[f"f{i + 1}"]):
-            raise InvalidEntry(f"nearest table of level {i} is missing or has the wrong shape")
-        if nn.max(initial=-1) >= len(z[f"f{i}"]) or nn.min(initial=0) < 0:
-            raise InvalidEntry(f"nearest table of level {i} refers to faces level {i} lacks")
+        vi = _shape(z, f"v{i}", "f", (None, 3))
+        fi = _shape(z, f"f{i}", "i", (None, 3))
+        n = len(fi)
+        if i == 0 and not (np.array_equal(vi, v) and np.array_equal(fi, f)):
+            raise InvalidEntry("level 0 is not the mesh")
+        if previous is not None and not 0 < n < previous:
+            raise InvalidEntry(f"level {i} has {n} faces, not fewer than level {i - 1}'s {previous}")
+        _indices(fi, len(vi), f"face indices of level {i}")
+        ip = _shape(z, f"ip{i}", "i", (n + 1,))
+        ix = _shape(z, f"ix{i}", "i", (None,))
+        if ip[0] != 0 or ip[-1] != len(ix) or np.any(np.diff(ip) < 0):
+            raise InvalidEntry(f"adjacency of level {i} is not a valid sparse matrix")
+        _indices(ix, n, f"adjacency of level {i}")
+        if i:
+            nn = _shape(z, f"nn{i - 1}", "i", (n, None))
+            _indices(nn.ravel(), previous, f"nearest table of level {i - 1}")
+        previous = n
+    if f"nn{levels - 1}" in z or f"v{levels}" in z:
+        raise InvalidEntry("it holds more levels than it records")
+    want = meshmod.center_of_mass(v, f, closed)
+    if not np.allclose(center, want, rtol=0.0, atol=1e-9 * max(1.0, float(np.abs(v).max()))):
+        raise InvalidEntry("its centre of mass is not the mesh's")
 
 
 def load_hierarchy(
@@ -167,7 +318,7 @@ def load_hierarchy(
             target = None
         if target is not None and os.path.lexists(target):
             try:
-                mesh, hierarchy = _load(target, entry_key)
+                mesh, hierarchy = _load(target, entry_key, steps, entry_cap(os.stat(path).st_size))
                 t1 = time.perf_counter()
                 return mesh, hierarchy, {"load_s": t1 - t0, "hierarchy_s": 0.0, "cache": "hit", "key": entry_key}
             except InvalidEntry as exc:
@@ -206,16 +357,17 @@ def load_masks(entry_key: str, finger: Any, hierarchy: hier.Hierarchy) -> list[n
     """The fingertip masks (one bool array per level) cached for this hierarchy entry and finger
     model, or None when there are none or they do not prove themselves (then they are recomputed)."""
     path = _mask_path(entry_key, finger)
+    want = hierarchy.faces_per_level
     try:
-        with np.load(path, allow_pickle=False) as z:
-            meta = json.loads(bytes(z["meta"]).decode())
-            masks = [z[f"a{i}"] for i in range(len(hierarchy.levels))]
-    except Exception:  # missing, unreadable, incomplete: recomputed, never trusted
+        meta, arrays = read_entry(path, (1 << 20) + 2 * sum(want))
+    except Exception:  # missing, unreadable, incomplete, too large: recomputed, never trusted
         return None
-    payload = {f"a{i}": m for i, m in enumerate(masks)}
-    if meta.get("path") != path.name or meta.get("checksum") != checksum(payload):
+    masks = [arrays.get(f"a{i}") for i in range(len(want))]
+    if len(arrays) != len(want) or any(m is None or m.dtype != np.bool_ for m in masks):
         return None
-    if [len(m) for m in masks] != hierarchy.faces_per_level or any(m.dtype != np.bool_ for m in masks):
+    if meta.get("path") != path.name or meta.get("checksum") != checksum(arrays):
+        return None
+    if [len(m) for m in masks] != want or any(m.ndim != 1 for m in masks):
         return None
     return masks
 
@@ -225,8 +377,7 @@ def save_masks(entry_key: str, finger: Any, masks: list[np.ndarray]) -> None:
     path = _mask_path(entry_key, finger)
     arrays = {f"a{i}": np.asarray(m, dtype=np.bool_) for i, m in enumerate(masks)}
     meta = {"path": path.name, "checksum": checksum(arrays)}
-    arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
     try:
-        atomic_write(path, lambda fh: np.savez(fh, **arrays), "wb", private=True)
+        write_entry(path, arrays, meta)
     except OSError:
         pass

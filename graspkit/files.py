@@ -220,7 +220,7 @@ def check_output(
     except OSError as exc:
         raise GraspkitError(target, f"cannot use as output: {exc.strerror}") from None
     if st is not None and stat.S_ISDIR(st.st_mode):
-        raise GraspkitError(target, "is a directory; a file name is wanted")
+        raise GraspkitError(target, "is a directory, not a regular file; a file name is wanted")
     if st is not None and not stat.S_ISREG(st.st_mode):
         raise GraspkitError(target, "exists and is not a regular file; graspkit replaces only regular files")
     for other in inputs:
@@ -231,20 +231,24 @@ def check_output(
     _probe(directory, target)
 
 
-def atomic_write(path: str | os.PathLike, write: Callable[[Any], None], mode: str = "w", private: bool = False) -> None:
+def atomic_write(
+    path: str | os.PathLike, write: Callable[[Any], None], mode: str = "w", private: bool = False, own: bool = False
+) -> None:
     """Call `write(fh)` on a temporary file beside `path` named after this process, then rename it
     into place.
 
     A link at `path` is followed (the file it points at is replaced, the link kept); a path that
-    is a directory or another non-regular file is refused. An exception or Ctrl-C leaves the old
+    is a directory or another non-regular file is refused. With `own` (a name in a directory
+    only graspkit writes, such as its cache) the name itself is replaced whatever it holds, a link
+    included, and nothing outside that directory is touched. An exception or Ctrl-C leaves the old
     file (or none) and no temporary file; a killed process leaves one that `sweep` recognises.
     The result has the usual permissions (0666 minus the umask) unless `private` (mkstemp's 0600).
     """
     original = os.fspath(path)
-    target = resolve(original)
+    target = original if own else resolve(original)
     try:
-        st = os.stat(target)
-        if not stat.S_ISREG(st.st_mode):
+        st = os.lstat(target)
+        if not own and not stat.S_ISREG(st.st_mode):
             raise GraspkitError(original, "exists and is not a regular file; graspkit replaces only regular files")
     except FileNotFoundError:
         pass
