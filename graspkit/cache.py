@@ -210,6 +210,9 @@ def _load(target: Path, entry_key: str, steps: int, max_bytes: int) -> tuple[mes
         tuple(meta["notes"]),
         z["source_faces"],
     )
+    want = mesh.center_of_mass  # what `hierarchy.build` stores
+    if not np.allclose(z["center"], want, rtol=0.0, atol=1e-9 * max(1.0, float(np.abs(mesh.vertices).max()))):
+        raise InvalidEntry("its centre of mass is not the mesh's")
     levels = []
     for i in range(levels_n):
         v, f = z[f"v{i}"], z[f"f{i}"]
@@ -245,8 +248,8 @@ def _indices(a: np.ndarray, bound: int, what: str) -> None:
 def check_entry(meta: dict[str, Any], z: dict[str, np.ndarray], steps: int) -> None:
     """InvalidEntry unless the arrays and `meta` are a mesh and hierarchy a build could give:
     dtypes and shapes, finite coordinates, a positive finite scale, indices in range, 1 to
-    `steps` + 1 levels with fewer faces each, level 0 the mesh itself, a valid adjacency per
-    level and the centre of mass the mesh's own."""
+    `steps` + 1 levels with fewer faces each, level 0 the mesh itself and a valid adjacency per
+    level (`_load` then checks the centre of mass against the mesh's own)."""
     try:
         levels, scale, closed = meta["levels"], meta["scale"], meta["closed"]
         notes, hnotes = meta["notes"], meta["hierarchy_notes"]
@@ -261,7 +264,7 @@ def check_entry(meta: dict[str, Any], z: dict[str, np.ndarray], steps: int) -> N
     v = _shape(z, "vertices", "f", (None, 3))
     f = _shape(z, "faces", "i", (None, 3))
     _shape(z, "centroid", "f", (3,))
-    center = _shape(z, "center", "f", (3,))
+    _shape(z, "center", "f", (3,))
     src = _shape(z, "source_faces", "i", (len(f),))
     if not len(f):
         raise InvalidEntry("it has no faces")
@@ -289,9 +292,6 @@ def check_entry(meta: dict[str, Any], z: dict[str, np.ndarray], steps: int) -> N
         previous = n
     if f"nn{levels - 1}" in z or f"v{levels}" in z:
         raise InvalidEntry("it holds more levels than it records")
-    want = meshmod.center_of_mass(v, f, closed)
-    if not np.allclose(center, want, rtol=0.0, atol=1e-9 * max(1.0, float(np.abs(v).max()))):
-        raise InvalidEntry("its centre of mass is not the mesh's")
 
 
 def load_hierarchy(
