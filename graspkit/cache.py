@@ -32,6 +32,7 @@ import scipy.sparse as sp
 
 from graspkit import hierarchy as hier
 from graspkit import mesh as meshmod
+from graspkit.errors import GraspkitError
 from graspkit.files import atomic_write, sweep
 
 #: bump when mesh cleaning, normalisation or coarsening changes what they produce, or the entry format
@@ -325,11 +326,23 @@ def load_hierarchy(
                 note = f"cache entry {target} rebuilt: {exc}"
             except Exception as exc:  # unreadable or damaged: rebuilt, never trusted
                 note = f"cache entry {target} rebuilt: unreadable ({type(exc).__name__})"
-    model = meshmod.load(path)
+    try:
+        model = meshmod.load(path)
+    except (MemoryError, ImportError) as exc:
+        if not _out_of_memory(exc):
+            raise
+        raise GraspkitError(os.fspath(path), f"out of memory loading the mesh ({_memory_limit()})") from None
     t1 = time.perf_counter()
     if on_mesh is not None:
         on_mesh(model)
-    hierarchy = hier.build(model, steps, top_faces)
+    try:
+        hierarchy = hier.build(model, steps, top_faces)
+    except (MemoryError, ImportError) as exc:
+        if not _out_of_memory(exc):
+            raise
+        raise GraspkitError(
+            os.fspath(path), f"out of memory building the hierarchy ({len(model.faces)} faces; {_memory_limit()})"
+        ) from None
     t2 = time.perf_counter()
     status = "off" if not use_cache else ("rebuilt" if note else "miss")
     if target is not None:
@@ -343,6 +356,28 @@ def load_hierarchy(
     if note:
         info["cache_note"] = note
     return model, hierarchy, info
+
+
+def _out_of_memory(exc: BaseException) -> bool:
+    """Whether `exc` is memory running out: a MemoryError, or a native library (Open3D) that
+    could not be mapped into a capped address space."""
+    if isinstance(exc, MemoryError):
+        return True
+    text = str(exc).lower()
+    return isinstance(exc, ImportError) and ("failed to map segment" in text or "cannot allocate memory" in text)
+
+
+def _memory_limit() -> str:
+    """The address-space limit in words, for an out-of-memory message."""
+    try:
+        import resource
+
+        soft = resource.getrlimit(resource.RLIMIT_AS)[0]
+    except (ImportError, OSError, ValueError):
+        return "free some memory or use a smaller mesh"
+    if soft == resource.RLIM_INFINITY:
+        return "free some memory or use a smaller mesh"
+    return f"address space limited to {soft / 2**20:.0f} MiB (ulimit -v); raise it or use a smaller mesh"
 
 
 # --------------------------------------------------------------------------- fingertip masks

@@ -6,13 +6,15 @@ data and compiled kernels are ready; `run_budget` keeps starting them while a ti
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
 
+from graspkit.errors import GraspkitError
 from graspkit.multilevel import Problem, Run, run_one
 
 _WORKER: Problem | None = None
@@ -50,11 +52,108 @@ def die_with_parent(signum: int) -> None:
 
 def prepare_worker() -> None:
     """Set up a worker process: a SIGTERM when the parent dies (first: until it is set, a killed
-    parent would leave this process behind), and single-threaded."""
+    parent would leave this process behind), Ctrl-C ignored (the terminal sends it to the whole
+    process group; the parent cancels its workers instead of each printing a KeyboardInterrupt
+    traceback), and single-threaded."""
     import signal
 
     die_with_parent(signal.SIGTERM)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     single_threaded()
+
+
+def _exit_reason(code: int | None) -> str:
+    """A dead process's exit code in words: ``signal 9 (SIGKILL)``, ``exit code 3``."""
+    import signal
+
+    if code is None:
+        return "no exit status"
+    if code < 0:
+        try:
+            return f"signal {-code} ({signal.Signals(-code).name})"
+        except ValueError:
+            return f"signal {-code}"
+    return f"exit code {code}"
+
+
+def resource_fault(exc: BaseException, pool: Any = None) -> GraspkitError | None:
+    """`exc` (from starting or waiting on worker processes) as the fault it is, or None when it
+    is none of these: a worker that died (with its signal), too many open files, out of memory."""
+    import errno
+    from concurrent.futures.process import BrokenProcessPool
+
+    if isinstance(exc, BrokenProcessPool):
+        procs = _workers(pool)
+        for proc in procs:
+            proc.join(timeout=2)  # the pool terminates the others: wait for their exit codes
+        codes = sorted({p.exitcode for p in procs if p.exitcode not in (None, 0, -15)}, key=str)
+        why = ", ".join(_exit_reason(c) for c in codes) or "it ended abruptly"
+        hint = "; signal 9 is often the out-of-memory killer: try fewer --workers" if -9 in codes else ""
+        return GraspkitError("search", f"a worker process died ({why}){hint}")
+    if isinstance(exc, OSError) and exc.errno in (errno.EMFILE, errno.ENFILE):
+        return GraspkitError(
+            "search", "too many open files starting the worker processes (raise `ulimit -n` or use fewer --workers)"
+        )
+    if isinstance(exc, MemoryError):
+        return GraspkitError("search", "out of memory in the search (use fewer --workers or --restarts)")
+    return None
+
+
+def _workers(pool: Any) -> list[Any]:
+    """Every process `pool` started (a `_Pool` keeps them after the executor forgets them)."""
+    if pool is None:
+        return []
+    seen = dict(getattr(pool, "spawned", {}))
+    seen.update({p.pid: p for p in (getattr(pool, "_processes", None) or {}).values()})
+    return list(seen.values())
+
+
+def _pool_class() -> type:
+    """ProcessPoolExecutor keeping every worker process it starts, so that when one dies its
+    exit code can still be read after the executor has dropped its processes."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    class _Pool(ProcessPoolExecutor):
+        spawned: dict[int, Any]
+
+        def _spawn_process(self) -> None:  # CPython >= 3.9 starts each worker here
+            super()._spawn_process()  # type: ignore[misc]
+            self.spawned = {**getattr(self, "spawned", {}), **{p.pid: p for p in self._processes.values()}}
+
+    return _Pool
+
+
+@contextlib.contextmanager
+def worker_pool(workers: int, problem: Problem) -> Iterator[Any]:
+    """A ProcessPoolExecutor of `workers` forked processes set up by `_init_worker`.
+
+    On Ctrl-C (or any other error) the queued runs are cancelled and the workers terminated at
+    once instead of finishing their runs; a worker that died, too many open files or no memory
+    is raised as the GraspkitError saying so (`resource_fault`).
+    """
+    import multiprocessing as mp
+
+    ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else None)
+    pool = None
+    try:
+        pool = _pool_class()(workers, mp_context=ctx, initializer=_init_worker, initargs=(problem,))
+        yield pool
+    except BaseException as exc:
+        if pool is not None:
+            procs = _workers(pool)
+            fault = resource_fault(exc, pool)
+            pool.shutdown(wait=False, cancel_futures=True)
+            for proc in procs:
+                if proc.is_alive():
+                    proc.terminate()
+            for proc in procs:
+                proc.join(timeout=5)
+        else:
+            fault = resource_fault(exc)
+        if fault is not None:
+            raise fault from exc
+        raise
+    pool.shutdown(wait=True)
 
 
 def _init_worker(problem: Problem) -> None:
@@ -78,19 +177,17 @@ def run_all(
     workers = max(1, min(workers, len(tasks)))
     if workers == 1:
         runs = []
-        for task in tasks:
-            runs.append(run_one(problem, *task))
-            if progress:
-                progress(runs[-1])
+        try:
+            for task in tasks:
+                runs.append(run_one(problem, *task))
+                if progress:
+                    progress(runs[-1])
+        except MemoryError as exc:
+            raise GraspkitError("search", "out of memory in the search (use a smaller mesh)") from exc
         return runs
-    import multiprocessing as mp
-
     problem.warm()  # forked workers inherit the per-level data and the compiled kernels
-    ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else None)
     out: list[Run] = []
-    from concurrent.futures import ProcessPoolExecutor  # imported by the runs that use workers
-
-    with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=(problem,)) as pool:
+    with worker_pool(workers, problem) as pool:
         for run in pool.map(_run_task, tasks):
             out.append(run)
             if progress:
@@ -142,15 +239,11 @@ def run_budget(
             if progress:
                 progress(runs[-1])
         return runs
-    import multiprocessing as mp
     from concurrent.futures import FIRST_COMPLETED, wait
 
     problem.warm()
-    ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else None)
     done: list[tuple[int, Run]] = []
-    from concurrent.futures import ProcessPoolExecutor  # imported by the runs that use workers
-
-    with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=(problem,)) as pool:
+    with worker_pool(workers, problem) as pool:
         running: dict[Any, tuple[int, float]] = {}
         started = 0
         while True:

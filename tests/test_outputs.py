@@ -250,3 +250,130 @@ def test_ctrl_c_while_a_report_is_written_leaves_the_old_report_and_no_temporari
     else:  # the report was finished before the signal arrived: then it is the new one, whole
         assert proc.returncode == 0, err
         assert "grasp_1.png" in contents(rep) and "landscape_1.png" in contents(rep)
+
+
+# ---------------------------------------------------------------- resource faults named
+
+
+@pytest.fixture(scope="module")
+def long_mesh(tmp_path_factory):
+    """A mesh on which 200 restarts over 2 workers take long enough to interrupt."""
+    path = tmp_path_factory.mktemp("long") / "bean3.off"
+    write_off(str(path), *bean(3))
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "graspkit",
+            "run",
+            str(path),
+            "--levels",
+            "2",
+            "--restarts",
+            "1",
+            "-q",
+            "--no-collision",
+        ],
+        check=True,
+        timeout=300,
+        capture_output=True,
+    )  # fmt: skip (warm the cache)
+    return str(path)
+
+
+def _start_long(mesh: str) -> subprocess.Popen:
+    """A long 2-worker run in its own process group (as a shell job), progress on stderr."""
+    return subprocess.Popen([sys.executable, "-m", "graspkit", "run", mesh, "--levels", "2", "--restarts", "200",
+                             "--workers", "2", "--no-collision"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)  # fmt: skip
+
+
+def _children(pid: int) -> list[int]:
+    try:
+        with open(f"/proc/{pid}/task/{pid}/children") as fh:
+            return [int(p) for p in fh.read().split()]
+    except OSError:
+        return []
+
+
+def _wait_for_workers(proc: subprocess.Popen, n: int = 2, timeout: float = 120) -> list[int]:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and proc.poll() is None:
+        kids = _children(proc.pid)
+        if len(kids) >= n:
+            return kids
+        time.sleep(0.05)
+    raise AssertionError(f"no {n} workers appeared (exit {proc.poll()})")
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/task"), reason="needs Linux /proc to find the workers")
+def test_ctrl_c_to_the_process_group_cancels_the_workers_without_tracebacks(long_mesh):
+    proc = _start_long(long_mesh)
+    try:
+        kids = _wait_for_workers(proc)
+        time.sleep(1.0)  # the workers are inside runs
+        os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does: the parent and its workers
+        t0 = time.monotonic()
+        _, err = proc.communicate(timeout=60)
+        took = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    assert err.strip().splitlines()[-1] == "graspkit: interrupted"
+    assert took < 30, took
+    time.sleep(0.5)
+    assert not [k for k in kids if os.path.exists(f"/proc/{k}") and open(f"/proc/{k}/stat").read().split()[2] != "Z"]
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/task"), reason="needs Linux /proc to find the workers")
+def test_a_killed_worker_is_named_with_its_signal(long_mesh):
+    proc = _start_long(long_mesh)
+    try:
+        kids = _wait_for_workers(proc)
+        time.sleep(1.0)
+        os.kill(kids[0], signal.SIGKILL)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 2, err
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("graspkit: error: search: a worker process died (signal 9 (SIGKILL))"), err
+    assert "search failed in a strategy" not in err and "Traceback" not in err
+
+
+def test_too_many_open_files_is_named(mesh):
+    import resource
+
+    named = 0
+    for limit in (10, 12, 14, 16):
+        proc = subprocess.run([sys.executable, "-m", "graspkit", "run", mesh, *FAST[:4], "--workers", "2",
+                               "--restarts", "4", "--no-collision", "-q"], capture_output=True, text=True, timeout=300,
+                              preexec_fn=lambda n=limit: resource.setrlimit(resource.RLIMIT_NOFILE, (n, n)))  # fmt: skip
+        assert "Traceback" not in proc.stderr and proc.returncode in (0, 2), proc.stderr
+        if proc.returncode == 2:
+            assert proc.stderr.strip() == (
+                "graspkit: error: search: too many open files starting the worker processes "
+                "(raise `ulimit -n` or use fewer --workers)"
+            ), proc.stderr
+            named += 1
+    assert named, "no limit made the worker start-up run out of file descriptors"
+
+
+def test_an_address_space_cap_is_one_line_naming_the_mesh(tmp_path):
+    """`ulimit -v` 800 MB on an uncached run of a 82k-face mesh: one line, no traceback."""
+    import resource
+
+    path = tmp_path / "bean6.off"
+    write_off(str(path), *bean(6))
+    cap = 800 << 20
+    proc = subprocess.run([sys.executable, "-m", "graspkit", "run", str(path), "--no-cache", "--no-collision",
+                           "--workers", "1", "--restarts", "1", "-q"], capture_output=True, text=True, timeout=300,
+                          preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_AS, (cap, cap)))  # fmt: skip
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.strip().splitlines() == [
+        f"graspkit: error: {path}: out of memory building the hierarchy (81920 faces; address space limited to "
+        "800 MiB (ulimit -v); raise it or use a smaller mesh)"
+    ], proc.stderr

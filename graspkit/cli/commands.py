@@ -133,6 +133,10 @@ def run(
         closed_stdout_is_a_sink()
         fail(str(exc))
         return
+    except Exception as exc:  # e.g. Open3D's ImportError when Ctrl-C cut its import short
+        if interrupted(exc):
+            stop_interrupted()
+        raise
     if json_out is not None:
         write_result(res, json_out)
     if report_dir is not None:
