@@ -270,18 +270,30 @@ def atomic_write(
         raise
 
 
-def check_output_dir(target: str, option: str = "--report", owned: Callable[[str], bool] | None = None) -> str:
+def check_output_dir(
+    target: str, option: str = "--report", owned: Callable[[str], bool] | None = None, parents: bool = False
+) -> str:
     """Fail before any work if directory `target` cannot be made or written; the real directory
     (a link followed) the output goes to.
 
     With `owned` (the directory is replaced whole, as a report is): an existing directory must be
     empty or hold only entries `owned(name)` accepts; anything else is refused, by name. Without
-    it the output is written into the directory beside what is there.
+    it the output is written into the directory beside what is there. With `parents` missing
+    parent directories will be made: the nearest existing one must be writable.
     """
     check_name(target, option, want="dir")
     real = resolve(target.rstrip("/") or "/", option)
     if os.path.lexists(real) and not os.path.isdir(real):
         raise GraspkitError(target, "exists and is not a directory")
+    if parents and not os.path.lexists(real):
+        above = os.path.dirname(os.path.abspath(real))
+        while not os.path.lexists(above):
+            above = os.path.dirname(above)
+        if not os.path.isdir(above):
+            raise GraspkitError(target, f"{above} is not a directory")
+        if not os.access(above, os.W_OK | os.X_OK):
+            raise GraspkitError(target, f"cannot make it: {above} is not writable")
+        return real
     parent = _parent(real, target)
     if os.path.isdir(real):
         if not os.access(real, os.W_OK | os.X_OK):

@@ -377,3 +377,14 @@ def test_an_address_space_cap_is_one_line_naming_the_mesh(tmp_path):
         f"graspkit: error: {path}: out of memory building the hierarchy (81920 faces; address space limited to "
         "800 MiB (ulimit -v); raise it or use a smaller mesh)"
     ], proc.stderr
+
+
+def test_experiment_out_is_checked_before_any_run(tmp_path, mesh):
+    (tmp_path / "file").write_text("the user's")
+    (tmp_path / "dangling").symlink_to(tmp_path / "nowhere")
+    for out, needle in (("file", "exists and is not a directory"), ("dangling", "does not exist"),
+                        ("file/sub/deeper", "is not a directory")):  # fmt: skip
+        proc = cli("experiment", "levels", mesh, "--runs", "1", "--out", str(tmp_path / out), "-q")
+        one_line_error(proc, needle)
+    assert (tmp_path / "file").read_text() == "the user's" and not (tmp_path / "nowhere").exists()
+    no_temporaries(tmp_path)

@@ -404,8 +404,9 @@ def experiment(
         lv, ms = ints("--levels", levels), ints("--contacts", contacts)
         if ms is not None and min(ms) < 2:
             raise GraspkitError("--contacts", "need at least 2 contacts")
-        if os.path.exists(out) and not os.path.isdir(out):
-            raise GraspkitError(out, "output exists and is not a directory")
+        from graspkit.files import check_output_dir
+
+        check_output_dir(out, "--out", parents=True)  # written into (resumed from), a link followed, never replaced
         for m in meshes:
             meshmod.load(str(m))  # fail before any work on a bad mesh
         cfg = experiments.Config(runs=runs, seed=seed, levels=lv, top_faces=top_faces, samples=samples, contacts=ms, restarts=restarts,
