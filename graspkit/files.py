@@ -4,8 +4,9 @@ anything graspkit did not write.
 The rules every writer follows (`check_output` / `check_output_dir` before any work, then
 `atomic_write` / `publish_dir`):
 
-- a symbolic link at the output path is followed to its target, which must itself be acceptable;
-  the link is never replaced (a dangling link is refused);
+- a symbolic link at the output path is followed to its target only where the writer checked
+  that target first (`check_output`, `check_output_dir`); it must itself be acceptable and the
+  link is never replaced (a dangling link is refused). `atomic_write` alone refuses links;
 - a file is replaced only if it is a regular file that graspkit wrote (``owned`` decides, e.g. a
   ``graspkit.result/1`` document) or is empty; never an input, a directory or a device;
 - a directory replaced whole (a report) must be new, empty or hold only what graspkit writes there;
@@ -169,11 +170,11 @@ def _probe(directory: str, target: str, kind: str = "file") -> None:
         raise GraspkitError(target, f"cannot write in {directory}: {exc.strerror}") from None
 
 
-def _parent(target: str, original: str) -> str:
+def _parent(target: str, original: str, what: str = "output directory") -> str:
     """The directory `target` is written in, which must exist and be writable."""
     directory = os.path.dirname(os.path.abspath(target)) or "."
     if not os.path.isdir(directory):
-        raise GraspkitError(original, "output directory does not exist")
+        raise GraspkitError(original, f"{what} does not exist")
     if not os.access(directory, os.W_OK | os.X_OK):
         raise GraspkitError(original, "output directory is not writable")
     return directory
@@ -237,19 +238,22 @@ def atomic_write(
     """Call `write(fh)` on a temporary file beside `path` named after this process, then rename it
     into place.
 
-    A link at `path` is followed (the file it points at is replaced, the link kept); a path that
-    is a directory or another non-regular file is refused. With `own` (a name in a directory
-    only graspkit writes, such as its cache) the name itself is replaced whatever it holds, a link
-    included, and nothing outside that directory is touched. An exception or Ctrl-C leaves the old
+    A symbolic link, a directory or another non-regular file at `path` is refused (a caller that
+    checked a link's target with `check_output` passes ``resolve(path)``). With `own` (a name in
+    a directory only graspkit writes, such as its cache) the name itself is replaced whatever it
+    holds, a link included, and nothing outside that directory is touched. An exception or Ctrl-C leaves the old
     file (or none) and no temporary file; a killed process leaves one that `sweep` recognises.
     The result has the usual permissions (0666 minus the umask) unless `private` (mkstemp's 0600).
     """
-    original = os.fspath(path)
-    target = original if own else resolve(original)
+    target = os.fspath(path)
     try:
         st = os.lstat(target)
+        if not own and stat.S_ISLNK(st.st_mode):
+            raise GraspkitError(
+                target, "is a symbolic link; graspkit does not replace links or write through them here"
+            )
         if not own and not stat.S_ISREG(st.st_mode):
-            raise GraspkitError(original, "exists and is not a regular file; graspkit replaces only regular files")
+            raise GraspkitError(target, "exists and is not a regular file; graspkit replaces only regular files")
     except FileNotFoundError:
         pass
     directory = os.path.dirname(os.path.abspath(target))
@@ -294,7 +298,7 @@ def check_output_dir(
         if not os.access(above, os.W_OK | os.X_OK):
             raise GraspkitError(target, f"cannot make it: {above} is not writable")
         return real
-    parent = _parent(real, target)
+    parent = _parent(real, target, "parent directory")
     if os.path.isdir(real):
         if not os.access(real, os.W_OK | os.X_OK):
             raise GraspkitError(target, "directory is not writable")

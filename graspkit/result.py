@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from graspkit.errors import GraspkitError
-from graspkit.files import atomic_write
+from graspkit.files import atomic_write, check_output, resolve
 from graspkit.hierarchy import Hierarchy
 from graspkit.mesh import Mesh
 from graspkit.multilevel import Run, ranked
@@ -152,15 +152,20 @@ def _memo(annotate: Annotate) -> Annotate:
     return once
 
 
-def write_json(doc: dict[str, Any], target: str) -> None:
-    """Write to `target` ('-' for stdout) atomically: a temporary file renamed into place."""
+def write_json(doc: dict[str, Any], target: str, inputs: tuple[str | None, ...] = ()) -> None:
+    """Write to `target` ('-' for stdout) atomically: a temporary file renamed into place.
+
+    By `files.check_output`'s rules: only a new file, an empty one or a graspkit JSON document is
+    replaced, never an input, and a link is followed to such a file (the link is kept).
+    """
     text = json.dumps(doc, indent=2)
     if target == "-":
         if sys.stdout is None or getattr(sys.stdout, "closed", False):
             raise GraspkitError("--json", "standard output is closed; give a file name instead of '-'")
         sys.stdout.write(text + "\n")
         return
-    atomic_write(target, lambda fh: fh.write(text + "\n"))
+    check_output(target, inputs)
+    atomic_write(resolve(target), lambda fh: fh.write(text + "\n"))
 
 
 # --------------------------------------------------------------------------- reading back
@@ -497,10 +502,11 @@ class Result:
         return self.doc["params"]
 
     def to_json(self, path: str | os.PathLike | None = None) -> str:
-        """The document as JSON text; with `path`, also written there atomically ('-': stdout)."""
+        """The document as JSON text; with `path`, also written there atomically ('-': stdout),
+        by `write_json`'s rules (never over the mesh or a file graspkit did not write)."""
         text = json.dumps(self.doc, indent=2)
         if path is not None:
-            write_json(self.doc, os.fspath(path))
+            write_json(self.doc, os.fspath(path), (self.doc.get("mesh", {}).get("path"),))
         return text
 
     @classmethod

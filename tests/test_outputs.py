@@ -216,7 +216,27 @@ def test_atomic_write_interrupted_keeps_the_old_file_and_no_temporary(tmp_path):
     os.mkfifo(tmp_path / "fifo")
     with pytest.raises(GraspkitError, match="not a regular file"):
         files.atomic_write(tmp_path / "fifo", lambda fh: fh.write("x"))
+    (tmp_path / "link").symlink_to(target)  # e.g. summary.csv linked to the user's file
+    with pytest.raises(GraspkitError, match="is a symbolic link"):
+        files.atomic_write(tmp_path / "link", lambda fh: fh.write("x"))
+    assert target.read_text() == "old" and (tmp_path / "link").is_symlink()
     no_temporaries(tmp_path)
+
+
+def test_the_api_writes_results_by_the_same_rules(tmp_path, mesh):
+    from graspkit.result import Result
+
+    proc = cli("run", mesh, *FAST, "--json", str(tmp_path / "r.json"), "-q")
+    assert proc.returncode == 0, proc.stderr
+    res = Result.from_json(tmp_path / "r.json")
+    notes = tmp_path / "notes.txt"
+    notes.write_text("mine")
+    with pytest.raises(GraspkitError, match="was not written by graspkit"):
+        res.to_json(notes)
+    with pytest.raises(GraspkitError, match="is the input"):
+        res.to_json(mesh)
+    res.to_json(tmp_path / "r.json")  # its own result: replaced
+    assert notes.read_text() == "mine" and Result.from_json(tmp_path / "r.json").doc == res.doc
 
 
 @pytest.mark.skipif(not HAS_VTK, reason="VTK is not installed: pip install 'graspkit[osmesa]'")

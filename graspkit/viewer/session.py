@@ -290,14 +290,14 @@ def save_json(doc: dict[str, Any], path: str, inputs: tuple[str | None, ...] = (
     from graspkit.files import check_output
 
     check_output(path, inputs, option="save JSON")
-    result.write_json(doc, path)
+    result.write_json(doc, path, inputs)
 
 
 def save_png(image: np.ndarray, path: str, inputs: tuple[str | None, ...] = ()) -> None:
     """Write an (H, W, 3) uint8 image to `path` atomically; only a PNG (or an empty file) is replaced."""
     from PIL import Image
 
-    from graspkit.files import atomic_write, check_output
+    from graspkit.files import atomic_write, check_output, resolve
 
     check_output(path, inputs, option="save PNG", owned=_png)
-    atomic_write(path, lambda fh: Image.fromarray(np.ascontiguousarray(image)).save(fh, format="PNG"), "wb")
+    atomic_write(resolve(path), lambda fh: Image.fromarray(np.ascontiguousarray(image)).save(fh, format="PNG"), "wb")
