@@ -408,3 +408,9 @@ def test_experiment_out_is_checked_before_any_run(tmp_path, mesh):
         one_line_error(proc, needle)
     assert (tmp_path / "file").read_text() == "the user's" and not (tmp_path / "nowhere").exists()
     no_temporaries(tmp_path)
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self"), reason="needs Linux /proc, a directory nobody can create files in")
+def test_an_unwritable_parent_is_refused_before_the_search_even_as_root(mesh):
+    for option, target in (("--json", "/proc/graspkit.json"), ("--report", "/proc/graspkit-report")):
+        one_line_error(cli("run", mesh, *FAST, option, target), "cannot write in /proc")
