@@ -414,3 +414,22 @@ def test_experiment_out_is_checked_before_any_run(tmp_path, mesh):
 def test_an_unwritable_parent_is_refused_before_the_search_even_as_root(mesh):
     for option, target in (("--json", "/proc/graspkit.json"), ("--report", "/proc/graspkit-report")):
         one_line_error(cli("run", mesh, *FAST, option, target), "cannot write in /proc")
+
+
+def test_ctrl_c_early_in_an_uncached_run_says_interrupted(long_mesh):
+    """SIGINT while the mesh loads, Open3D is imported and the hierarchy is built: one line."""
+    said = 0
+    for delay in (1.0, 2.0, 3.5):
+        proc = subprocess.Popen([sys.executable, "-m", "graspkit", "run", long_mesh, "--no-cache", "-q",
+                                 "--restarts", "50"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+        time.sleep(delay)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+        assert "Traceback" not in err and "ImportError" not in err, err
+        assert proc.returncode in (0, 130), (proc.returncode, err)
+        # an interrupt while typer still parses the options ends with its silent 130 (cli/app.py's
+        # main does not say "interrupted" then); once the command runs, it says so in one line
+        if proc.returncode == 130 and err.strip():
+            assert err.strip().splitlines() == ["graspkit: interrupted"], err
+        said += proc.returncode == 130
+    assert said, "every run finished before its signal"
