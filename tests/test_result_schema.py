@@ -209,3 +209,14 @@ def test_any_mutation_is_accepted_whole_or_refused_in_one_line(tmp_path, doc, da
         _use(res)
     except GraspkitError:
         pass  # accepted by the reader, refused by Settings.check (e.g. an unknown objective)
+
+
+def test_the_viewer_reads_through_the_same_reader(tmp_path, doc):
+    from graspkit.viewer.session import Session
+
+    bad = copy.deepcopy(doc)
+    bad["params"]["mu"] = -1.0
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(bad))
+    with pytest.raises(GraspkitError, match=r"bad\.json: params\.mu: -1\.0 is less than the minimum of 0"):
+        Session.open_result(str(path))
