@@ -52,13 +52,10 @@ def die_with_parent(signum: int) -> None:
 
 def prepare_worker() -> None:
     """Set up a worker process: a SIGTERM when the parent dies (first: until it is set, a killed
-    parent would leave this process behind), Ctrl-C ignored (the terminal sends it to the whole
-    process group; the parent cancels its workers instead of each printing a KeyboardInterrupt
-    traceback), and single-threaded."""
+    parent would leave this process behind), and single-threaded."""
     import signal
 
     die_with_parent(signal.SIGTERM)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
     single_threaded()
 
 
@@ -157,8 +154,14 @@ def worker_pool(workers: int, problem: Problem) -> Iterator[Any]:
 
 
 def _init_worker(problem: Problem) -> None:
+    """A `worker_pool` process: `prepare_worker`, and Ctrl-C ignored (a terminal sends it to the
+    whole process group; the parent cancels and terminates its workers instead of each printing a
+    KeyboardInterrupt traceback)."""
+    import signal
+
     global _WORKER
     _WORKER = problem
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     prepare_worker()
 
 
