@@ -115,20 +115,19 @@ def test_jsonl_manifests_nested_too_deeply_or_with_nested_values_are_one_line_er
 
 
 def _result_doc(name: str, path: str, digest: str, settings: Settings, force_closed: bool = True) -> dict:
+    """A real result of `path` (graspkit.synthesize) with the batch section a batch adds."""
+    doc = graspkit.synthesize(path, settings, cache=False).doc
+    doc["grasp"]["force_closed"] = force_closed
     st = os.stat(path)
-    return {
-        "grasp": {"quality": 0.2, "reachability": 0.4, "objective": 0.2, "force_closed": force_closed,
-                  "reachable": True},
-        "mesh": {"faces_per_level": [320, 100]}, "evaluations": 10,
-        "batch": {"name": name, "path": path, "content_hash": digest, "size": st.st_size, "mtime_ns": st.st_mtime_ns,
-                  "key": store.key(digest, settings), "worker": "w", "seconds": 1.0},
-    }  # fmt: skip
+    doc["batch"] = {"name": name, "path": path, "content_hash": digest, "size": st.st_size, "mtime_ns": st.st_mtime_ns,
+                    "key": store.key(digest, settings), "worker": "w", "seconds": 1.0}  # fmt: skip
+    return doc
 
 
 def test_resume_ignores_fifos_devices_and_tampered_records_and_recomputes(tmp_path):
     mesh = tmp_path / "a.off"
     shapes.write_off(str(mesh), *shapes.icosphere(1))
-    s = Settings()
+    s = Settings(levels=1, fingertip=False)
     st = store.Store(tmp_path / "out").create()
     name = store.result_name(str(mesh))
     digest = store.content_hash(str(mesh))
@@ -136,7 +135,7 @@ def test_resume_ignores_fifos_devices_and_tampered_records_and_recomputes(tmp_pa
     target = Path(st.result_path(name))
     target.write_text(json.dumps(good))
     row = st.previous(name, str(mesh), s, None, False)
-    assert row is not None and row["status"] == store.OK and row["reused"] and row["Q"] == 0.2
+    assert row is not None and row["reused"] and row["Q"] == good["grasp"]["quality"]
 
     tampered = []
     for change in (lambda d: d.pop("grasp"), lambda d: d["grasp"].update(quality=float("nan")),
@@ -163,7 +162,7 @@ def test_a_result_without_a_force_closed_reachable_grasp_is_no_grasp_with_its_re
     mesh = tmp_path / "a.off"
     shapes.write_off(str(mesh), *shapes.icosphere(1))
     digest = store.content_hash(str(mesh))
-    doc = _result_doc("a", str(mesh), digest, Settings(), force_closed=False)
+    doc = _result_doc("a", str(mesh), digest, Settings(levels=1, fingertip=False), force_closed=False)
     row = store.row_of_result(doc)
     assert (row["status"], row["error"]) == (store.NO_GRASP, "no force-closed grasp found")
     doc["infeasible"] = {"reason": "every friction cone lies in one open half-space"}

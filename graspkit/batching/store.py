@@ -122,7 +122,7 @@ class Store:
         for record_path, is_result in ((self.result_path(name), True), (self.failure_path(name), False)):
             if not os.path.lexists(record_path):
                 continue
-            doc = _read(record_path)
+            doc = _read(record_path, is_result)
             info = (doc or {}).get("batch")
             row = _reusable(doc, is_result)
             if not isinstance(info, dict) or row is None:
@@ -188,11 +188,12 @@ def _cell(value: Any) -> Any:
     return value
 
 
-def _read(path: str) -> dict[str, Any] | None:
-    """The JSON object in record file `path`, or None when it is not one graspkit could have written.
+def _read(path: str, is_result: bool = False) -> dict[str, Any] | None:
+    """The record in `path`, or None when it is not one graspkit could have written.
 
-    Only a regular file is read (a FIFO or a link to /dev/zero left in DIR is never opened
-    blocking, nor read past `RECORD_BYTES`); deep nesting, huge integers and NaN are refused.
+    A result goes through `graspkit.result.read_document` (validated against ``graspkit.result/1``).
+    Any record is read only when it is a regular file (a FIFO or a link to /dev/zero left in DIR is
+    never opened blocking, nor read past `RECORD_BYTES`); deep nesting, huge integers and NaN are refused.
     """
     flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_NOFOLLOW", 0)
     try:
@@ -209,6 +210,13 @@ def _read(path: str) -> dict[str, Any] | None:
         return None
     finally:
         os.close(fd)
+    if is_result:
+        from graspkit.result import parse_document
+
+        try:
+            return parse_document(data, path)
+        except GraspkitError:
+            return None
     try:
         doc = json.loads(data.decode("utf-8"), parse_constant=_no_constant)
     except (ValueError, RecursionError, UnicodeDecodeError):

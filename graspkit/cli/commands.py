@@ -30,6 +30,19 @@ from graspkit.settings import DEFAULTS, SPECS, Settings
 # --------------------------------------------------------------------------- run
 
 
+def stop_interrupted() -> None:
+    """Ctrl-C: say so and end with exit code 130 (typer would end with 130 silently)."""
+    echo_err("graspkit: interrupted")
+    raise typer.Exit(130)
+
+
+def closed_stdout_is_a_sink() -> None:
+    """A closed standard output (``>&-``) leaves ``sys.stdout`` None: make it a sink so the
+    summary and the exit's flush work, after `check_output` has refused ``--json -`` on it."""
+    if sys.stdout is None:
+        sys.stdout = open(os.devnull, "w", encoding="utf-8")  # noqa: SIM115 (lives as long as the process)
+
+
 @app.command()
 @settings_options()
 def run(
@@ -54,6 +67,7 @@ def run(
     try:
         settings = settings_from(given)
         check_output(json_out, (path,))
+        closed_stdout_is_a_sink()
         check_report(report_dir, renderer)
         if (
             json_out not in (None, "-")
@@ -62,11 +76,19 @@ def run(
         ):
             raise GraspkitError(json_out, "--json and --report name the same path")
         res = api.synthesize(path, settings, progress=_progress_printer(log, settings), log=log)
+    except KeyboardInterrupt:
+        stop_interrupted()
+        return
     except GraspkitError as exc:
         if interrupted(exc):  # Ctrl-C inside a C extension's import surfaces as another error
-            raise KeyboardInterrupt from None
+            stop_interrupted()
+        closed_stdout_is_a_sink()
         fail(str(exc))
         return
+    except Exception as exc:  # e.g. Open3D's ImportError when Ctrl-C cut its import short
+        if interrupted(exc):
+            stop_interrupted()
+        raise
     if json_out is not None:
         write_result(res, json_out)
     if report_dir is not None:
@@ -107,6 +129,10 @@ def write_result(res: Any, target: str) -> None:
     """Write the JSON atomically; a failure (disk full, vanished directory) is the one-line error."""
     try:
         res.to_json(target)
+    except KeyboardInterrupt:
+        stop_interrupted()
+    except GraspkitError as exc:
+        fail(str(exc))
     except OSError as exc:
         fail(f"{target}: cannot write: {exc.strerror or exc}")
 
@@ -129,6 +155,9 @@ def write_report(res: Any, out: str, renderer: str, width: int, height: int, qui
     log = (lambda msg: None) if quiet else echo_err
     try:
         rep = res.report(out, renderer, width, height, log)
+    except KeyboardInterrupt:
+        stop_interrupted()
+        return
     except GraspkitError as exc:
         fail(str(exc))
         return
@@ -205,9 +234,11 @@ def sample(
     path = str(mesh) if mesh is not None else api.default_mesh()
     try:
         check_output(json_out, (path,))
+        closed_stdout_is_a_sink()
         settings = settings_from(given)
         res = api.sample(path, settings, samples=samples, batches=batches, log=None if quiet else echo_err)
     except GraspkitError as exc:
+        closed_stdout_is_a_sink()
         fail(str(exc))
         return
     if json_out is not None:
@@ -245,9 +276,11 @@ def close(
     path = str(mesh) if mesh is not None else api.default_mesh()
     try:
         check_output(json_out, (path,))
+        closed_stdout_is_a_sink()
         settings = settings_from(given, fingertip=False)
         res = api.close(path, settings, approach=approach)
     except GraspkitError as exc:
+        closed_stdout_is_a_sink()
         fail(str(exc))
         return
     if json_out is not None:
@@ -309,8 +342,9 @@ def experiment(
         lv, ms = ints("--levels", levels), ints("--contacts", contacts)
         if ms is not None and min(ms) < 2:
             raise GraspkitError("--contacts", "need at least 2 contacts")
-        if os.path.exists(out) and not os.path.isdir(out):
-            raise GraspkitError(out, "output exists and is not a directory")
+        from graspkit.files import check_output_dir
+
+        check_output_dir(out, "--out", parents=True)  # written into (resumed from), a link followed, never replaced
         for m in meshes:
             meshmod.load(str(m))  # fail before any work on a bad mesh
         cfg = experiments.Config(runs=runs, seed=seed, levels=lv, top_faces=top_faces, samples=samples, contacts=ms, restarts=restarts,
