@@ -462,9 +462,27 @@ class RunRecord:
         )
 
 
+def no_grasp_reason(doc: dict[str, Any]) -> str | None:
+    """Why a result document holds no usable grasp, or None when its best grasp is force-closed and
+    reachable: no force-closed grasp (with the proof's reason when one exists: a flat patch, an open
+    cap), or none within the reach bound."""
+    g = doc["grasp"]
+    if not g["force_closed"]:
+        infeasible = doc.get("infeasible")
+        if isinstance(infeasible, dict) and isinstance(infeasible.get("reason"), str):
+            return str(infeasible["reason"])
+        return "no force-closed grasp found"
+    if not g["reachable"]:
+        return f"no reachable force-closed grasp found (best R {float(g['reachability']):.3g})"
+    return None
+
+
 class Result:
     """What `graspkit.synthesize` returns: the best grasp, every run (best first) and the
     `graspkit.result/1` document they came from.
+
+    `found` says whether the best grasp is one a hand can use (force-closed and reachable);
+    `no_grasp` says why not.
 
     A result made in this process keeps its mesh and hierarchy (for `report`); one read with
     `from_json` re-loads them from the mesh file when a report needs them.
@@ -481,6 +499,16 @@ class Result:
     def grasp(self) -> Grasp:
         """The best grasp (the first run's)."""
         return Grasp.from_dict(self.doc["grasp"])
+
+    @property
+    def found(self) -> bool:
+        """Whether the best grasp is force-closed and reachable."""
+        return no_grasp_reason(self.doc) is None
+
+    @property
+    def no_grasp(self) -> str | None:
+        """Why the result holds no usable grasp (see `no_grasp_reason`), or None when it does."""
+        return no_grasp_reason(self.doc)
 
     @property
     def runs(self) -> list[RunRecord]:

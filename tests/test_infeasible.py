@@ -157,7 +157,7 @@ def test_closed_mesh_runs_are_unchanged():
     assert run(p, 0).infeasible is None
 
 
-def test_cli_cap_exits_0_with_the_reason_in_the_json(tmp_path):
+def test_cli_cap_exits_3_with_the_reason_in_the_json(tmp_path):
     mesh, out = tmp_path / "cap.off", tmp_path / "cap.json"
     write_off(str(mesh), *spherical_cap())
     res = subprocess.run(
@@ -165,12 +165,12 @@ def test_cli_cap_exits_0_with_the_reason_in_the_json(tmp_path):
         capture_output=True,
         text=True,
     )
-    assert res.returncode == 0, res.stderr
+    assert res.returncode == 3, res.stderr  # a result was written, but it holds no grasp
     doc = json.loads(out.read_text())
     assert doc["grasp"]["force_closed"] is False and doc["grasp"]["quality"] == 0.0
     assert doc["infeasible"]["proof"] == "force half-space" and doc["infeasible"]["faces"] > 0
     assert doc["evaluations"] <= 3 * len(doc["runs"][0]["levels"])
-    assert "infeasible: no force-closed grasp exists" in res.stdout
+    assert "no grasp: no force-closed grasp exists" in res.stdout
 
 
 # --------------------------------------------------------------------------- the LP-free certificate

@@ -253,22 +253,13 @@ def _reusable(doc: dict[str, Any] | None, is_result: bool) -> dict[str, Any] | N
         return None
 
 
-def status_of(grasp: dict[str, Any]) -> tuple[str, str]:
-    """(status, error) of a result's best grasp: ``ok``, or ``no-grasp`` with the reason."""
-    if grasp["force_closed"] and grasp["reachable"]:
-        return OK, ""
-    if not grasp["force_closed"]:
-        return NO_GRASP, "no force-closed grasp found"
-    return NO_GRASP, f"no reachable force-closed grasp found (best R {float(grasp['reachability']):.3g})"
-
-
 def row_of_result(doc: dict[str, Any]) -> dict[str, Any]:
     """The summary row of a batch result document (KeyError, TypeError or ValueError if it is damaged)."""
+    from graspkit.result import no_grasp_reason
+
     g, info = doc["grasp"], doc["batch"]
-    status, error = status_of(g)
-    infeasible = doc.get("infeasible")
-    if not g["force_closed"] and isinstance(infeasible, dict) and isinstance(infeasible.get("reason"), str):
-        error = infeasible["reason"]
+    reason = no_grasp_reason(doc)
+    status, error = (OK, "") if reason is None else (NO_GRASP, reason)
     for k in ("quality", "reachability", "objective"):
         _number(g[k])
     for k in ("name", "path", "content_hash", "key", "worker"):
@@ -287,5 +278,4 @@ def row_of_result(doc: dict[str, Any]) -> dict[str, Any]:
     }  # fmt: skip
 
 
-__all__ = ["COLUMNS", "CRASHED", "FAILED", "NO_GRASP", "OK", "TIMEOUT", "Store", "content_hash", "key", "result_name",
-           "status_of"]
+__all__ = ["COLUMNS", "CRASHED", "FAILED", "NO_GRASP", "OK", "TIMEOUT", "Store", "content_hash", "key", "result_name"]

@@ -55,7 +55,11 @@ def run(
     height: Height = 600,
     **given: Any,
 ) -> None:
-    """Synthesise a force-closed, reachable fingertip grasp on MESH."""
+    """Synthesise a force-closed, reachable fingertip grasp on MESH.
+
+    Exit code: 0 a grasp was found, 3 the result holds no force-closed reachable grasp (it is
+    still written; the reason is printed), 2 bad input or options, 130 interrupted.
+    """
     from graspkit import api
     from graspkit.files import check_output
 
@@ -103,8 +107,10 @@ def run(
             f"time load {t['load_s']:.2f}s hierarchy {t['hierarchy_s']:.2f}s search {t['search_s']:.2f}s",
             file=out,
         )
-        if res.doc.get("infeasible"):
-            print(f"infeasible: {res.doc['infeasible']['reason']}", file=out)
+        if res.no_grasp:
+            print(f"no grasp: {res.no_grasp}", file=out)
+    if res.no_grasp:  # a result, but no grasp a hand can use: its own exit code (as in `graspkit batch`)
+        raise typer.Exit(3)
 
 
 def _progress_printer(log: Any, settings: Settings) -> Any:
