@@ -41,6 +41,14 @@ class PluginCheckError(AssertionError):
     """A plugin does not conform; the message says which check failed and how."""
 
 
+class PluginCheckSkipped(Exception):
+    """A check that has nothing to test for this strategy (no reference given, no fast path, ...): says why."""
+
+
+def _skip(reason: str) -> None:
+    raise PluginCheckSkipped(reason)
+
+
 def _require(ok: Any, message: str) -> None:
     if not ok:
         raise PluginCheckError(message)
@@ -58,6 +66,8 @@ class Check:
             self.run()
         except PluginCheckError as exc:
             raise PluginCheckError(f"{self.name}: {exc}") from None
+        except PluginCheckSkipped as exc:
+            raise PluginCheckSkipped(f"{self.name}: {exc}") from None
         except Exception as exc:  # the strategy itself raised: a failure of this check, not a crash
             raise PluginCheckError(f"{self.name}: the strategy raised {type(exc).__name__}: {exc}") from exc
 
@@ -141,24 +151,49 @@ def checks(group: str, obj: Any, **settings: Any) -> list[Check]:
     return out
 
 
-def check_plugin(group: str, obj: Any, **settings: Any) -> None:
-    """Run every check of `checks`; one `PluginCheckError` listing all that failed."""
-    failures = []
+def check_plugin(group: str, obj: Any, **settings: Any) -> dict[str, str]:
+    """Run every check of `checks`: ``{name: "passed" or "skipped: why"}``, or one `PluginCheckError`
+    listing every check that failed."""
+    failures, report = [], {}
     for check in checks(group, obj, **settings):
         try:
             check()
+            report[check.name] = "passed"
         except PluginCheckError as exc:
             failures.append(str(exc))
+            report[check.name] = "failed"
+        except PluginCheckSkipped as exc:
+            report[check.name] = "skipped: " + str(exc).removeprefix(f"{check.name}: ")
     if failures:
         raise PluginCheckError(f"{len(failures)} check(s) failed:\n  " + "\n  ".join(failures))
+    return report
+
+
+@dataclass(frozen=True)
+class _PytestCheck:
+    """A check as a pytest case: a skipped check is reported as skipped, with its reason."""
+
+    check: Check
+
+    def __call__(self) -> None:
+        import pytest
+
+        try:
+            self.check()
+        except PluginCheckSkipped as exc:
+            pytest.skip(str(exc))
+
+    def __repr__(self) -> str:
+        return self.check.name
 
 
 def parametrize(group: str, obj: Any, **settings: Any) -> Any:
-    """``pytest.mark.parametrize("check", checks(group, obj), ids=names)``: one test per check."""
+    """``pytest.mark.parametrize("check", checks(group, obj), ids=names)``: one test per check
+    (checks with nothing to test are skipped, saying why)."""
     import pytest
 
     found = checks(group, obj, **settings)
-    return pytest.mark.parametrize("check", found, ids=[c.name for c in found])
+    return pytest.mark.parametrize("check", [_PytestCheck(c) for c in found], ids=[c.name for c in found])
 
 
 def _declared_options(obj: Any) -> None:
@@ -258,7 +293,7 @@ def _q_degenerate(q: Any, force_closure: bool = True) -> None:
 
 def _q_spread(q: Any, force_closure: bool = True) -> None:
     if not force_closure:
-        return
+        _skip("force_closure=False: the metric is not expected to tell force closure")
     level = sphere_level()
     good = equator_grasp(level)
     gq = float(q(level.midpoints[good][None], level.normals[good][None], np.zeros(3))[0])
@@ -281,7 +316,7 @@ def analytic_grasps() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def _q_reference(q: Any, reference: Any = None) -> None:
     """Values equal a reference metric on analytic grasps (e.g. an L1-like metric and l1_quality)."""
     if reference is None:
-        return
+        _skip("no reference given (reference='l1' or a callable compares values)")
     if reference == "l1":
         mu, edges = float(getattr(q, "mu", 1.0)), int(getattr(q, "edges", 8))
 
@@ -298,7 +333,7 @@ def _q_reference(q: Any, reference: Any = None) -> None:
 def _q_level(q: Any) -> None:
     """The fast path (``for_level``) agrees with __call__, and its bounds are upper bounds."""
     if not hasattr(q, "for_level"):
-        return
+        _skip("no for_level fast path (the search evaluates every candidate through __call__, much slower)")
     level, center, grasps, pts, nrm = _quality_data()
     values = np.asarray(q(pts, nrm, center))
     ev = q.for_level(level.midpoints, level.normals, center)
@@ -324,6 +359,86 @@ def _q_level(q: Any) -> None:
             bad = proves_zero & (np.abs(want) > FORCE_CLOSURE_TOL)
             _require(not bad.any(),
                      f"{tier}(faces, anchor) <= FORCE_CLOSURE_TOL claims Q = 0, but the exact values are {want[bad][:3]}")  # fmt: skip
+
+
+def _force_closed_sample(mu: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """3-contact grasps on the unit sphere that are force-closed by l1_quality at `mu`: (points, normals)."""
+    level = sphere_level()
+    grasps = random_grasps(level, 64, 3, 7)
+    pts, nrm = level.midpoints[grasps], level.normals[grasps]
+    p3, n3, _ = analytic_grasps()
+    pts, nrm = np.concatenate([p3, pts]), np.concatenate([n3, nrm])
+    ref = np.array([float(np.ravel(l1_quality(pts[i], nrm[i], np.zeros(3), mu, 8))[0]) for i in range(len(pts))])
+    keep = ref > 1e-6
+    return pts[keep], nrm[keep]
+
+
+def _q_force_closed_non_negative(q: Any, force_closure: bool = True) -> None:
+    """A force-closed grasp is never scored below zero (zero means 'no force closure')."""
+    if not force_closure:
+        _skip("force_closure=False: the metric is not expected to tell force closure")
+    pts, nrm = _force_closed_sample(float(getattr(q, "mu", 1.0)))
+    values = _values(np.asarray(q(pts, nrm, np.zeros(3))), len(pts), "quality on force-closed grasps")
+    bad = values < -FORCE_CLOSURE_TOL
+    _require(not bad.any(), f"force-closed grasps score below zero: {values[bad][:3]} (e.g. the equator triple)")
+
+
+def _q_half_space_zero(q: Any, force_closure: bool = True) -> None:
+    """Grasps whose normals all lie in one half-space (contacts near one pole) cannot be force-closed: Q <= 0."""
+    if not force_closure:
+        _skip("force_closure=False: the metric is not expected to tell force closure")
+    rng = np.random.default_rng(11)
+    ang = rng.uniform(0, 2 * np.pi, size=(16, 3))
+    tilt = rng.uniform(0.02, 0.2, size=(16, 3))  # within ~11 degrees of the pole: normals within 11 degrees of -z
+    pts = np.stack([np.sin(tilt) * np.cos(ang), np.sin(tilt) * np.sin(ang), np.cos(tilt)], axis=2)
+    mu = float(getattr(q, "mu", 1.0))
+    if np.degrees(np.arctan(mu)) + 12.0 >= 90.0:
+        _skip(f"mu {mu}: friction cones this wide reach past the half-space, so no grasp near one pole is known unclosed")
+    values = _values(np.asarray(q(pts, -pts, np.zeros(3))), len(pts), "quality on one-sided grasps")
+    bad = values > FORCE_CLOSURE_TOL
+    _require(not bad.any(), f"grasps with every normal in one half-space score {values[bad][:3]}, expected <= 0")
+
+
+def _rebuilt(q: Any, **changes: Any) -> Any:
+    """The metric's class built with its declared defaults, its current option values and `changes`."""
+    factory = type(q)
+    values = {o.name: getattr(q, o.name, o.default) for o in declared_options(factory)}
+    return factory(**{**values, **changes})
+
+
+def _q_mu_monotone(q: Any, force_closure: bool = True) -> None:
+    """More friction never lowers Q, and a metric that tells force closure and declares ``mu`` responds to it."""
+    if "mu" not in {o.name for o in declared_options(type(q))}:
+        _skip("the metric declares no mu option (--mu does not reach it)")
+    level = sphere_level()
+    grasps = random_grasps(level, 64, 3, 13)
+    p3, n3, _ = analytic_grasps()
+    pts = np.concatenate([p3, level.midpoints[grasps]])
+    nrm = np.concatenate([n3, level.normals[grasps]])
+    rows = [_values(np.asarray(_rebuilt(q, mu=mu)(pts, nrm, np.zeros(3))), len(pts), f"quality at mu {mu}")
+            for mu in (0.25, 0.5, 1.0)]  # fmt: skip
+    for lo, hi, (a, b) in ((rows[0], rows[1], (0.25, 0.5)), (rows[1], rows[2], (0.5, 1.0))):
+        bad = hi < lo - 1e-9 * np.maximum(1.0, np.abs(lo))
+        _require(not bad.any(), f"Q falls when mu rises from {a} to {b}: {lo[bad][:3]} -> {hi[bad][:3]}")
+    if force_closure:  # wider cones close more grasps: a force-closure metric must see it somewhere
+        _require(np.any(rows[2] > rows[0] + 1e-6), "Q is the same at mu 0.25 and 1 on every grasp: the metric ignores mu")
+
+
+def _q_translation_invariant(q: Any) -> None:
+    """Moving the contacts and the centre together changes nothing (Q depends on the arms p - c only)."""
+    _, center, _, pts, nrm = _quality_data()
+    shift = np.array([0.7, -1.3, 2.1])
+    a = np.asarray(q(pts, nrm, center))
+    b = _values(np.asarray(q(pts + shift, nrm, center + shift)), len(pts), "quality on moved grasps")
+    _require(np.allclose(a, b, atol=1e-7, rtol=1e-6), f"Q changes when the grasp and the centre move together: {a[:3]} -> {b[:3]}")
+
+
+def _q_depends_on_centre(q: Any) -> None:
+    """Moving only the centre (the torque origin) changes Q of some grasp: the metric uses the centre."""
+    pts, nrm = _force_closed_sample(float(getattr(q, "mu", 1.0)))
+    a = np.asarray(q(pts, nrm, np.zeros(3)))
+    b = _values(np.asarray(q(pts, nrm, np.array([0.35, -0.25, 0.15]))), len(pts), "quality about another centre")
+    _require(np.any(np.abs(a - b) > 1e-6), "Q is the same for every grasp when only the centre moves: the centre is ignored")
 
 
 # --------------------------------------------------------------------------- reachability
@@ -485,6 +600,9 @@ _CHECKS: dict[str, list[tuple[str, Callable[..., None]]]] = {
                 ("deterministic", _q_deterministic), ("batched_equals_single", _q_batched),
                 ("contact_order_invariant", _q_order), ("any_contact_count", _q_contact_counts),
                 ("degenerate_not_force_closed", _q_degenerate), ("spread_grasp_force_closed", _q_spread),
+                ("force_closed_non_negative", _q_force_closed_non_negative),
+                ("half_space_not_force_closed", _q_half_space_zero), ("non_decreasing_in_mu", _q_mu_monotone),
+                ("translation_invariant", _q_translation_invariant), ("depends_on_centre", _q_depends_on_centre),
                 ("matches_reference", _q_reference), ("level_fast_path", _q_level)],
     "reachability": [("batch_shape", _r_shape), ("inputs_untouched", _r_inputs_untouched),
                      ("non_negative", _r_non_negative), ("deterministic", _r_deterministic),
@@ -526,6 +644,7 @@ def check_renderer_plugin(obj: Any) -> None:
 __all__ = [
     "Check",
     "PluginCheckError",
+    "PluginCheckSkipped",
     "analytic_grasps",
     "check_initializer_plugin",
     "check_neighborhood_plugin",

@@ -162,3 +162,96 @@ def test_open3d_renderer_passes_the_renderer_checks():
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert proc.stdout.strip().endswith("ok"), proc.stderr[-2000:]
+
+
+class _Physical(HullL1):
+    """HullL1 with one physical property broken by `kind` (the conformance suite must name it)."""
+
+    def __init__(self, mu: float = 1.0, edges: int = 8, kind: str = "") -> None:
+        super().__init__(mu, edges)
+        self.kind = kind
+
+    def __call__(self, points, normals, center):
+        if self.kind == "ignores_mu":
+            return HullL1(1.0, self.edges)(points, normals, center)
+        if self.kind == "ignores_centre":
+            return super().__call__(points - center, normals, np.zeros(3)) * 0 + HullL1(self.mu, self.edges)(
+                points, normals, np.zeros(3))
+        if self.kind == "negative":  # an L-inf-like score shifted below zero on force-closed grasps
+            return super().__call__(points, normals, center) - 0.05
+        if self.kind == "one_sided":  # credits grasps whose normals all point one way
+            return super().__call__(points, normals, center) + np.maximum(0.0, -normals[:, :, 2].mean(axis=1))
+        if self.kind == "falls_with_mu":  # less quality with more friction
+            return HullL1(1.0, self.edges)(points, normals, center) * (1.5 - self.mu)
+        return super().__call__(points, normals, center)
+
+
+def _factory(kind: str):
+    class Broken(_Physical):
+        def __init__(self, mu: float = 1.0, edges: int = 8) -> None:
+            super().__init__(mu, edges, kind)
+
+    Broken.__name__ = f"Broken_{kind}"
+    return Broken
+
+
+@pytest.mark.parametrize(
+    "kind, check",
+    [("ignores_mu", "quality:non_decreasing_in_mu"), ("falls_with_mu", "quality:non_decreasing_in_mu"),
+     ("ignores_centre", "quality:depends_on_centre"), ("negative", "quality:force_closed_non_negative"),
+     ("one_sided", "quality:half_space_not_force_closed")],
+)  # fmt: skip
+def test_physically_wrong_metrics_fail_the_named_property(kind, check):
+    with pytest.raises(testing.PluginCheckError) as err:
+        testing.check_plugin("quality", _factory(kind))
+    assert check in str(err.value), str(err.value)
+    assert testing.check_plugin("quality", _factory("")) is not None  # the unbroken metric passes all
+
+
+def test_a_metric_ignoring_the_centre_is_not_translation_invariant_either():
+    class AboutOrigin(HullL1):
+        def __call__(self, points, normals, center):
+            return super().__call__(points, normals, np.zeros(3))
+
+    with pytest.raises(testing.PluginCheckError) as err:
+        testing.check_plugin("quality", AboutOrigin)
+    text = str(err.value)
+    assert "quality:translation_invariant" in text and "quality:depends_on_centre" in text
+
+
+def test_checks_with_nothing_to_test_are_skipped_not_passed():
+    report = testing.check_plugin("quality", HullL1)
+    assert report["quality:matches_reference"].startswith("skipped: no reference given")
+    assert report["quality:level_fast_path"].startswith("skipped: no for_level fast path")
+    assert report["quality:batch_shape"] == "passed"
+    with_ref = testing.check_plugin("quality", HullL1, reference="l1")
+    assert with_ref["quality:matches_reference"] == "passed"
+    no_fc = testing.check_plugin("quality", HullL1, force_closure=False)
+    assert no_fc["quality:spread_grasp_force_closed"].startswith("skipped: force_closure=False")
+
+    class NoMu:
+        def __call__(self, points, normals, center):
+            return HullL1()(points, normals, center)
+
+    assert testing.check_plugin("quality", NoMu)["quality:non_decreasing_in_mu"].startswith("skipped: the metric declares no mu")
+
+
+@testing.parametrize("quality", HullL1)
+def test_parametrize_reports_a_skipped_check_as_skipped(check, request):
+    check()  # matches_reference and level_fast_path end in pytest.skip with their reasons
+
+
+def test_a_metric_returning_strings_is_refused_not_coerced():
+    class Text(HullL1):
+        def __call__(self, points, normals, center):
+            return np.array([str(v) for v in super().__call__(points, normals, center)])
+
+    with pytest.raises(testing.PluginCheckError, match="quality:batch_shape: .*dtype <U"):
+        testing.check_plugin("quality", Text)
+    from graspkit.plugin import contracts
+
+    with pytest.raises(contracts.StrategyFault, match="returned <U3 values, not numbers"):
+        contracts.values("quality", np.array(["0.5", "0.1"]), 2, "the quality")
+    with pytest.raises(contracts.StrategyFault, match="returned bool values, not numbers"):
+        contracts.values("quality", np.array([True, False]), 2, "the quality")
+    assert contracts.values("quality", [0.5, 1], 2, "the quality").dtype == np.float64

@@ -27,10 +27,10 @@ def values(
     group: str, out: Any, count: int, what: str, allow_inf: bool = False, low: float | None = None
 ) -> np.ndarray:
     """A (count,) float array of finite numbers (+inf too when `allow_inf`), each >= `low`."""
-    try:
-        arr = np.asarray(out, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise StrategyFault(group, f"{what} returned {type(out).__name__} values that are not numbers") from None
+    raw = np.asarray(out)
+    if raw.dtype.kind not in "iuf":  # text, booleans, objects: refused, never coerced ("0.5" is not a number)
+        raise StrategyFault(group, f"{what} returned {raw.dtype} values, not numbers (expected a float array)")
+    arr = raw.astype(np.float64)
     if arr.shape != (count,):
         raise StrategyFault(group, f"{what} returned shape {arr.shape} for {count} grasps (expected ({count},))")
     bad = np.isnan(arr) | (np.isinf(arr) if not allow_inf else np.isneginf(arr))
