@@ -86,19 +86,20 @@ def main(
     if session.settings.fingertip:
         session.feasibility()  # a fingertip that fits nowhere is an error before the window opens
 
-    from graspkit.viewer.window import open_window
+    from graspkit.viewer.window import open_window, quiet_stdout
 
-    win = open_window(viewer, width, height, f"graspkit view: {os.path.basename(target)}")
-    if not viewer.runs:
-        win.start_search()
-    outcome: dict[str, str | None] = {}
-    if screenshot is not None:
+    with quiet_stdout():  # the viewer writes nothing on stdout; Filament's driver lines go nowhere
+        win = open_window(viewer, width, height, f"graspkit view: {os.path.basename(target)}")
+        if not viewer.runs:
+            win.start_search()
+        outcome: dict[str, str | None] = {}
+        if screenshot is not None:
 
-        def finished(reason: str | None) -> None:
-            outcome["reason"] = reason
-            win.quit()
+            def finished(reason: str | None) -> None:
+                outcome["reason"] = reason
+                win.quit()
 
-        win.screenshot(screenshot, finished)
-    win.app.run()
+            win.screenshot(screenshot, finished)
+        win.app.run()
     if outcome.get("reason"):
         raise GraspkitError(str(screenshot), str(outcome["reason"]))

@@ -105,15 +105,18 @@ def fingertip_geometry(points: np.ndarray, inward: np.ndarray, finger: object) -
     return out
 
 
-def labels(viewer: Viewer) -> list[tuple[np.ndarray, str, tuple[float, float, float]]]:
+def labels(viewer: Viewer, xray: bool = False) -> list[tuple[np.ndarray, str, tuple[float, float, float]]]:
     """Text drawn over the scene: 'c1'.. just beyond the tail of each contact's normal arrow (in its
-    colour darkened, as the report's labels are) and 'centre of mass'."""
+    colour darkened, as the report's labels are) and, in x-ray mode only, 'centre of mass': its
+    marker lies inside the object, hidden by the opaque surface, and text drawn over the scene
+    would name a marker nobody sees."""
     pts, inward = contact_points(viewer)
     out = [
         (p - 0.47 * n, f"c{i + 1}", report.shade(report.contact_color(i), 0.3, 0.0))
         for i, (p, n) in enumerate(zip(pts, inward, strict=True))
     ]
-    out.append((np.asarray(viewer.session.hierarchy.center, float), "centre of mass", COM_COLOR))
+    if xray:
+        out.append((np.asarray(viewer.session.hierarchy.center, float), "centre of mass", COM_COLOR))
     return out
 
 

@@ -61,6 +61,7 @@ class Viewer:
         self.step: int | None = None
         self.edit: np.ndarray | None = None
         self.edit_path: list[list[int]] = []
+        self._moved: int | None = None  # index in edit_path of the last grasp a contact was moved to
         self.selected = 0
         self.message = ""
         self._status: dict[tuple[Any, ...], Status] = {}
@@ -184,6 +185,7 @@ class Viewer:
         new[i] = face
         self.edit = new
         self.edit_path.append(new.tolist())
+        self._moved = len(self.edit_path) - 1  # a jump: the trail starts again here
         self.selected = i
         self.message = f"moved c{i + 1} to face {face} of level {self.level}"
         return True
@@ -205,9 +207,14 @@ class Viewer:
     def _drop_edit(self) -> None:
         self.edit = None
         self.edit_path = []
+        self._moved = None
 
     def trail(self) -> list[list[int]]:
-        """The grasps of the shown level's path up to the shown one (with the edits after it)."""
+        """The grasps of the shown level's path up to the shown one, or, once a contact was moved by
+        hand, the climbs since the last move: a move is a jump, drawn as no track, and the search
+        path before it no longer leads to the shown grasp."""
+        if self.edited and self._moved is not None:
+            return self.edit_path[self._moved :]
         if self.step is None or not self.run:
             return self.edit_path
         s = self.steps[self.step]

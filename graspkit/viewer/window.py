@@ -10,10 +10,13 @@ tests) advance on the window's tick events.
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
 import threading
 import time
 import traceback
-from collections.abc import Callable, Generator
+from collections.abc import Callable, Generator, Iterator
 from dataclasses import replace
 from typing import Any
 
@@ -233,9 +236,11 @@ class ViewerWindow:
 
     def refresh(self, geometry: bool = True) -> None:
         """Show the viewer's state: panel text, run list, slider, contact choice and the scene."""
+        relayout = False
         for key, value in panel_text(self.viewer).items():
-            if key in self.labels:
+            if key in self.labels and self.labels[key].text != value:
                 self.labels[key].text = value
+                relayout = True
         items = run_items(self.viewer)
         if items != self._run_items:
             self.run_list.set_items(items)
@@ -261,6 +266,8 @@ class ViewerWindow:
         self.finger_box.enabled = not busy
         if geometry:
             self._show_geometry()
+        if relayout:  # a label's size follows its text only after a layout pass (else it wraps over itself)
+            self.window.set_needs_layout()
         self._dirty = True
         self.window.post_redraw()
 
@@ -283,7 +290,7 @@ class ViewerWindow:
             name = f"layer-{self._generation}-{k}"  # fresh names each time, as graspkit.render does
             s.add_geometry(name, to_open3d(g), material(alpha, g.lit))
             self._names.append(name)
-        for pos, text, color in sc.labels(self.viewer):
+        for pos, text, color in sc.labels(self.viewer, self.xray):
             lab = self.scene.add_3d_label(np.asarray(pos, np.float32), text)
             lab.color = gui.Color(*[float(c) for c in color])
             self._labels.append(lab)
@@ -644,9 +651,36 @@ def open_window(viewer: Viewer, width: int, height: int, title: str) -> ViewerWi
     global _INITIALISED
     if not _INITIALISED:
         o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
-        gui.Application.instance.initialize()
+        with quiet_stdout():  # Filament's engine and Vulkan driver announce themselves on stdout
+            gui.Application.instance.initialize()
         _INITIALISED = True
-    return ViewerWindow(viewer, width, height, title)
+    with quiet_stdout():
+        return ViewerWindow(viewer, width, height, title)
+
+
+@contextlib.contextmanager
+def quiet_stdout() -> Iterator[None]:
+    """Send what native code writes to this process's standard output to /dev/null meanwhile.
+
+    Filament (the renderer of Open3D's GUI) prints ~8 lines about its engine and driver on
+    stdout when the first window opens, which would mix with a command's own output. Only file
+    descriptor 1 of this process is redirected, and restored after; Python's own writes are
+    flushed first.
+    """
+    sys.stdout.flush()
+    try:
+        saved = os.dup(1)
+    except OSError:  # no standard output at all: nothing to keep quiet
+        yield
+        return
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, 1)
+        os.close(devnull)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 _INITIALISED = False
