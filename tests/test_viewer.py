@@ -220,7 +220,20 @@ def test_scene_uses_the_report_glyphs_and_colours(viewer):
         for tone in (c, report.shade(c, 0.45, 0.0), report.shade(c, 0.35)):  # marker, arrow, cone
             assert np.isclose(colours, np.round(tone, 4)).all(axis=1).any()
     labels = [text for _, text, _ in sc.labels(viewer)]
-    assert labels == ["c1", "c2", "c3", "centre of mass"]
+    assert labels == ["c1", "c2", "c3"]  # the centre of mass is inside the opaque object: no label
+    assert [text for _, text, _ in sc.labels(viewer, xray=True)] == ["c1", "c2", "c3", "centre of mass"]
+
+
+def test_a_moved_contact_starts_a_new_trail(viewer, session):
+    viewer.set_step(len(viewer.steps) - 1)
+    level = session.hierarchy.levels[viewer.level]
+    assert len(viewer.trail()) >= 1
+    faces = viewer.faces.copy()
+    face = next(int(f) for f in level.adjacency[int(faces[0])].indices if int(f) not in faces)
+    assert viewer.move_contact(face, 0)
+    assert viewer.trail() == [viewer.faces.tolist()]  # the jump is no track, the old path is gone
+    assert [t for _, t, _ in sc.labels(viewer)] == ["c1", "c2", "c3"]
+    assert len(sc.trail_geometry(viewer)) == 0  # one grasp: no tube, no spheres
 
 
 def gl_matrices(cam: rd.Camera) -> tuple[np.ndarray, np.ndarray]:
