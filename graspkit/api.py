@@ -401,11 +401,14 @@ def synthesize(
             cached = (prep.loading["cache_note"],) if "cache_note" in prep.loading else ()
             for note in (*prep.model.notes, *prep.hierarchy.notes, *cached):
                 log(f"graspkit: note: {note}")
+        if log is not None and not hasattr(prep.problem.strategies.quality, "for_level"):
+            log(f"graspkit: note: the quality metric {strategy_name(s.quality)!r} has no for_level fast path: "
+                "every candidate grasp is scored through its __call__, which can take minutes per run")  # fmt: skip
+        workers = _workers(s.workers, len(tasks) if tasks else 1 << 30, log)
         if s.time_budget is not None:
-            workers = s.workers or restarts.default_workers(1 << 30)
             runs = restarts.run_budget(prep.problem, prep.tasks, s.time_budget, workers, step)
         else:
-            runs = restarts.run_all(prep.problem, tasks, s.workers or restarts.default_workers(len(tasks)), step)
+            runs = restarts.run_all(prep.problem, tasks, workers, step)
     except GraspkitError as exc:
         raise _named(exc, prep) from exc
     except Exception as exc:  # a strategy (often a plugin) failed mid-search
@@ -421,6 +424,18 @@ def synthesize(
 
 
 @functools.cache
+def _workers(asked: int, runs: int, log: Log | None) -> int:
+    """Processes for the runs: one per core and per run at most (more only add memory), said when capped."""
+    from graspkit import restarts
+
+    n = restarts.default_workers(runs)
+    if asked and asked <= n:
+        return asked
+    if asked and log is not None:
+        log(f"graspkit: note: --workers {asked} capped at {n} (one per core and per run; more processes only add memory)")
+    return n
+
+
 def default_mesh() -> str:
     """The path of the bean graspkit ships (package data ``graspkit/data/bean.off``), every command's default.
 
