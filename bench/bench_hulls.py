@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from graspkit import cache, multilevel, quality
+from graspkit import cache, multilevel, quality, restarts
 from graspkit.initialize import Random
 from graspkit.neighborhood import Adaptive
 from graspkit.reachability import Centroid
@@ -42,7 +42,7 @@ def searched_wrench_sets(hierarchy: Any, edges: int, count: int) -> list[np.ndar
     quality.cone_hull = recording
     try:
         for seed in range(4):
-            multilevel.run_one(problem, multilevel.starts_for(problem, 3, seed)[0], seed)
+            restarts.run_one(problem, multilevel.starts_for(problem, 3, seed)[0], seed)
     finally:
         quality.cone_hull = real
     return seen[:count]

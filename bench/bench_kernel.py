@@ -36,6 +36,7 @@ from graspkit import bounds, cache, quality
 #: the modules a run needs, imported from a checkout
 NEEDED = (
     "graspkit.multilevel",
+    "graspkit.restarts",
     "graspkit.initialize",
     "graspkit.neighborhood",
     "graspkit.quality",
@@ -148,13 +149,15 @@ def main() -> None:
     def run(name: str, seed: int) -> tuple[float, Any]:
         objective, kernel, mods = cases[name]
         ml = (mods or ours)["graspkit.multilevel"]
+        # one run: restarts.run_one (multilevel.run_one in checkouts before the default run had its module)
+        run_one = getattr((mods or ours)["graspkit.restarts"], "run_one", None) or ml.run_one
         if kernel is not None:
             quality.transferred_facet_bounds, quality.cone_hull = kernel, qhull_hull
         try:
             with using(mods):
                 problem = problems[name]
                 t0 = time.process_time()
-                out = ml.run_one(problem, ml.starts_for(problem, 3, seed)[0], seed)
+                out = run_one(problem, ml.starts_for(problem, 3, seed)[0], seed)
                 return time.process_time() - t0, out
         finally:
             quality.transferred_facet_bounds, quality.cone_hull = today, today_hull

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from graspkit import cache, multilevel
+from graspkit import cache, multilevel, restarts
 from graspkit.initialize import Random
 from graspkit.neighborhood import Adaptive
 from graspkit.quality import L1
@@ -42,14 +42,14 @@ def main() -> None:
         s = multilevel.Strategies(L1(), Centroid(), Adaptive(), Random(), reach=args.reach, objective=objective)
         problems[objective] = multilevel.Problem(hierarchy, s)
         problems[objective].warm()
-        multilevel.run_one(problems[objective], multilevel.starts_for(problems[objective], 3, 10_000)[0], 10_000)
+        restarts.run_one(problems[objective], multilevel.starts_for(problems[objective], 3, 10_000)[0], 10_000)
     times: dict[str, list[float]] = {k: [] for k in problems}
     quality: dict[str, list[float]] = {k: [] for k in problems}
     for seed in range(args.seeds):
         for objective, problem in problems.items():
             start = multilevel.starts_for(problem, 3, seed)[0]
             t0 = time.perf_counter()
-            run = multilevel.run_one(problem, start, seed)
+            run = restarts.run_one(problem, start, seed)
             times[objective].append(time.perf_counter() - t0)
             quality[objective].append(run.quality if run.feasible else 0.0)
     print(f"{args.mesh}, r = {args.reach}, {args.seeds} seeds, faces per level {hierarchy.faces_per_level}")

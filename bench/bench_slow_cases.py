@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from graspkit import cache, collision, multilevel, quality
+from graspkit import cache, collision, multilevel, quality, restarts
 from graspkit.initialize import Random
 from graspkit.neighborhood import Adaptive
 from graspkit.quality import L1
@@ -49,7 +49,7 @@ def timed_seed(problem: multilevel.Problem, seed: int, contacts: int = 3) -> tup
     """CPU and wall seconds of one seed's run (the first start of the initialiser)."""
     start = multilevel.starts_for(problem, contacts, seed)[0]
     c0, w0 = time.process_time(), time.perf_counter()
-    run = multilevel.run_one(problem, start, seed)
+    run = restarts.run_one(problem, start, seed)
     return time.process_time() - c0, time.perf_counter() - w0, run
 
 

@@ -1,7 +1,8 @@
-"""Many runs of one problem: restarts over worker processes, and the anytime time budget.
+"""Runs of one problem: one run, restarts over worker processes, and the anytime time budget.
 
-`run_all` runs (start, seed) tasks of `multilevel.run_one`, forked after the problem's per-level
-data and compiled kernels are ready; `run_budget` keeps starting them while a time budget lasts.
+`run_one` is one run under the strategies' objective (graspkit's default run or Alg. 1);
+`run_all` runs (start, seed) tasks of it, forked after the problem's per-level data and compiled
+kernels are ready; `run_budget` keeps starting them while a time budget lasts.
 """
 
 from __future__ import annotations
@@ -9,13 +10,29 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
-from graspkit.multilevel import Problem, Run, run_one
+from graspkit.default_run import default_run, quick_run
+from graspkit.multilevel import Problem, Run, refine_multilevel
 
 _WORKER: Problem | None = None
+
+
+def run_one(problem: Problem, start: np.ndarray, seed: int = 0, beam: int | None = None, quick: bool = False) -> Run:
+    """One run from the top-level `start` under the strategies' objective: Alg. 1 (``"paper"``,
+    `multilevel.refine_multilevel`) or the default run (`default_run.default_run`; `beam`
+    overrides the strategies' width, `quick` makes it a time budget's first run,
+    `default_run.quick_run`). The run says why no grasp is force-closed where that is proven."""
+    if problem.strategies.objective == "paper":
+        run = refine_multilevel(problem, start, seed)
+    elif quick:
+        run = quick_run(problem, start, seed)
+    else:
+        run = default_run(problem, start, seed, beam)
+    return replace(run, infeasible=problem.infeasibility())
 
 
 def single_threaded(open3d: bool = False) -> None:
@@ -113,7 +130,7 @@ def run_budget(
     A task starts only while the time spent plus the mean time of the finished tasks fits the
     budget, so the call ends near the budget rather than a whole run after it; the first task
     always runs. With `quick_first` the first task is a quick run (a level-0 climb from the best of
-    a chunk of random reachable grasps, see `refine_beam`), so that a feasible answer exists
+    a chunk of random reachable grasps, `default_run.quick_run`), so that a feasible answer exists
     early; the others use the strategies' beam. Runs come back in the order they were started.
     """
     t0 = clock()

@@ -10,13 +10,14 @@ import sys
 import numpy as np
 import pytest
 
+from graspkit import default_run, kicks, multilevel, restarts, result, strands
 from graspkit import hierarchy as hier
 from graspkit import mesh as meshmod
-from graspkit import multilevel, restarts, result
 from graspkit.initialize import Random
 from graspkit.neighborhood import Adaptive, ring
 from graspkit.quality import FORCE_CLOSURE_TOL, L1, l1_quality
 from graspkit.reachability import Centroid, centroid_reach, penalty
+from graspkit.repair import best_met, repair
 from graspkit.search import HARD_OFFSET, Climb, LevelObjective, level_quality, product
 from graspkit.shapes import bean, write_off
 
@@ -33,6 +34,11 @@ def bean_hierarchy():
 def problem_for(h, reach=0.5, objective="feasible", beam=3):
     s = multilevel.Strategies(L1(), Centroid(), Adaptive(), Random(), reach=reach, objective=objective, beam=beam)
     return multilevel.Problem(h, s)
+
+
+def _repaired(p, run, objective):
+    """The default run's level-0 ending: the repair climb, then the best feasible grasp met."""
+    return best_met(p, repair(p, run, objective), objective)
 
 
 def recomputed(h, faces):
@@ -86,7 +92,7 @@ def test_repair_makes_an_unreachable_grasp_reachable_and_keeps_force_closure(bea
         run.feasible = p.feasible(run.quality, run.reachability)
         assert not run.feasible
         run.strands = 5
-        out = multilevel.repair(p, run)
+        out = _repaired(p, run, p.objective(0))
         assert out.strands == 5  # the repaired run still says how many strands it started
         q, r = recomputed(bean_hierarchy, out.faces)
         assert q > FORCE_CLOSURE_TOL  # force closure kept
@@ -107,7 +113,7 @@ def test_repair_never_worsens_a_feasible_grasp(bean_hierarchy):
         if not run.feasible:
             continue
         checked += 1
-        out = multilevel.repair(p, run, objective)
+        out = _repaired(p, run, objective)
         assert out.feasible and out.quality >= run.quality
     assert checked >= 3
 
@@ -127,7 +133,7 @@ def test_default_run_returns_the_best_feasible_grasp_it_met(bean_hierarchy):
                 return obj
 
             p.objective = spy
-            run = multilevel.run_one(p, multilevel.starts_for(p, 3, seed)[0], seed)
+            run = restarts.run_one(p, multilevel.starts_for(p, 3, seed)[0], seed)
             p.objective = orig
             met = [
                 q
@@ -160,8 +166,8 @@ def _beam_by_hand(problem, seed, entry):
         anchor = problem.extend(anchor, lv)
     objective = problem.objective(entry)
     rng = np.random.default_rng([seed, 1])
-    starts = [multilevel.face_start(objective, 3, int(anchor[0]))]
-    starts += list(multilevel.beam_starts(problem, 3, rng, 2, entry, objective))
+    starts = [strands.face_start(objective, 3, int(anchor[0]))]
+    starts += list(strands.beam_starts(problem, 3, rng, 2, entry, objective))
     return start, objective, starts, rng
 
 
@@ -174,10 +180,10 @@ def test_the_beam_compares_its_strands_on_level_0():
         problem = problem_for(h, reach=reach)
         entry = problem.entry_level()
         for seed in range(8):
-            start, _, strands, _ = _beam_by_hand(problem, seed, entry)
-            ends = [_descend(problem, g, entry) for g in strands]
+            start, _, firsts, _ = _beam_by_hand(problem, seed, entry)
+            ends = [_descend(problem, g, entry) for g in firsts]
             feasible = [c.quality for c in ends if problem.feasible(c.quality, c.reachability)]
-            run = multilevel.run_one(problem, start, seed)
+            run = restarts.run_one(problem, start, seed)
             assert run.feasible and run.quality >= max(feasible) - 1e-12, (reach, seed)
 
 
@@ -202,9 +208,9 @@ def test_strands_are_added_until_the_best_grasp_is_met_twice():
                 return bool(feasible) and sum(t >= max(feasible) * 0.99 for t in feasible) >= 2
 
             while len(ends) < 6 and not met_twice(problem, ends):
-                g = next(g for f in rest if (g := multilevel.face_start(objective, 3, f)) is not None)
+                g = next(g for f in rest if (g := strands.face_start(objective, 3, f)) is not None)
                 ends.append(_descend(problem, g, entry))
-            run = multilevel.run_one(problem, start, seed)
+            run = restarts.run_one(problem, start, seed)
             assert run.strands == len(ends), (reach, seed)
             best = max(c.quality for c in ends if problem.feasible(c.quality, c.reachability))
             assert run.feasible and run.quality >= best - 1e-12
@@ -215,15 +221,15 @@ def test_strands_are_added_until_the_best_grasp_is_met_twice():
 def test_confirmation_counts_strands_merged_into_a_grasp():
     def strand(q, r=0.1, count=1):
         climb = Climb(np.array([0, 1, 2]), q, q, r, 0, [])
-        return multilevel._Strand(climb.faces, climb, count=count)
+        return strands.Strand(climb.faces, climb, count=count)
 
     p = multilevel.Problem.__new__(multilevel.Problem)
     p.strategies = multilevel.Strategies(L1(), Centroid(), Adaptive(), Random(), reach=0.5)
-    assert not multilevel.confirmed(p, [strand(0.2), strand(0.1)])  # the best met once
-    assert multilevel.confirmed(p, [strand(0.2), strand(0.199)])  # within 1%
-    assert not multilevel.confirmed(p, [strand(0.2), strand(0.197)])
-    assert multilevel.confirmed(p, [strand(0.2, count=2), strand(0.1)])  # two strands merged into it
-    assert not multilevel.confirmed(p, [strand(0.2, r=0.6, count=3)])  # not reachable: search on
+    assert not strands.confirmed(p, [strand(0.2), strand(0.1)])  # the best met once
+    assert strands.confirmed(p, [strand(0.2), strand(0.199)])  # within 1%
+    assert not strands.confirmed(p, [strand(0.2), strand(0.197)])
+    assert strands.confirmed(p, [strand(0.2, count=2), strand(0.1)])  # two strands merged into it
+    assert not strands.confirmed(p, [strand(0.2, r=0.6, count=3)])  # not reachable: search on
 
 
 def test_beam_of_one_is_alg1_plus_repair(bean_hierarchy):
@@ -232,7 +238,7 @@ def test_beam_of_one_is_alg1_plus_repair(bean_hierarchy):
     for seed in range(4):
         start = multilevel.starts_for(paper, 3, seed)[0]
         a = multilevel.refine_multilevel(paper, start, seed)
-        b = multilevel.run_one(one, start, seed)
+        b = restarts.run_one(one, start, seed)
         if a.feasible and not b.repaired:
             assert a.faces.tolist() == b.faces.tolist()
         assert b.quality >= (a.quality if a.feasible else 0.0) - 1e-12
@@ -241,7 +247,7 @@ def test_beam_of_one_is_alg1_plus_repair(bean_hierarchy):
 def test_beam_run_is_reproducible_and_starts_on_the_entry_level(bean_hierarchy):
     p = problem_for(bean_hierarchy, reach=0.5)
     start = multilevel.starts_for(p, 3, 5)[0]
-    a, b = multilevel.run_one(p, start, 5), multilevel.run_one(p, start, 5)
+    a, b = restarts.run_one(p, start, 5), restarts.run_one(p, start, 5)
     assert a.faces.tolist() == b.faces.tolist() and a.objective == b.objective
     assert a.start == start.tolist()
     tight = problem_for(bean_hierarchy, reach=0.05)
@@ -346,9 +352,9 @@ def test_best_known_experiment_on_a_small_mesh(small_mesh, tmp_path):
 def test_quick_run_climbs_on_level_0_from_the_best_sampled_grasp(bean_hierarchy):
     p = problem_for(bean_hierarchy, reach=0.2)
     start = multilevel.starts_for(p, 3, 4)[0]
-    run = multilevel.run_one(p, start, 4, 1, True)
+    run = restarts.run_one(p, start, 4, 1, True)
     assert [lv.level for lv in run.levels] == [0]
-    sampled = multilevel.sampled_start(p, p.objective(0), 3, np.random.default_rng([4, 2]))
+    sampled = default_run.sampled_start(p, p.objective(0), 3, np.random.default_rng([4, 2]))
     assert run.levels[0].start_faces == sampled.tolist()
     q, r = recomputed(bean_hierarchy, run.faces)
     assert run.quality == pytest.approx(q, abs=1e-9) and run.reachability == pytest.approx(r)
@@ -361,7 +367,7 @@ def test_sampled_start_is_the_exact_best_of_its_draws(bean_hierarchy, monkeypatc
     drawn = []
     best = objective.best
     monkeypatch.setattr(objective, "best", lambda rows, anchor: (drawn.append(rows.copy()), best(rows, anchor))[1])
-    got = multilevel.sampled_start(p, objective, 3, np.random.default_rng(7), size=300)
+    got = default_run.sampled_start(p, objective, 3, np.random.default_rng(7), size=300)
     rows = drawn[0]
     assert len(rows) == 300
     assert np.all(np.sort(rows, axis=1)[:, 1:] != np.sort(rows, axis=1)[:, :-1])  # distinct faces
@@ -376,10 +382,10 @@ def test_sampled_start_respects_allowed_faces_and_returns_none_without_closure(b
     allowed[0][::3] = True
     s = multilevel.Strategies(L1(), Centroid(), Adaptive(), Random(), reach=0.3)
     p = multilevel.Problem(bean_hierarchy, s, allowed=allowed)
-    got = multilevel.sampled_start(p, p.objective(0), 3, np.random.default_rng(1), size=200)
+    got = default_run.sampled_start(p, p.objective(0), 3, np.random.default_rng(1), size=200)
     assert got is not None and allowed[0][got].all()
     tiny = problem_for(bean_hierarchy, reach=1e-6)  # no three distinct faces fit: nothing to draw
-    assert multilevel.sampled_start(tiny, tiny.objective(0), 3, np.random.default_rng(1), size=50) is None
+    assert default_run.sampled_start(tiny, tiny.objective(0), 3, np.random.default_rng(1), size=50) is None
 
 
 def test_face_start_is_the_exhaustive_best_through_its_face(bean_hierarchy):
@@ -388,10 +394,10 @@ def test_face_start_is_the_exhaustive_best_through_its_face(bean_hierarchy):
     objective = p.objective(lv)
     level = bean_hierarchy.levels[lv]
     for face in (0, 17, 42):
-        got = multilevel.face_start(objective, 3, face)
+        got = strands.face_start(objective, 3, face)
         d = np.linalg.norm(level.midpoints - level.midpoints[face], axis=1)
         others = [f for f in np.argsort(d, kind="stable").tolist() if f != face]
-        near = max(n for n in range(2, len(others) + 1) if n * (n - 1) // 2 <= multilevel.BEAM_START_ROWS)
+        near = max(n for n in range(2, len(others) + 1) if n * (n - 1) // 2 <= strands.BEAM_START_ROWS)
         rows = np.array([(face, a, b) for i, a in enumerate(others[:near]) for b in others[:near][i + 1 :]])
         q = l1_quality(level.midpoints[rows], level.normals[rows], bean_hierarchy.center)
         q = np.where(q > FORCE_CLOSURE_TOL, q, np.minimum(q, 0.0))
@@ -406,27 +412,27 @@ def test_beam_starts_on_the_entry_level_from_the_initialisers_first_face(bean_hi
     p.strategies.beam_max = 3  # the beam's own strands only (added strands: test_strands_are_added_...)
     entry = p.entry_level()
     start = multilevel.starts_for(p, 3, 4)[0]
-    run = multilevel.run_one(p, start, 4)
+    run = restarts.run_one(p, start, 4)
     assert [lv.level for lv in run.levels] == list(range(entry, -1, -1))
     anchor = start
     for lv in range(p.top - 1, entry - 1, -1):
         anchor = p.extend(anchor, lv)
-    first = multilevel.face_start(p.objective(entry), 3, int(anchor[0]))
-    others = multilevel.beam_starts(p, 3, np.random.default_rng([4, 1]), 2, entry)
+    first = strands.face_start(p.objective(entry), 3, int(anchor[0]))
+    others = strands.beam_starts(p, 3, np.random.default_rng([4, 1]), 2, entry)
     assert run.levels[0].start_faces in [first.tolist(), *others.tolist()]
 
 
 def test_quick_run_falls_back_to_one_face_anchored_strand(bean_hierarchy, monkeypatch):
     p = problem_for(bean_hierarchy, reach=0.2)
-    monkeypatch.setattr(multilevel, "sampled_start", lambda *a, **k: None)
+    monkeypatch.setattr(default_run, "sampled_start", lambda *a, **k: None)
     entry = p.entry_level()
     start = multilevel.starts_for(p, 3, 4)[0]
-    run = multilevel.run_one(p, start, 4, 1, True)
+    run = restarts.run_one(p, start, 4, 1, True)
     assert [lv.level for lv in run.levels] == list(range(entry, -1, -1))
     anchor = start
     for lv in range(p.top - 1, entry - 1, -1):
         anchor = p.extend(anchor, lv)
-    assert run.levels[0].start_faces == multilevel.face_start(p.objective(entry), 3, int(anchor[0])).tolist()
+    assert run.levels[0].start_faces == strands.face_start(p.objective(entry), 3, int(anchor[0])).tolist()
     q, r = recomputed(bean_hierarchy, run.faces)
     assert run.quality == pytest.approx(q, abs=1e-9) and run.reachability == pytest.approx(r)
 
@@ -454,19 +460,19 @@ def _ring_distances(adjacency, face, most):
     return dist
 
 
-def _kicks_by_hand(problem, h, start, rng, kicks):
+def _kicks_by_hand(problem, h, start, rng, count):
     """Iterated local search replayed with independent parts: shells by breadth-first distance,
     the best sample by every sample's Q from `l1_quality` and Eq. (2), then a climb (from the
     level-0 climb `start`) on a fresh level-0 objective, kept if feasible with a higher Q."""
     lv0, s = h.levels[0], problem.strategies
     best, bq = start.faces, start.quality
     feasible, improved = problem.feasible(start.quality, start.reachability), 0
-    for _ in range(kicks):
+    for _ in range(count):
         shells = []
         for f in best.tolist():
-            dist = _ring_distances(lv0.adjacency, f, multilevel.KICK_RINGS[1])
-            shells.append(np.array(sorted(g for g, d in dist.items() if d >= multilevel.KICK_RINGS[0])))
-        rows = np.stack([rng.choice(shell, size=multilevel.KICK_SAMPLES) for shell in shells], axis=1)
+            dist = _ring_distances(lv0.adjacency, f, kicks.KICK_RINGS[1])
+            shells.append(np.array(sorted(g for g, d in dist.items() if d >= kicks.KICK_RINGS[0])))
+        rows = np.stack([rng.choice(shell, size=kicks.KICK_SAMPLES) for shell in shells], axis=1)
         rows = rows[[len(set(r)) == 3 for r in rows.tolist()]]
         q = l1_quality(lv0.midpoints[rows], lv0.normals[rows], h.center)
         q = np.where(q > FORCE_CLOSURE_TOL, q, np.minimum(q, 0.0))
@@ -502,7 +508,7 @@ def test_kicks_replayed_by_hand_and_never_worse():
             end = _descend(problem, starts[1], entry)
             run = multilevel.Run(seed, [], end.faces, end.theta, end.quality, end.reachability)
             run.feasible = problem.feasible(end.quality, end.reachability)
-            out = multilevel.kick(problem, run, problem.objective(0), np.random.default_rng([seed, 3]), 4)
+            out = kicks.kick(problem, run, problem.objective(0), np.random.default_rng([seed, 3]), 4)
             faces, improved = _kicks_by_hand(problem, h, end, np.random.default_rng([seed, 3]), 4)
             assert out.faces.tolist() == faces.tolist() and out.kicks.improved == improved, (reach, seed)
             assert out.feasible or not improved
@@ -525,7 +531,7 @@ def test_default_run_kicks_from_its_best_and_none_with_beam_one(bean_hierarchy):
     none.strategies.kicks = 0
     for seed in range(3):
         start = multilevel.starts_for(p, 3, seed)[0]
-        a, b = multilevel.run_one(p, start, seed), multilevel.run_one(none, start, seed)
+        a, b = restarts.run_one(p, start, seed), restarts.run_one(none, start, seed)
         assert a.kicks.tried == p.strategies.kicks == Settings().kicks and b.kicks is None
         assert (
             a.evaluations == sum(lv.evaluations for lv in a.levels) and a.levels[-1].evaluations >= a.kicks.evaluations
@@ -535,7 +541,7 @@ def test_default_run_kicks_from_its_best_and_none_with_beam_one(bean_hierarchy):
         if b.feasible and not b.repaired:
             assert a.feasible and a.quality >= b.quality - 1e-12
     one = problem_for(bean_hierarchy, beam=1)
-    assert multilevel.run_one(one, multilevel.starts_for(one, 3, 0)[0], 0).kicks is None
+    assert restarts.run_one(one, multilevel.starts_for(one, 3, 0)[0], 0).kicks is None
 
 
 def test_kicks_option_in_results_and_on_the_command_line(small_mesh, tmp_path):
@@ -565,7 +571,7 @@ def test_kicks_keep_to_allowed_faces_and_the_grasp_filter(bean_hierarchy):
     problem = multilevel.Problem(h, s, allowed=allowed, grasp_filter=spread)
     kicked = 0
     for seed in range(8):
-        run = multilevel.run_one(problem, multilevel.starts_for(problem, 3, seed)[0], seed)
+        run = restarts.run_one(problem, multilevel.starts_for(problem, 3, seed)[0], seed)
         assert run.kicks.tried == s.kicks
         kicked += run.kicks.improved
         _check_level0_record(run)
@@ -592,7 +598,7 @@ def test_pruned_search_keeps_the_best_feasible_candidate_in_its_table(bean_hiera
     p = problem_for(h, reach=0.33)
     anchors = []
     for seed in range(3):
-        run = multilevel.run_one(p, multilevel.starts_for(p, 3, seed)[0], seed)
+        run = restarts.run_one(p, multilevel.starts_for(p, 3, seed)[0], seed)
         anchors += [np.array(g) for g in run.levels[-1].path]
     assert p.objective(0).track_feasible and not p.objective(1).track_feasible
     assert not problem_for(h, reach=0.33, objective="paper").objective(0).track_feasible

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from graspkit import hierarchy as hier
-from graspkit import infeasibility, multilevel, quality
+from graspkit import infeasibility, multilevel, quality, restarts
 from graspkit import mesh as meshmod
 from graspkit.infeasibility import PROOF_MARGIN, prove_no_force_closure, separating_direction
 from graspkit.initialize import Random
@@ -88,7 +88,7 @@ def problem(h, exhaustive=False, prove=True, neighborhood=None, q=None, objectiv
 
 
 def run(p, seed):
-    return multilevel.run_one(p, multilevel.starts_for(p, 3, seed)[0], seed)
+    return restarts.run_one(p, multilevel.starts_for(p, 3, seed)[0], seed)
 
 
 @pytest.fixture

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from graspkit import api, hierarchy, matching, mesh, multilevel
+from graspkit import api, hierarchy, matching, mesh, multilevel, restarts
 from graspkit.settings import Settings
 from graspkit.shapes import bean
 
@@ -61,7 +61,7 @@ def test_runs_are_the_same_with_and_without_tables(bean_hierarchy, fingertip):
     for hier in (h, dataclasses.replace(h, nearest=())):
         strategies, _ = api.strategies(settings)
         problem = api.problem(hier, strategies, api.fingertip_masks("bean", model, hier, settings))
-        runs.append([multilevel.run_one(problem, start, seed)
+        runs.append([restarts.run_one(problem, start, seed)
                      for seed in range(3) for start in multilevel.starts_for(problem, 3, seed)])  # fmt: skip
     for a, b in zip(*runs, strict=True):
         assert np.array_equal(a.faces, b.faces) and a.quality == b.quality

@@ -209,9 +209,9 @@ def multilevel_rows(task: Task) -> list[dict[str, Any]]:
 
 def default_run(problem: Any, seed: int) -> Any:
     """One run of `graspkit run`'s default search (three contacts) from the first start of `seed`."""
-    from graspkit import multilevel
+    from graspkit import multilevel, restarts
 
-    return multilevel.run_one(problem, multilevel.starts_for(problem, 3, seed)[0], seed)
+    return restarts.run_one(problem, multilevel.starts_for(problem, 3, seed)[0], seed)
 
 
 def outcome_row(method: str, run: Any, reach: float, seconds: float, seed: int) -> dict[str, Any]:
