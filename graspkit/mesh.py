@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from graspkit import readers
+from graspkit.arrays import unique_rows
 from graspkit.errors import GraspkitError
 
 SUPPORTED_SUFFIXES = (".off", ".ply", ".obj", ".stl")
@@ -70,21 +71,6 @@ def signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
     """Signed volume about the origin; positive for a closed outward-oriented mesh."""
     tri = vertices[faces]
     return float(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6.0)
-
-
-def unique_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Distinct rows of a 2D array in lexicographic order, each one's first index, and the inverse.
-
-    Like np.unique(a, axis=0, return_index=True, return_inverse=True) but several times faster
-    (one stable lexsort instead of a structured-dtype sort); -0.0 and 0.0 count as equal.
-    """
-    order = np.lexsort(a.T[::-1])
-    s = a[order]
-    new = np.ones(len(a), dtype=bool)
-    new[1:] = np.any(s[1:] != s[:-1], axis=1)
-    inverse = np.empty(len(a), dtype=np.int64)
-    inverse[order] = np.cumsum(new) - 1
-    return s[new], order[new], inverse
 
 
 def directed_edges(faces: np.ndarray) -> np.ndarray:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from graspkit import arrays
 from graspkit import mesh as meshmod
 from graspkit.errors import GraspkitError
 from graspkit.shapes import box, icosphere, write_off
@@ -107,12 +108,12 @@ def test_formats_read_through_open3d(tmp_path, suffix):
 def test_unique_rows_matches_numpy():
     rng = np.random.default_rng(4)
     for a in (rng.integers(0, 5, size=(500, 3)), rng.integers(0, 4, size=(300, 2)).astype(float) / 3):
-        uniq, first, inverse = meshmod.unique_rows(a)
+        uniq, first, inverse = arrays.unique_rows(a)
         want, want_first, want_inverse = np.unique(a, axis=0, return_index=True, return_inverse=True)
         assert np.array_equal(uniq, want) and np.array_equal(first, want_first)
         assert np.array_equal(inverse, want_inverse.reshape(-1)) and np.array_equal(uniq[inverse], a)
     # signed zeros are one vertex
-    assert len(meshmod.unique_rows(np.array([[0.0, 1.0, 2.0], [-0.0, 1.0, 2.0]]))[0]) == 1
+    assert len(arrays.unique_rows(np.array([[0.0, 1.0, 2.0], [-0.0, 1.0, 2.0]]))[0]) == 1
 
 
 def _consistent(faces: np.ndarray) -> bool:

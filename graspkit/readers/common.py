@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from graspkit.arrays import unique_rows
 from graspkit.errors import GraspkitError
 
 Arrays = tuple[np.ndarray, np.ndarray]
@@ -243,8 +244,6 @@ def _ranges(starts: np.ndarray, lengths: np.ndarray, step: int = 1) -> np.ndarra
 
 def _weld(points: np.ndarray) -> Arrays:
     """Merge identical corners (0.0 == -0.0) of a triangle soup into shared vertices, in order of first use."""
-    from graspkit.mesh import unique_rows  # mesh imports this module at load time
-
     _, first, group = unique_rows(points)  # first: each distinct corner's first index
     rank = np.argsort(first, kind="stable")
     renumber = np.empty(len(first), dtype=np.int64)
