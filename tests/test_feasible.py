@@ -14,7 +14,7 @@ from graspkit import default_run, kicks, multilevel, restarts, result, strands
 from graspkit import hierarchy as hier
 from graspkit import mesh as meshmod
 from graspkit.initialize import Random
-from graspkit.neighborhood import Adaptive, ring
+from graspkit.neighborhood import Adaptive, Ring, ring
 from graspkit.quality import FORCE_CLOSURE_TOL, L1, l1_quality
 from graspkit.reachability import Centroid, centroid_reach, penalty
 from graspkit.repair import best_met, repair
@@ -627,3 +627,29 @@ def test_pruned_search_keeps_the_best_feasible_candidate_in_its_table(bean_hiera
             else:
                 missed += got < want - 1e-12
     assert beyond and missed  # the case exists: theta's pruning alone skips the best feasible grasp
+
+
+def test_default_run_on_exact_hulls_everywhere_is_the_same_run():
+    """The whole default run (strands, confirmation, kicks, repair, best grasp met) on the pruned
+    search equals the run with every candidate's Q computed exactly (no bounds, no pruning): the
+    same strands, kicks and climbs on every level, and on level 0 the same Q (the best grasp met
+    may be another grasp of equal Q: exact ties on the symmetric bean, found in another table order)."""
+    h = hier.build(meshmod.prepare(*bean(2)), steps=1, top_faces=60)
+    jumped = 0
+    for reach in (0.25, 0.5):  # exact hulls everywhere cost seconds per run, even with 1-rings
+        pruned, exact = (
+            multilevel.Problem(h, multilevel.Strategies(L1(), Centroid(), Ring(1), Random(), reach=reach, exhaustive=e))
+            for e in (False, True)
+        )
+        for seed in range(1):
+            start = multilevel.starts_for(pruned, 3, seed)[0]
+            a, b = restarts.run_one(pruned, start, seed), restarts.run_one(exact, start, seed)
+            assert a.evaluations < b.evaluations  # the pruned run skipped hulls
+            assert (a.strands, a.kicks.tried, a.kicks.improved) == (b.strands, b.kicks.tried, b.kicks.improved)
+            assert [lv.path for lv in a.levels[:-1]] == [lv.path for lv in b.levels[:-1]]
+            first = a.levels[-1].jumps[-1] if a.repaired else len(a.levels[-1].path)
+            assert a.levels[-1].path[:first] == b.levels[-1].path[:first] and a.levels[-1].jumps == b.levels[-1].jumps
+            assert (a.feasible, a.repaired) == (b.feasible, b.repaired)
+            assert a.quality == pytest.approx(b.quality, abs=1e-12)
+            jumped += bool(a.levels[-1].jumps)
+    assert jumped  # some run kicked or took the best grasp met, so the level-0 steps ran
