@@ -38,8 +38,18 @@ ENTRY_NEIGHBOURS = 12
 
 
 def refine_multilevel(problem: Problem, start: np.ndarray, seed: int = 0) -> Run:
-    """Alg. 1 from the top-level start C_u^0 = `start`: refine it on the top level, then, level by
-    level down to level 0, extend the grasp (Eq. 5) and refine it (Alg. 2)."""
+    """Alg. 1 of the paper from one top-level start, on the problem's prebuilt hierarchy::
+
+        P_1 .. P_u = coarsen(P_0)      the hierarchy (`hierarchy.build`, Eq. 3), built once per mesh
+        C_u^0 = initialize(P_u)        `start` (`starts_for`)
+        C_u = refine(C_u^0, P_u)       hill climbing over the neighbourhood N(C) of Eq. (4) under
+                                       theta of Eq. (2) until no neighbour is better (Alg. 2)
+        for l = u - 1 .. 0:
+            C_l^0 = extend(C_{l+1}, P_l)   each contact to the nearest face in 6D (Eq. 5)
+            C_l = refine(C_l^0, P_l)
+
+    The run's grasp is C_0; it keeps one `LevelRecord` per level, top first.
+    """
     grasp = np.asarray(start, dtype=np.int64)
     levels = []
     for lv in range(problem.top, -1, -1):
