@@ -212,7 +212,7 @@ class LevelObjective:
     ) -> None:
         """Raise `feasible_q` to the best Q among the candidates within the bound, evaluating exactly
         those whose bound still exceeds it (theta's argmax can be a grasp beyond the bound that
-        pruned better grasps within it; `multilevel.repair` returns the best feasible grasp met)."""
+        pruned better grasps within it; `repair.repair` returns the best feasible grasp met)."""
         done = np.zeros(len(rows), dtype=bool)
         done[evaluated] = True
         inside = done & (r <= self.bound)
