@@ -18,6 +18,7 @@ _EXPORTS = {
     "synthesize": "graspkit.api",
     "sample": "graspkit.api",
     "close": "graspkit.api",
+    "certify": "graspkit.certification",
     "batch": "graspkit.batch",
     "Settings": "graspkit.settings",
     "Result": "graspkit.result",

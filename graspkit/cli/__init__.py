@@ -12,5 +12,6 @@ from graspkit.cli import commands
 from graspkit.cli.app import app, interrupted, main
 
 app.command("batch")(batch_command)
+from graspkit.cli import certify as _certify  # noqa: E402, F401 (registers `graspkit certify`)
 
 __all__ = ["app", "commands", "interrupted", "main"]

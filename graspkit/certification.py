@@ -1,0 +1,534 @@
+"""A proven upper bound on the best grasp a mesh admits: branch and bound over m-tuples of face sets.
+
+What is bounded (the grasp space and the two objectives):
+
+- A grasp is an unordered m-tuple of DISTINCT level-0 faces, each allowed (where the fingertip
+  model fits, when collision checks are on), that passes the run's grasp filter (fingertips that
+  do not overlap). Contact i is face i's midpoint p_i with its inward unit normal n_i and a k-edge
+  linearised Coulomb cone; its wrenches are `quality.primitive_wrenches` about the hierarchy's
+  centre of mass (the torque arm p_i - z in the normalised frame, exactly what the search uses).
+- Q is graspkit's L1 quality: the smallest facet offset of the hull of the m k wrenches, 0 unless
+  it exceeds `FORCE_CLOSURE_TOL` (force-closed). R is Eq. (1): the mean distance to the centroid.
+- ``feasible``: max Q over the grasps with Q > tol and R <= r. ``paper``: max theta of Eq. (2),
+  theta = Q - (exp(alpha (R - r)) - 1 where R > r, else 0), over every grasp.
+
+The bound of a tuple of face sets (S_1..S_m): when the origin is inside a grasp's wrench hull, Q
+equals min over unit directions v of the hull's support function h(v), and h_grasp(v) = max_i
+h_{W_i}(v) <= max_i max_{f in S_i} h_f(v) =: H(v). So for ANY finite set D of unit directions,
+min_{v in D} H(v) >= Q of every grasp drawn from the sets (and Q = 0 otherwise). D holds the
+signed axes, the 6D sign patterns, well-spread random unit vectors and the binding facet normals of
+the seed runs' grasps. R has a lower bound from the sets' bounding spheres (centre c_i, radius
+rho_i): for any u_i with |u_i| <= 1 and sum u_i = 0, R >= (1/m) sum_i (u_i . c_i - rho_i |u_i|),
+used with u_i from the centres' centroid and with every pair of sets. Relaxed in the bound (never
+in the leaves, which are evaluated exactly): the contacts' distinctness within one set, the grasp
+filter, and the coupling between the contacts' choices (each set maximises each direction alone).
+
+The sets are the hierarchy's own: each level-l face belongs to the level-(l+1) face nearest to it
+in Eq. (5)'s 6D features (the matching the search extends grasps with, inverted), so every level-0
+face lies in one set per level; sets with one child are merged into it. Tuples are multisets of
+sets (canonical: sorted node ids), so no grasp is met twice; splitting a set that a tuple holds c
+times gives its children's c-multisets. Every leaf reached is a real grasp, evaluated with
+graspkit's exact Q. The search ends when (open bound - best) / open bound <= gap, or the time
+budget runs out, and reports both numbers either way.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from graspkit.hierarchy import Hierarchy
+from graspkit.quality import FORCE_CLOSURE_TOL, L1Level, cone_hull, fixed_directions, primitive_wrenches
+from graspkit.reachability import centroid_reach, penalty
+
+#: rounding allowance added to every bound (Qhull's joggle moves facet offsets by ~1e-10)
+BOUND_SLACK = 1e-9
+#: well-spread random unit directions in the bound's direction set (besides the fixed 76)
+RANDOM_DIRECTIONS = 256
+#: binding facet normals taken from each seed grasp's hull
+SEED_FACETS = 192
+#: tuples bounded per numpy chunk (memory: chunk x m x |D| float32)
+CHUNK = 4096
+#: most open nodes kept; past this the search stops and says so (memory)
+MAX_OPEN = 3_000_000
+
+OBJECTIVE_TEXT = {
+    "feasible": "max Q_mu over force-closed (Q > 1e-7) grasps with R <= r",
+    "paper": "max theta = Q_mu - (exp(alpha (R - r)) - 1)_+ of Eq. (2)",
+}
+GRASP_SPACE = (
+    "unordered m-tuples of distinct allowed level-0 faces passing the grasp filter; contacts at face midpoints "
+    "with inward normals, k-edge linearised cones, wrenches about the centre of mass (graspkit's Q); R of Eq. (1)"
+)
+RELAXATIONS = (
+    "Q: min over a finite direction set of the max over the sets' faces of each face's support value "
+    "(distinct faces, grasp filter and the contacts' coupling relaxed; leaves exact)",
+    "R: a dual lower bound from the sets' bounding spheres",
+)
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """The outcome: the proven bound, the best grasp met, and what was bounded."""
+
+    upper_bound: float  #: no grasp of the space scores above this (None-like -inf: none feasible)
+    best: float | None  #: objective of the best grasp met (None: no feasible grasp met)
+    gap: float  #: (upper_bound - best) / upper_bound, 0 when proven, 1 with no best
+    proven_optimal: bool  #: gap <= the requested gap
+    exhausted: bool  #: every node closed: best is the optimum (up to BOUND_SLACK)
+    open_nodes: int
+    nodes: int  #: tuples bounded
+    leaves: int  #: grasps evaluated exactly
+    seconds: float
+    objective: str
+    requested_gap: float
+    stopped: str  #: "gap", "exhausted", "time budget" or "open-node limit"
+    faces: list[int] | None = None  #: level-0 faces of the best grasp
+    grasp_space: str = GRASP_SPACE
+    bounded: str = ""
+    relaxations: tuple[str, ...] = RELAXATIONS
+
+    def as_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["relaxations"] = list(self.relaxations)
+        d["upper_bound"] = _finite(self.upper_bound)
+        return d
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None
+
+
+@dataclass(frozen=True)
+class Step:
+    """Anytime progress of the branch and bound."""
+
+    nodes: int
+    open_nodes: int
+    upper_bound: float
+    best: float | None
+    gap: float
+    seconds: float
+
+
+def spread_directions(count: int, seed: int = 0) -> np.ndarray:
+    """`count` random unit 6D vectors (fixed seed), pushed apart by a few repulsion steps."""
+    rng = np.random.default_rng(seed)
+    v = rng.standard_normal((count, 6))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    for _ in range(20):
+        g = v @ v.T
+        np.fill_diagonal(g, -1.0)
+        nearest = np.argmax(g, axis=1)
+        v -= 0.1 * v[nearest]
+        v /= np.linalg.norm(v, axis=1, keepdims=True)
+    return v
+
+
+def face_support(wrenches: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    """Per-face support values h_f(v) = max_j w_fj . v, (F, k, 6) x (D, 6) -> (F, D) float32 rounded up."""
+    out = np.empty((len(wrenches), len(directions)), dtype=np.float32)
+    for lo in range(0, len(wrenches), 8192):
+        w = wrenches[lo : lo + 8192]
+        h = (w.reshape(-1, 6) @ directions.T).reshape(len(w), w.shape[1], -1).max(axis=1)
+        out[lo : lo + 8192] = np.nextafter(h.astype(np.float32), np.float32(np.inf))
+    return out
+
+
+@dataclass
+class SetTree:
+    """The hierarchy's face sets as a tree over level-0 faces; node f < n_faces is face f itself."""
+
+    n_faces: int
+    children: list[np.ndarray]  # per node (internal ones from n_faces on); leaves: empty
+    size: np.ndarray  # (N,) allowed level-0 faces in the node
+    center: np.ndarray  # (N, 3) bounding-sphere centres of the members' midpoints
+    radius: np.ndarray  # (N,)
+    root: int
+    support: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), dtype=np.float32))  # (N, D)
+
+    def is_leaf(self, nodes: np.ndarray) -> np.ndarray:
+        return np.asarray(nodes) < self.n_faces
+
+
+def set_tree(hierarchy: Hierarchy, allowed: np.ndarray | None) -> SetTree:
+    """Compose the levels into a tree: each level-l face's parent is the level-(l+1) face nearest in
+    Eq. (5)'s 6D features; empty sets are dropped, single-child sets merged into the child."""
+    from graspkit.lean import cKDTree
+
+    levels = hierarchy.levels
+    n = levels[0].n_faces
+    mid = levels[0].midpoints
+    ok = np.ones(n, dtype=bool) if allowed is None else np.asarray(allowed, dtype=bool)
+    children: list[np.ndarray] = [np.zeros(0, dtype=np.int64)] * n
+    members: list[np.ndarray] = [np.array([f]) for f in range(n)]
+    node_of = np.where(ok, np.arange(n), -1)  # the node standing for each face of the current level
+    for lv in range(len(levels) - 1):
+        parent = cKDTree(levels[lv + 1].features).query(levels[lv].features)[1]
+        present = np.flatnonzero(node_of >= 0)
+        nxt = np.full(levels[lv + 1].n_faces, -1, dtype=np.int64)
+        order = present[np.argsort(parent[present], kind="stable")]
+        groups = np.split(order, np.flatnonzero(np.diff(parent[order])) + 1) if len(order) else []
+        for g in groups:
+            kids = node_of[g]
+            if len(kids) == 1:
+                nxt[parent[g[0]]] = kids[0]
+                continue
+            nxt[parent[g[0]]] = len(children)
+            children.append(kids.astype(np.int64))
+            members.append(np.concatenate([members[k] for k in kids]))
+        node_of = nxt
+    top = node_of[node_of >= 0]
+    if len(top) == 1:
+        root = int(top[0])
+    else:
+        root = len(children)
+        children.append(top.astype(np.int64))
+        members.append(np.concatenate([members[k] for k in top]))
+    size = np.array([len(m) for m in members], dtype=np.int64)
+    size[:n] = ok
+    center = np.empty((len(members), 3))
+    radius = np.zeros(len(members))
+    center[:n] = mid
+    for i in range(n, len(members)):
+        p = mid[members[i]]
+        c = 0.5 * (p.min(axis=0) + p.max(axis=0))
+        center[i], radius[i] = c, np.linalg.norm(p - c, axis=1).max() * (1 + 1e-12) + 1e-15
+    return SetTree(n, children, size, center, radius, root)
+
+
+def tree_support(tree: SetTree, face_values: np.ndarray) -> np.ndarray:
+    """(N, D) per-node support maxima: faces' own rows, each set the max over its children."""
+    out = np.empty((len(tree.children), face_values.shape[1]), dtype=np.float32)
+    out[: tree.n_faces] = face_values
+    for i in range(tree.n_faces, len(tree.children)):  # children always have smaller ids
+        out[i] = out[tree.children[i]].max(axis=0)
+    return out
+
+
+def quality_bound(support: np.ndarray, tuples: np.ndarray, scale: float = 1.0) -> np.ndarray:
+    """Upper bounds on Q for tuples of nodes (B, m): min over directions of the max over the tuple."""
+    out = np.empty(len(tuples))
+    for lo in range(0, len(tuples), CHUNK):
+        t = tuples[lo : lo + CHUNK]
+        h = support[t[:, 0]].copy()
+        for j in range(1, t.shape[1]):
+            np.maximum(h, support[t[:, j]], out=h)
+        out[lo : lo + CHUNK] = h.min(axis=1)
+    return np.maximum(out.astype(np.float64) * scale + BOUND_SLACK, 0.0)
+
+
+def reach_lower_bound(center: np.ndarray, radius: np.ndarray) -> np.ndarray:
+    """Lower bounds on Eq. (1)'s R for contacts in balls (B, m, 3), (B, m): the larger of two dual bounds.
+
+    For |u_i| <= 1 with sum u_i = 0: R = mean |p_i - cbar| >= mean u_i . (p_i - cbar) = mean u_i . p_i
+    >= mean (u_i . c_i - rho_i |u_i|). Used with u_i = unit(c_i - mean c) centred and rescaled, and
+    with u = +-e_ij on each pair (i, j), averaged over pairs.
+    """
+    m = center.shape[1]
+    d = center - center.mean(axis=1, keepdims=True)
+    u = d / np.maximum(np.linalg.norm(d, axis=2, keepdims=True), 1e-300)
+    u -= u.mean(axis=1, keepdims=True)
+    un = np.linalg.norm(u, axis=2)
+    s = 1.0 / np.maximum(1.0, un.max(axis=1, keepdims=True))
+    radial = ((u * center).sum(axis=2) * s - radius * un * s).sum(axis=1) / m
+    pairs = np.zeros(len(center))
+    for i, j in itertools.combinations(range(m), 2):
+        pairs += np.maximum(0.0, np.linalg.norm(center[:, i] - center[:, j], axis=1) - radius[:, i] - radius[:, j])
+    pairs /= m * (m - 1)
+    return np.maximum(np.maximum(radial, pairs) * (1 - 1e-12) - 1e-12, 0.0)
+
+
+class Bounder:
+    """Bounds and exact values of the objective for tuples of `SetTree` nodes."""
+
+    def __init__(self, tree: SetTree, wrenches: np.ndarray, objective: str, reach: float, alpha: float,
+                 scale: float = 1.0) -> None:  # fmt: skip
+        self.tree, self.objective, self.reach, self.alpha = tree, objective, reach, alpha
+        self.scale = scale  # 1.0; a test-only tightening (the mutant) below 1
+        self.wrenches = wrenches
+
+    def bound(self, tuples: np.ndarray) -> np.ndarray:
+        """Upper bound on the objective over every grasp in each tuple of sets; -inf where none can count."""
+        tuples = np.ascontiguousarray(tuples, dtype=np.int64)
+        q = quality_bound(self.tree.support, tuples, self.scale)
+        r = reach_lower_bound(self.tree.center[tuples], self.tree.radius[tuples])
+        if self.objective == "paper":
+            return q - penalty(r, self.reach, self.alpha)
+        return np.where((r <= self.reach) & (q > FORCE_CLOSURE_TOL), q, -np.inf)
+
+
+def _objective_values(q: np.ndarray, r: np.ndarray, objective: str, reach: float, alpha: float) -> np.ndarray:
+    """The objective of exact (Q, R): theta of Eq. (2), or Q where feasible and -inf elsewhere."""
+    if objective == "paper":
+        return q - penalty(r, reach, alpha)
+    return np.where((q > FORCE_CLOSURE_TOL) & (r <= reach), q, -np.inf)
+
+
+@dataclass
+class Problem:
+    """Everything the branch and bound needs about one mesh and one setting."""
+
+    hierarchy: Hierarchy
+    contacts: int
+    mu: float
+    edges: int
+    reach: float
+    alpha: float
+    objective: str = "feasible"
+    allowed: np.ndarray | None = None  # (F0,) bool
+    grasp_filter: Callable[[np.ndarray], np.ndarray] | None = None  # level-0 rows (B, m) -> (B,) bool
+
+
+class BranchAndBound:
+    """Best-first branch and bound over multisets of `SetTree` nodes."""
+
+    def __init__(self, problem: Problem, seeds: list[np.ndarray] | None = None, scale: float = 1.0,
+                 directions: np.ndarray | None = None) -> None:  # fmt: skip
+        p = problem
+        self.problem = p
+        level = p.hierarchy.levels[0]
+        self.wrenches = primitive_wrenches(level.midpoints, level.normals, p.hierarchy.center, p.mu, p.edges)
+        self.exact_q = L1Level(self.wrenches)
+        self.midpoints = level.midpoints
+        self.tree = set_tree(p.hierarchy, p.allowed)
+        self.best, self.best_faces = -np.inf, None
+        self.leaves = 0
+        seeds = [np.asarray(s, dtype=np.int64) for s in (seeds or [])]
+        if directions is None:
+            directions = self.directions(seeds)
+        self.directions_used = directions
+        self.tree.support = tree_support(self.tree, face_support(self.wrenches, directions))
+        self.bounder = Bounder(self.tree, self.wrenches, p.objective, p.reach, p.alpha, scale)
+        if seeds:
+            self.evaluate(np.stack(seeds))
+
+    def directions(self, seeds: list[np.ndarray]) -> np.ndarray:
+        """The bound's direction set: fixed, spread and the seed grasps' most binding facet normals."""
+        parts = [fixed_directions(), spread_directions(RANDOM_DIRECTIONS)]
+        for s in seeds:
+            entry = cone_hull(self.wrenches[np.sort(s)])
+            if entry is not None:
+                eq = entry[0]
+                order = np.argsort(-eq[:, -1])[:SEED_FACETS]  # offsets -eq[:, -1], smallest first
+                n = eq[order, :-1]
+                parts.append(n / np.linalg.norm(n, axis=1, keepdims=True))
+        return np.ascontiguousarray(np.concatenate(parts))
+
+    def evaluate(self, rows: np.ndarray) -> np.ndarray:
+        """Exact objective of level-0 grasps (B, m); grasps outside the space get -inf. Updates the best."""
+        rows = np.asarray(rows, dtype=np.int64)
+        p = self.problem
+        values = np.full(len(rows), -np.inf)
+        s = np.sort(rows, axis=1)
+        ok = np.all(s[:, 1:] != s[:, :-1], axis=1)
+        if p.allowed is not None:
+            ok &= p.allowed[rows].all(axis=1)
+        if p.grasp_filter is not None and ok.any():
+            ok[ok] = np.asarray(p.grasp_filter(rows[ok]), dtype=bool)
+        if ok.any():
+            q = self.exact_q.evaluate(rows[ok])
+            r = centroid_reach(self.midpoints[rows[ok]])
+            values[ok] = _objective_values(q, r, p.objective, p.reach, p.alpha)
+            self.leaves += int(ok.sum())
+        i = int(np.argmax(values)) if len(values) else -1
+        if i >= 0 and values[i] > self.best:
+            self.best, self.best_faces = float(values[i]), rows[i].copy()
+        return values
+
+    def children(self, t: np.ndarray) -> np.ndarray:
+        """The child tuples of one tuple (sorted node ids): its split set's c-multisets of children."""
+        tree = self.tree
+        inner = t[~tree.is_leaf(t)]
+        h = tree.support[t]
+        d = int(np.argmin(h.max(axis=0)))
+        binding = t[(h[:, d] == h[:, d].max()) & ~tree.is_leaf(t)]
+        pool = binding if len(binding) else inner
+        x = int(pool[np.argmax(tree.size[pool])])
+        c = int((t == x).sum())
+        rest = t[t != x]
+        kids = tree.children[x]
+        combos = np.array(list(itertools.combinations_with_replacement(range(len(kids)), c)), dtype=np.int64)
+        chosen = kids[combos]  # (C, c)
+        if c > 1:  # a set chosen j times needs j allowed faces
+            keep = np.ones(len(chosen), dtype=bool)
+            for j in range(c):
+                count = (chosen == chosen[:, j : j + 1]).sum(axis=1)
+                keep &= count <= tree.size[chosen[:, j]]
+            chosen = chosen[keep]
+        out = np.concatenate([np.broadcast_to(rest, (len(chosen), len(rest))), chosen], axis=1)
+        return np.sort(out, axis=1)
+
+    def run(self, gap: float = 0.01, time_budget: float | None = None, progress: Callable[[Step], None] | None = None,
+            batch: int = 64, every: float = 1.0) -> Certificate:  # fmt: skip
+        """Search until the gap is at most `gap` (or every node is closed) or `time_budget` seconds pass."""
+        t0 = time.perf_counter()
+        m = self.problem.contacts
+        heap: list[tuple[float, int, tuple[int, ...]]] = []
+        counter = itertools.count()
+        root = np.full((1, m), self.tree.root, dtype=np.int64)
+        nodes = 1
+        stopped = "exhausted"
+        if self.tree.size[self.tree.root] >= m:
+            b = float(self.bounder.bound(root)[0])
+            if b > self.best + BOUND_SLACK:
+                heapq.heappush(heap, (-b, next(counter), tuple(root[0].tolist())))
+        last = t0
+
+        def state() -> tuple[float, float]:
+            top = -heap[0][0] if heap else -np.inf
+            upper = max(top, self.best)
+            return upper, _gap(upper, self.best)
+
+        while heap:
+            upper, g = state()
+            if g <= gap:
+                stopped = "gap"
+                break
+            now = time.perf_counter()
+            if time_budget is not None and now - t0 >= time_budget:
+                stopped = "time budget"
+                break
+            if len(heap) > MAX_OPEN:
+                stopped = "open-node limit"
+                break
+            if progress is not None and now - last >= every:
+                last = now
+                progress(Step(nodes, len(heap), upper, _none(self.best), g, now - t0))
+            popped = []
+            while heap and len(popped) < batch:
+                nb, _, t = heapq.heappop(heap)
+                if -nb > self.best + BOUND_SLACK:
+                    popped.append(t)
+            if not popped:
+                continue
+            arr = np.array(popped, dtype=np.int64)
+            leaf = self.tree.is_leaf(arr).all(axis=1)
+            if leaf.any():
+                self.evaluate(arr[leaf])
+            inner = arr[~leaf]
+            if not len(inner):
+                continue
+            kids = np.concatenate([self.children(t) for t in inner])
+            nodes += len(kids)
+            bounds = self.bounder.bound(kids)
+            keep = np.flatnonzero(bounds > self.best + BOUND_SLACK)
+            for b, t in zip(bounds[keep].tolist(), kids[keep].tolist(), strict=True):
+                heapq.heappush(heap, (-b, next(counter), tuple(t)))
+        upper, g = state()
+        if not heap:
+            stopped = "exhausted"
+        seconds = time.perf_counter() - t0
+        if progress is not None:
+            progress(Step(nodes, len(heap), upper, _none(self.best), g, seconds))
+        return Certificate(
+            upper_bound=float(upper),
+            best=_none(self.best),
+            gap=float(g),
+            proven_optimal=bool(g <= gap),
+            exhausted=not heap,
+            open_nodes=len(heap),
+            nodes=nodes,
+            leaves=self.leaves,
+            seconds=seconds,
+            objective=self.problem.objective,
+            requested_gap=float(gap),
+            stopped=stopped,
+            faces=None if self.best_faces is None else [int(f) for f in self.best_faces],
+            bounded=OBJECTIVE_TEXT[self.problem.objective],
+        )
+
+
+def _none(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None
+
+
+def _gap(upper: float, best: float) -> float:
+    """(upper - best) / |upper|; 0 when nothing open exceeds the best, 1 with no best grasp."""
+    if not np.isfinite(best):
+        return 0.0 if upper == -np.inf else 1.0
+    if upper <= best:
+        return 0.0
+    return float((upper - best) / max(abs(upper), 1e-300))
+
+
+def certify(
+    source: Any = None,
+    settings: Any = None,
+    *,
+    gap: float = 0.01,
+    time_budget: float | None = None,
+    progress: Callable[[Step], None] | None = None,
+    log: Callable[[str], None] | None = None,
+    name: str | None = None,
+    **changes: Any,
+) -> Any:
+    """Certify the best grasp of a mesh: a default run (`settings.restarts` starts) seeds a branch and
+    bound that proves an upper bound on the objective; returns `synthesize`'s `Result` with
+    ``doc["certificate"]`` (`Certificate.as_dict`) and, if it beat the seed runs, the best grasp met.
+
+    `gap`: stop once (bound - best) / bound <= gap; `time_budget`: seconds of branch and bound
+    (after the seed runs); `progress(Step)` about once a second. Only the L1 quality and the
+    centroid reachability (Eq. 1) are bounded; other strategies are a GraspkitError.
+    """
+    import math
+
+    from graspkit import api, restarts
+    from graspkit.errors import GraspkitError
+    from graspkit.multilevel import Run
+    from graspkit.settings import Settings, strategy_name
+
+    s = (settings or Settings()).replace(**changes)
+    if isinstance(gap, bool) or not isinstance(gap, int | float) or not (0.0 <= gap < 1.0):
+        raise GraspkitError("--gap", f"must be a number in [0, 1), got {gap!r}")
+    if time_budget is not None and (
+        isinstance(time_budget, bool) or not isinstance(time_budget, int | float) or not math.isfinite(time_budget)
+        or time_budget <= 0
+    ):  # fmt: skip
+        raise GraspkitError("--time-budget", f"must be a finite number of seconds > 0, got {time_budget!r}")
+    for flag, attr, want in (("--quality", "quality", "l1"), ("--reachability", "reachability", "centroid")):
+        if strategy_name(getattr(s, attr)) != want:
+            raise GraspkitError(flag, f"certify bounds only the {want!r} {attr}, got {strategy_name(getattr(s, attr))!r}")
+    if s.time_budget is not None:
+        raise GraspkitError("--time-budget", "certify's time budget is its own keyword (the seed runs use --restarts)")
+    prep = api.prepare(api.default_mesh() if source is None else source, s, log, name)
+    t0 = time.perf_counter()
+    tasks = [t for i in range(s.restarts) for t in prep.tasks(i)]
+    runs = restarts.run_all(prep.problem, tasks, s.workers or restarts.default_workers(len(tasks)))
+    t1 = time.perf_counter()
+    feas = prep.feas
+    problem = Problem(
+        prep.hierarchy, s.contacts, s.mu, s.cone_edges, s.reach, s.alpha, s.objective,
+        allowed=None if feas is None else feas.allowed[0],
+        grasp_filter=None if feas is None else (lambda rows: feas.grasp_filter(0, rows)),
+    )  # fmt: skip
+    bb = BranchAndBound(problem, [r.faces for r in runs])
+    if log is not None:
+        log(f"graspkit: certify: {prep.path}: {len(bb.tree.children) - bb.tree.n_faces} face sets over "
+            f"{int(bb.tree.size[bb.tree.root])} allowed faces, {len(bb.directions_used)} directions; seed best "
+            f"{_text(bb.best)}")  # fmt: skip
+    cert = bb.run(gap, time_budget, progress)
+    if bb.best_faces is not None and not any(
+        sorted(np.asarray(r.faces).tolist()) == sorted(bb.best_faces.tolist()) for r in runs
+    ):
+        f = bb.best_faces
+        q = float(bb.exact_q.evaluate(f[None])[0])
+        r = float(centroid_reach(bb.midpoints[f][None])[0])
+        theta = float(_objective_values(np.array([q]), np.array([r]), "paper", s.reach, s.alpha)[0])
+        run = Run(s.seed, f.tolist(), f, theta if s.objective == "paper" else q, q, r)
+        run.feasible = prep.problem.feasible(q, r)
+        runs = [run, *runs]
+    timings = {**api._timings(prep), "search_s": t1 - t0, "certify_s": cert.seconds}
+    res = api.finish(prep, runs, timings, method="certify", gap=gap, certify_time_budget=time_budget)
+    res.doc["certificate"] = cert.as_dict()
+    return res
+
+
+def _text(x: float) -> str:
+    return f"{x:.4f}" if np.isfinite(x) else "none"

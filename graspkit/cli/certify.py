@@ -1,0 +1,102 @@
+"""`graspkit certify MESH`: a proven upper bound on the best grasp, and the best grasp met."""
+
+from __future__ import annotations
+
+import sys
+from typing import Annotated, Any
+
+import typer
+
+from graspkit.cli.app import app, interrupted
+from graspkit.cli.options import (
+    Alpha,
+    ConeEdges,
+    Contacts,
+    D,
+    FingerRadius,
+    JsonOut,
+    Levels,
+    MeshArg,
+    Mu,
+    NoCollision,
+    Objective,
+    Quiet,
+    Reach,
+    Restarts,
+    Seed,
+    TopFaces,
+    echo_err,
+    fail,
+    settings_from,
+)
+from graspkit.errors import GraspkitError
+
+Gap = Annotated[float, typer.Option("--gap", help="Stop once (bound - best) / bound is at most this (0 <= G < 1).")]
+CertifyBudget = Annotated[
+    float | None, typer.Option("--time-budget", help="Seconds of branch and bound; then report the current bound.")
+]
+
+
+@app.command("certify")
+def certify_command(
+    mesh: MeshArg = None,
+    contacts: Contacts = D.contacts,
+    mu: Mu = D.mu,
+    cone_edges: ConeEdges = D.cone_edges,
+    reach: Reach = D.reach,
+    alpha: Alpha = D.alpha,
+    levels: Levels = D.levels,
+    top_faces: TopFaces = D.top_faces,
+    objective: Objective = D.objective,
+    seed: Seed = D.seed,
+    restarts: Restarts = D.restarts,
+    finger_radius: FingerRadius = D.finger_radius,
+    no_collision: NoCollision = False,
+    gap: Gap = 0.01,
+    time_budget: CertifyBudget = None,
+    json_out: JsonOut = None,
+    quiet: Quiet = False,
+) -> None:
+    """Prove an upper bound on the best grasp MESH admits (branch and bound seeded by a default run)."""
+    from graspkit import api
+    from graspkit.certification import certify
+    from graspkit.cli.commands import write_result
+    from graspkit.files import check_output
+    from graspkit.settings import Settings
+
+    path = str(mesh) if mesh is not None else api.default_mesh()
+    log = (lambda msg: None) if quiet else echo_err
+    values = {k: v for k, v in locals().items() if k in Settings.__dataclass_fields__ and k != "time_budget"}
+    try:
+        settings = settings_from(None, no_collision=no_collision, **values)
+        check_output(json_out, (path,))
+        res = certify(path, settings, gap=gap, time_budget=time_budget, progress=None if quiet else _progress(log),
+                      log=log)  # fmt: skip
+    except GraspkitError as exc:
+        if interrupted(exc):
+            raise KeyboardInterrupt from None
+        fail(str(exc))
+        return
+    if json_out is not None:
+        write_result(res, json_out)
+    if not quiet:
+        c, g = res.doc["certificate"], res.doc["grasp"]
+        out = sys.stderr if json_out == "-" else sys.stdout
+        ub = "none (no grasp can count)" if c["upper_bound"] is None else f"{c['upper_bound']:.4f}"
+        best = "none" if c["best"] is None else f"{c['best']:.4f}"
+        print(
+            f"certificate: best {best}  upper bound {ub}  gap {100 * c['gap']:.2f}%  "
+            f"{'proven within ' + format(100 * gap, 'g') + '%' if c['proven_optimal'] else 'NOT proven'} "
+            f"({c['stopped']}; {c['nodes']} nodes, {c['open_nodes']} open, {c['leaves']} exact, {c['seconds']:.1f}s)\n"
+            f"best grasp: Q {g['quality']:.4f}  R {g['reachability']:.3f} (bound {reach})  faces {g['faces']}",
+            file=out,
+        )
+
+
+def _progress(log: Any) -> Any:
+    def show(step: Any) -> None:
+        best = "none" if step.best is None else f"{step.best:.4f}"
+        log(f"  {step.seconds:6.1f}s nodes {step.nodes}  open {step.open_nodes}  bound {step.upper_bound:.4f}  "
+            f"best {best}  gap {100 * step.gap:.2f}%")  # fmt: skip
+
+    return show
