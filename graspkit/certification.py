@@ -53,6 +53,8 @@ BOUND_SLACK = 1e-9
 RANDOM_DIRECTIONS = 256
 #: binding facet normals taken from each seed grasp's hull
 SEED_FACETS = 192
+#: the direction set stops growing (by the best grasps' facets) at this size
+MAX_DIRECTIONS = 1500
 #: tuples bounded per numpy chunk (memory: chunk x m x |D| float32)
 CHUNK = 4096
 #: most open nodes kept; past this the search stops and says so (memory)
@@ -290,7 +292,9 @@ class BranchAndBound:
     """Best-first branch and bound over multisets of `SetTree` nodes."""
 
     def __init__(self, problem: Problem, seeds: list[np.ndarray] | None = None, scale: float = 1.0,
-                 directions: np.ndarray | None = None) -> None:  # fmt: skip
+                 directions: np.ndarray | None = None, learn: bool = True) -> None:  # fmt: skip
+        """`scale` < 1 tightens every bound (the tests' mutant); `directions` replaces the default set;
+        `learn`: add each new best grasp's binding facet normals to the directions."""
         p = problem
         self.problem = p
         level = p.hierarchy.levels[0]
@@ -305,9 +309,12 @@ class BranchAndBound:
             directions = self.directions(seeds)
         self.directions_used = directions
         self.tree.support = tree_support(self.tree, face_support(self.wrenches, directions))
+        self.learn = learn
+        self._learned: np.ndarray | None = None  # the best grasp whose facets are not yet directions
         self.bounder = Bounder(self.tree, self.wrenches, p.objective, p.reach, p.alpha, scale)
         if seeds:
             self.evaluate(np.stack(seeds))
+            self._learned = None  # the seeds' facets are in the directions already
 
     def directions(self, seeds: list[np.ndarray]) -> np.ndarray:
         """The bound's direction set: fixed, spread and the seed grasps' most binding facet normals."""
@@ -340,7 +347,21 @@ class BranchAndBound:
         i = int(np.argmax(values)) if len(values) else -1
         if i >= 0 and values[i] > self.best:
             self.best, self.best_faces = float(values[i]), rows[i].copy()
+            self._learned = self.best_faces
         return values
+
+    def add_best_directions(self) -> None:
+        """Add the best grasp's most binding facet normals to the directions (bounds met before stay
+        valid, only looser than they could now be)."""
+        if self._learned is None:
+            return
+        extra = self.directions([self._learned])[len(fixed_directions()) + RANDOM_DIRECTIONS :]
+        self._learned = None
+        if not len(extra):
+            return
+        self.directions_used = np.concatenate([self.directions_used, extra])
+        more = tree_support(self.tree, face_support(self.wrenches, extra))
+        self.tree.support = np.ascontiguousarray(np.concatenate([self.tree.support, more], axis=1))
 
     def children(self, t: np.ndarray) -> np.ndarray:
         """The child tuples of one tuple (sorted node ids): its split set's c-multisets of children."""
@@ -412,6 +433,8 @@ class BranchAndBound:
             leaf = self.tree.is_leaf(arr).all(axis=1)
             if leaf.any():
                 self.evaluate(arr[leaf])
+                if self.learn and self._learned is not None and len(self.directions_used) < MAX_DIRECTIONS:
+                    self.add_best_directions()
             inner = arr[~leaf]
             if not len(inner):
                 continue
