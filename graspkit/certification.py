@@ -19,7 +19,7 @@ min_{v in D} H(v) >= Q of every grasp drawn from the sets (and Q = 0 otherwise).
 signed axes, the 6D sign patterns, well-spread random unit vectors and the binding facet normals of
 the seed runs' grasps. R has a lower bound from the sets' bounding spheres (centre c_i, radius
 rho_i): for any u_i with |u_i| <= 1 and sum u_i = 0, R >= (1/m) sum_i (u_i . c_i - rho_i |u_i|),
-used with u_i from the centres' centroid and with every pair of sets. Relaxed in the bound (never
+used with u_i from the centres' centroid and with every pair of sets, and R >= R(c) - 2 mean rho. Relaxed in the bound (never
 in the leaves, which are evaluated exactly): the contacts' distinctness within one set, the grasp
 filter, and the coupling between the contacts' choices (each set maximises each direction alone).
 
@@ -227,11 +227,12 @@ def quality_bound(support: np.ndarray, tuples: np.ndarray, scale: float = 1.0) -
 
 
 def reach_lower_bound(center: np.ndarray, radius: np.ndarray) -> np.ndarray:
-    """Lower bounds on Eq. (1)'s R for contacts in balls (B, m, 3), (B, m): the larger of two dual bounds.
+    """Lower bounds on Eq. (1)'s R for contacts in balls (B, m, 3), (B, m): the largest of three bounds.
 
     For |u_i| <= 1 with sum u_i = 0: R = mean |p_i - cbar| >= mean u_i . (p_i - cbar) = mean u_i . p_i
     >= mean (u_i . c_i - rho_i |u_i|). Used with u_i = unit(c_i - mean c) centred and rescaled, and
-    with u = +-e_ij on each pair (i, j), averaged over pairs.
+    with u = +-e_ij on each pair (i, j), averaged over pairs; and R(centres) - 2 mean rho (exact for
+    points), since each contact and the centroid move by at most rho_i and mean rho.
     """
     m = center.shape[1]
     d = center - center.mean(axis=1, keepdims=True)
@@ -244,7 +245,9 @@ def reach_lower_bound(center: np.ndarray, radius: np.ndarray) -> np.ndarray:
     for i, j in itertools.combinations(range(m), 2):
         pairs += np.maximum(0.0, np.linalg.norm(center[:, i] - center[:, j], axis=1) - radius[:, i] - radius[:, j])
     pairs /= m * (m - 1)
-    return np.maximum(np.maximum(radial, pairs) * (1 - 1e-12) - 1e-12, 0.0)
+    # |p_i - cbar(p)| >= |c_i - cbar(c)| - rho_i - mean rho (the centroid moves by at most mean rho)
+    shifted = centroid_reach(center) - 2.0 * radius.mean(axis=1)
+    return np.maximum(np.maximum(np.maximum(radial, pairs), shifted) * (1 - 1e-12) - 1e-12, 0.0)
 
 
 class Bounder:
@@ -422,11 +425,12 @@ class BranchAndBound:
             if progress is not None and now - last >= every:
                 last = now
                 progress(Step(nodes, len(heap), upper, _none(self.best), g, now - t0))
-            popped = []
+            popped, parent_bounds = [], []
             while heap and len(popped) < batch:
                 nb, _, t = heapq.heappop(heap)
                 if -nb > self.best + BOUND_SLACK:
                     popped.append(t)
+                    parent_bounds.append(-nb)
             if not popped:
                 continue
             arr = np.array(popped, dtype=np.int64)
@@ -435,12 +439,14 @@ class BranchAndBound:
                 self.evaluate(arr[leaf])
                 if self.learn and self._learned is not None and len(self.directions_used) < MAX_DIRECTIONS:
                     self.add_best_directions()
-            inner = arr[~leaf]
+            inner, above = arr[~leaf], np.asarray(parent_bounds)[~leaf]
             if not len(inner):
                 continue
-            kids = np.concatenate([self.children(t) for t in inner])
+            split = [self.children(t) for t in inner]
+            kids = np.concatenate(split)
             nodes += len(kids)
-            bounds = self.bounder.bound(kids)
+            # a child's grasps are its parent's: the parent's bound holds for it too
+            bounds = np.minimum(self.bounder.bound(kids), np.repeat(above, [len(k) for k in split]))
             keep = np.flatnonzero(bounds > self.best + BOUND_SLACK)
             for b, t in zip(bounds[keep].tolist(), kids[keep].tolist(), strict=True):
                 heapq.heappush(heap, (-b, next(counter), tuple(t)))
