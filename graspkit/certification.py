@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 
 from graspkit.hierarchy import Hierarchy
-from graspkit.quality import FORCE_CLOSURE_TOL, L1Level, cone_hull, fixed_directions, primitive_wrenches
+from graspkit.quality import FORCE_CLOSURE_TOL, L1Level, fixed_directions, primitive_wrenches
 from graspkit.reachability import centroid_reach, penalty
 
 #: rounding allowance added to every bound (Qhull's joggle moves facet offsets by ~1e-10)
@@ -53,6 +53,8 @@ BOUND_SLACK = 1e-9
 RANDOM_DIRECTIONS = 256
 #: binding facet normals taken from each seed grasp's hull
 SEED_FACETS = 192
+#: binding facet normals taken from each leaf evaluated (the directions that disproved it)
+LEAF_FACETS = 4
 #: the direction set stops growing (by the best grasps' facets) at this size
 MAX_DIRECTIONS = 1500
 #: tuples bounded per numpy chunk (memory: chunk x m x |D| float32)
@@ -92,6 +94,7 @@ class Certificate:
     requested_gap: float
     stopped: str  #: "gap", "exhausted", "time budget" or "open-node limit"
     faces: list[int] | None = None  #: level-0 faces of the best grasp
+    seed_best: float | None = None  #: objective of the best seed (default) run's grasp
     grasp_space: str = GRASP_SPACE
     bounded: str = ""
     relaxations: tuple[str, ...] = RELAXATIONS
@@ -297,7 +300,8 @@ class BranchAndBound:
     def __init__(self, problem: Problem, seeds: list[np.ndarray] | None = None, scale: float = 1.0,
                  directions: np.ndarray | None = None, learn: bool = True) -> None:  # fmt: skip
         """`scale` < 1 tightens every bound (the tests' mutant); `directions` replaces the default set;
-        `learn`: add each new best grasp's binding facet normals to the directions."""
+        `learn`: add the binding facet normals of each new best grasp and of the leaves evaluated to
+        the directions (until MAX_DIRECTIONS)."""
         p = problem
         self.problem = p
         level = p.hierarchy.levels[0]
@@ -313,23 +317,27 @@ class BranchAndBound:
         self.directions_used = directions
         self.tree.support = tree_support(self.tree, face_support(self.wrenches, directions))
         self.learn = learn
-        self._learned: np.ndarray | None = None  # the best grasp whose facets are not yet directions
+        self._pending: list[np.ndarray] = []  # facet normals waiting to join the directions
         self.bounder = Bounder(self.tree, self.wrenches, p.objective, p.reach, p.alpha, scale)
         if seeds:
             self.evaluate(np.stack(seeds))
-            self._learned = None  # the seeds' facets are in the directions already
+            self._pending = []  # the seeds' facets are in the directions already
+        self.seed_best = _none(self.best)
 
     def directions(self, seeds: list[np.ndarray]) -> np.ndarray:
         """The bound's direction set: fixed, spread and the seed grasps' most binding facet normals."""
         parts = [fixed_directions(), spread_directions(RANDOM_DIRECTIONS)]
-        for s in seeds:
-            entry = cone_hull(self.wrenches[np.sort(s)])
-            if entry is not None:
-                eq = entry[0]
-                order = np.argsort(-eq[:, -1])[:SEED_FACETS]  # offsets -eq[:, -1], smallest first
-                n = eq[order, :-1]
-                parts.append(n / np.linalg.norm(n, axis=1, keepdims=True))
+        parts += [self.facet_normals(s, SEED_FACETS) for s in seeds]
         return np.ascontiguousarray(np.concatenate(parts))
+
+    def facet_normals(self, grasp: np.ndarray, count: int) -> np.ndarray:
+        """Unit normals of the `count` most binding facets (smallest offsets) of a grasp's wrench hull."""
+        entry = self.exact_q._hull(tuple(sorted(int(f) for f in grasp)))  # cached when just evaluated
+        if entry is None:
+            return np.zeros((0, 6))
+        eq = entry[0]
+        n = eq[np.argsort(-eq[:, -1], kind="stable")[:count], :-1]
+        return n / np.linalg.norm(n, axis=1, keepdims=True)
 
     def evaluate(self, rows: np.ndarray) -> np.ndarray:
         """Exact objective of level-0 grasps (B, m); grasps outside the space get -inf. Updates the best."""
@@ -350,17 +358,15 @@ class BranchAndBound:
         i = int(np.argmax(values)) if len(values) else -1
         if i >= 0 and values[i] > self.best:
             self.best, self.best_faces = float(values[i]), rows[i].copy()
-            self._learned = self.best_faces
+            self._pending.append(self.facet_normals(self.best_faces, SEED_FACETS))
         return values
 
-    def add_best_directions(self) -> None:
-        """Add the best grasp's most binding facet normals to the directions (bounds met before stay
-        valid, only looser than they could now be)."""
-        if self._learned is None:
-            return
-        extra = self.directions([self._learned])[len(fixed_directions()) + RANDOM_DIRECTIONS :]
-        self._learned = None
-        if not len(extra):
+    def add_directions(self) -> None:
+        """Add the pending facet normals (new best grasps', leaves') to the directions; bounds met before
+        stay valid, only looser than they could now be."""
+        extra = np.concatenate(self._pending) if self._pending else np.zeros((0, 6))
+        self._pending = []
+        if not len(extra) or len(self.directions_used) >= MAX_DIRECTIONS:
             return
         self.directions_used = np.concatenate([self.directions_used, extra])
         more = tree_support(self.tree, face_support(self.wrenches, extra))
@@ -437,8 +443,10 @@ class BranchAndBound:
             leaf = self.tree.is_leaf(arr).all(axis=1)
             if leaf.any():
                 self.evaluate(arr[leaf])
-                if self.learn and self._learned is not None and len(self.directions_used) < MAX_DIRECTIONS:
-                    self.add_best_directions()
+                if self.learn:  # the facets that disproved these leaves disprove tuples near them
+                    self._pending += [self.facet_normals(t, LEAF_FACETS) for t in arr[leaf]]
+                    if sum(map(len, self._pending)) >= 64:
+                        self.add_directions()
             inner, above = arr[~leaf], np.asarray(parent_bounds)[~leaf]
             if not len(inner):
                 continue
@@ -470,6 +478,7 @@ class BranchAndBound:
             requested_gap=float(gap),
             stopped=stopped,
             faces=None if self.best_faces is None else [int(f) for f in self.best_faces],
+            seed_best=self.seed_best,
             bounded=OBJECTIVE_TEXT[self.problem.objective],
         )
 

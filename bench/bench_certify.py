@@ -1,0 +1,79 @@
+"""Certified bounds on the shared meshes (issue 26): best grasp, proven bound and gap per cell.
+
+    GRASPKIT_SHARED=/work/shared python bench/bench_certify.py --out cert.json \\
+        [--meshes teapot.off bunny.off] [--reach 0.133 0.33 0.5] [--time-budget 60] [--no-collision]
+
+Per (mesh, r) cell, `graspkit.certify` with default options otherwise (one seed run, then the
+branch and bound for `--time-budget` seconds, gap target 1%). Printed: faces, the seed run's Q,
+the best Q met, the proven upper bound, the gap, nodes bounded, exact leaves and seconds of branch
+and bound. The same rows go to `--out` (JSON, or CSV if the name ends in .csv).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+ALL = ["teapot.off", "bunny.off", "cow.off", "dinopet.off", "genustwo.off", "holyplate.off", "octopus.off",
+       "torus30x30.off", "stanford-bunny.obj"]  # fmt: skip
+
+
+def cell(path: Path, reach: float, budget: float, gap: float, collision: bool) -> dict:
+    """One certify run and its row."""
+    import graspkit
+
+    t0 = time.perf_counter()
+    res = graspkit.certify(str(path), reach=reach, fingertip=collision, gap=gap, time_budget=budget)
+    c = res.doc["certificate"]
+    return {
+        "mesh": path.name, "faces": res.doc["mesh"]["faces_per_level"][0], "reach": reach,
+        "seed_q": c["seed_best"], "best": c["best"],
+        "bound": c["upper_bound"], "gap": c["gap"], "proven": c["proven_optimal"], "stopped": c["stopped"],
+        "nodes": c["nodes"], "open": c["open_nodes"], "leaves": c["leaves"], "bnb_s": c["seconds"],
+        "wall_s": time.perf_counter() - t0,
+    }  # fmt: skip
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--meshes", nargs="+", default=ALL)
+    ap.add_argument("--reach", nargs="+", type=float, default=[0.133, 0.33, 0.5])
+    ap.add_argument("--time-budget", type=float, default=60.0, help="seconds of branch and bound per cell")
+    ap.add_argument("--gap", type=float, default=0.01)
+    ap.add_argument("--no-collision", action="store_true")
+    ap.add_argument("--out", required=True, help="JSON (or .csv) file for the rows")
+    a = ap.parse_args()
+    shared = os.environ.get("GRASPKIT_SHARED")
+    if not shared:
+        sys.exit("bench_certify: set GRASPKIT_SHARED to the directory holding meshes/")
+    rows = []
+    print(f"{'mesh':20s} {'faces':>6s} {'r':>6s} {'seed Q':>8s} {'best':>8s} {'bound':>8s} {'gap':>7s} "
+          f"{'nodes':>9s} {'leaves':>7s} {'s':>6s}  stopped")  # fmt: skip
+    for name in a.meshes:
+        for reach in a.reach:
+            row = cell(Path(shared) / "meshes" / name, reach, a.time_budget, a.gap, not a.no_collision)
+            rows.append(row)
+
+            def f(x: float | None) -> str:
+                return "    none" if x is None else f"{x:8.4f}"
+
+            print(f"{name:20s} {row['faces']:6d} {reach:6.3f} {f(row['seed_q'])} {f(row['best'])} {f(row['bound'])} "
+                  f"{100 * row['gap']:6.2f}% {row['nodes']:9d} {row['leaves']:7d} {row['bnb_s']:6.1f}  "
+                  f"{row['stopped']}", flush=True)  # fmt: skip
+    out = Path(a.out)
+    if out.suffix == ".csv":
+        with out.open("w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+    else:
+        out.write_text(json.dumps(rows, indent=1))
+
+
+if __name__ == "__main__":
+    main()
