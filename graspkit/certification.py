@@ -73,7 +73,7 @@ GRASP_SPACE = (
 RELAXATIONS = (
     "Q: min over a finite direction set of the max over the sets' faces of each face's support value "
     "(distinct faces, grasp filter and the contacts' coupling relaxed; leaves exact)",
-    "R: a dual lower bound from the sets' bounding spheres",
+    "R: the largest of three lower bounds from the sets' bounding spheres (two dual bounds, R(centres) - 2 mean radius)",
 )
 
 
@@ -401,6 +401,7 @@ class BranchAndBound:
         t0 = time.perf_counter()
         m = self.problem.contacts
         heap: list[tuple[float, int, tuple[int, ...]]] = []
+        self.open = heap  # (-bound, order, tuple) of the open nodes, a heap: what is left to prove
         counter = itertools.count()
         root = np.full((1, m), self.tree.root, dtype=np.int64)
         nodes = 1
@@ -459,7 +460,8 @@ class BranchAndBound:
             for b, t in zip(bounds[keep].tolist(), kids[keep].tolist(), strict=True):
                 heapq.heappush(heap, (-b, next(counter), tuple(t)))
         upper, g = state()
-        if not heap:
+        exhausted = not heap or -heap[0][0] <= self.best + BOUND_SLACK  # nothing open can beat the best
+        if exhausted:
             stopped = "exhausted"
         seconds = time.perf_counter() - t0
         if progress is not None:
@@ -469,7 +471,7 @@ class BranchAndBound:
             best=_none(self.best),
             gap=float(g),
             proven_optimal=bool(g <= gap),
-            exhausted=not heap,
+            exhausted=exhausted,
             open_nodes=len(heap),
             nodes=nodes,
             leaves=self.leaves,
