@@ -93,7 +93,7 @@ class Certificate:
     objective: str
     requested_gap: float
     stopped: str  #: "gap", "exhausted", "time budget" or "open-node limit"
-    faces: list[int] | None = None  #: level-0 faces of the best grasp
+    faces: list[int] | None = None  #: faces of the best grasp (level 0; input file indices in a result)
     seed_best: float | None = None  #: objective of the best seed (default) run's grasp
     grasp_space: str = GRASP_SPACE
     bounded: str = ""
@@ -567,6 +567,8 @@ def certify(
     timings = {**api._timings(prep), "search_s": t1 - t0, "certify_s": cert.seconds}
     res = api.finish(prep, runs, timings, method="certify", gap=gap, certify_time_budget=time_budget)
     res.doc["certificate"] = cert.as_dict()
+    if cert.faces is not None and prep.model.source_faces is not None:  # input file indices, as the grasp's
+        res.doc["certificate"]["faces"] = prep.model.source_faces[cert.faces].tolist()
     return res
 
 
