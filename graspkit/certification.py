@@ -55,7 +55,7 @@ RANDOM_DIRECTIONS = 256
 SEED_FACETS = 192
 #: binding facet normals taken from each leaf evaluated (the directions that disproved it)
 LEAF_FACETS = 4
-#: the direction set stops growing (by the best grasps' facets) at this size
+#: the direction set stops growing (by learned facet normals) at this size
 MAX_DIRECTIONS = 1500
 #: tuples bounded per numpy chunk (memory: chunk x m x |D| float32)
 CHUNK = 4096
@@ -81,7 +81,7 @@ RELAXATIONS = (
 class Certificate:
     """The outcome: the proven bound, the best grasp met, and what was bounded."""
 
-    upper_bound: float  #: no grasp of the space scores above this (None-like -inf: none feasible)
+    upper_bound: float  #: no grasp of the space scores above this (-inf, null in JSON: none can count)
     best: float | None  #: objective of the best grasp met (None: no feasible grasp met)
     gap: float  #: (upper_bound - best) / upper_bound, 0 when proven, 1 with no best
     proven_optimal: bool  #: gap <= the requested gap
@@ -102,12 +102,8 @@ class Certificate:
     def as_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["relaxations"] = list(self.relaxations)
-        d["upper_bound"] = _finite(self.upper_bound)
+        d["upper_bound"] = _none(self.upper_bound)
         return d
-
-
-def _finite(x: float) -> float | None:
-    return float(x) if np.isfinite(x) else None
 
 
 @dataclass(frozen=True)
@@ -280,8 +276,8 @@ def _objective_values(q: np.ndarray, r: np.ndarray, objective: str, reach: float
 
 
 @dataclass
-class Problem:
-    """Everything the branch and bound needs about one mesh and one setting."""
+class Space:
+    """The grasp space and objective certified: one mesh's hierarchy, the contact model and the masks."""
 
     hierarchy: Hierarchy
     contacts: int
@@ -297,13 +293,13 @@ class Problem:
 class BranchAndBound:
     """Best-first branch and bound over multisets of `SetTree` nodes."""
 
-    def __init__(self, problem: Problem, seeds: list[np.ndarray] | None = None, scale: float = 1.0,
+    def __init__(self, space: Space, seeds: list[np.ndarray] | None = None, scale: float = 1.0,
                  directions: np.ndarray | None = None, learn: bool = True) -> None:  # fmt: skip
         """`scale` < 1 tightens every bound (the tests' mutant); `directions` replaces the default set;
         `learn`: add the binding facet normals of each new best grasp and of the leaves evaluated to
         the directions (until MAX_DIRECTIONS)."""
-        p = problem
-        self.problem = p
+        p = space
+        self.space = p
         level = p.hierarchy.levels[0]
         self.wrenches = primitive_wrenches(level.midpoints, level.normals, p.hierarchy.center, p.mu, p.edges)
         self.exact_q = L1Level(self.wrenches)
@@ -342,7 +338,7 @@ class BranchAndBound:
     def evaluate(self, rows: np.ndarray) -> np.ndarray:
         """Exact objective of level-0 grasps (B, m); grasps outside the space get -inf. Updates the best."""
         rows = np.asarray(rows, dtype=np.int64)
-        p = self.problem
+        p = self.space
         values = np.full(len(rows), -np.inf)
         s = np.sort(rows, axis=1)
         ok = np.all(s[:, 1:] != s[:, :-1], axis=1)
@@ -399,7 +395,7 @@ class BranchAndBound:
             batch: int = 64, every: float = 1.0) -> Certificate:  # fmt: skip
         """Search until the gap is at most `gap` (or every node is closed) or `time_budget` seconds pass."""
         t0 = time.perf_counter()
-        m = self.problem.contacts
+        m = self.space.contacts
         heap: list[tuple[float, int, tuple[int, ...]]] = []
         self.open = heap  # (-bound, order, tuple) of the open nodes, a heap: what is left to prove
         counter = itertools.count()
@@ -476,12 +472,12 @@ class BranchAndBound:
             nodes=nodes,
             leaves=self.leaves,
             seconds=seconds,
-            objective=self.problem.objective,
+            objective=self.space.objective,
             requested_gap=float(gap),
             stopped=stopped,
             faces=None if self.best_faces is None else [int(f) for f in self.best_faces],
             seed_best=self.seed_best,
-            bounded=OBJECTIVE_TEXT[self.problem.objective],
+            bounded=OBJECTIVE_TEXT[self.space.objective],
         )
 
 
@@ -540,15 +536,20 @@ def certify(
     prep = api.prepare(api.default_mesh() if source is None else source, s, log, name)
     t0 = time.perf_counter()
     tasks = [t for i in range(s.restarts) for t in prep.tasks(i)]
-    runs = restarts.run_all(prep.problem, tasks, s.workers or restarts.default_workers(len(tasks)))
+    try:
+        runs = restarts.run_all(prep.problem, tasks, s.workers or restarts.default_workers(len(tasks)))
+    except GraspkitError:
+        raise
+    except Exception as exc:  # a strategy failed in the seed runs: the one-line error synthesize gives
+        raise GraspkitError(prep.path, f"seed run failed: {type(exc).__name__}: {exc}") from exc
     t1 = time.perf_counter()
     feas = prep.feas
-    problem = Problem(
+    space = Space(
         prep.hierarchy, s.contacts, s.mu, s.cone_edges, s.reach, s.alpha, s.objective,
         allowed=None if feas is None else feas.allowed[0],
         grasp_filter=None if feas is None else (lambda rows: feas.grasp_filter(0, rows)),
     )  # fmt: skip
-    bb = BranchAndBound(problem, [r.faces for r in runs])
+    bb = BranchAndBound(space, [r.faces for r in runs])
     if log is not None:
         log(f"graspkit: certify: {prep.path}: {len(bb.tree.children) - bb.tree.n_faces} face sets over "
             f"{int(bb.tree.size[bb.tree.root])} allowed faces, {len(bb.directions_used)} directions; seed best "

@@ -56,7 +56,7 @@ def feasible_case():
     s, h = _prepared(shapes.bean(1), 0.3)
 
     def problem(allowed=None):
-        return certification.Problem(h, 3, s.mu, s.cone_edges, s.reach, s.alpha, "feasible", allowed=allowed)
+        return certification.Space(h, 3, s.mu, s.cone_edges, s.reach, s.alpha, "feasible", allowed=allowed)
 
     return h, problem, Enumerated(h, s, problem)
 
@@ -67,7 +67,7 @@ def paper_case():
     s, h = _prepared(shapes.bean(0), 0.3, "paper", levels=1, top_faces=10)
 
     def problem(allowed=None):
-        return certification.Problem(h, 3, s.mu, s.cone_edges, s.reach, s.alpha, "paper", allowed=allowed)
+        return certification.Space(h, 3, s.mu, s.cone_edges, s.reach, s.alpha, "paper", allowed=allowed)
 
     return h, problem, Enumerated(h, s, problem)
 
