@@ -30,6 +30,7 @@ _EXPORTS = {
     "sample": "graspkit.api",
     "close": "graspkit.api",
     "default_mesh": "graspkit.api",
+    "certify": "graspkit.certification",
     "batch": "graspkit.batching",
     "Settings": "graspkit.settings",
     "Result": "graspkit.result",
@@ -46,6 +47,7 @@ _EXPORTS = {
 if TYPE_CHECKING:  # the same names, for type checkers (tests/test_package.py checks they match _EXPORTS)
     from graspkit.api import close, default_mesh, load, sample, synthesize
     from graspkit.batching import batch
+    from graspkit.certification import certify
     from graspkit.errors import GraspkitError, MeshNotFound, MissingExtra
     from graspkit.mesh import Mesh
     from graspkit.multilevel import Run
@@ -80,6 +82,7 @@ __all__ = [
     "Settings",
     "__version__",
     "batch",
+    "certify",
     "close",
     "default_mesh",
     "load",

@@ -8,6 +8,7 @@ field, so `run`, `sample`, `close`, `view` and `batch` share names, defaults and
 """
 
 from graspkit.batching.command import batch_command
+from graspkit.cli import certify as _certify  # noqa: F401 (registers `graspkit certify`)
 from graspkit.cli import commands
 from graspkit.cli.app import app, interrupted, main
 
