@@ -151,7 +151,7 @@ class Store:
     def write_failure(self, name: str, row: dict[str, Any], info: dict[str, Any]) -> None:
         """Remember why a mesh failed (so a rerun can skip a deterministic failure)."""
         doc = {"batch": {**info, "status": row["status"], "row": row}}
-        atomic_write(self.failure_path(name), lambda fh: fh.write(json.dumps(doc, indent=1) + "\n"))
+        atomic_write(self.failure_path(name), lambda fh: fh.write(json.dumps(doc, indent=1) + "\n"), own=True)
 
     def clear_failure(self, name: str) -> None:
         try:

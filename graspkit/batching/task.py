@@ -118,7 +118,8 @@ def compute(spec: Spec, worker: str) -> dict[str, Any]:
     doc = res.doc
     doc["batch"] = info
     st_ = store.Store(spec.out)
-    atomic_write(st_.result_path(spec.name), lambda fh: fh.write(json.dumps(doc, indent=2) + "\n"))
+    # results/ is graspkit's own directory: whatever stands at the name (a FIFO, a link) is replaced, never followed
+    atomic_write(st_.result_path(spec.name), lambda fh: fh.write(json.dumps(doc, indent=2) + "\n"), own=True)
     st_.clear_failure(spec.name)
     return store.row_of_result(doc)
 
