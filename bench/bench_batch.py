@@ -76,7 +76,7 @@ def on_cluster(paths: list[str], levels: int, workers: int, out: Path, cache: Pa
         client.wait_for_workers(workers)
         started = time.perf_counter() - t_start
         t0 = time.perf_counter()
-        rows = graspkit.batch(paths, out, client=client, cache_dir=cache, levels=levels)
+        rows = graspkit.batch.batch(paths, out, client=client, cache_dir=cache, levels=levels)
         wall = time.perf_counter() - t0
         worker_mb = client.run(lambda: psutil.Process().memory_info().rss / 2**20)
     ok = [r for r in rows if r["status"] == "ok"]

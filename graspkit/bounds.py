@@ -19,47 +19,15 @@ structure of their cone polygons instead of asked of Qhull (the search's hulls, 
 
 from __future__ import annotations
 
-import functools
-from collections.abc import Callable
-from typing import Any
-
 import numpy as np
+
+from graspkit.kernels import kernel
 
 # fast-math without the no-NaN / no-inf assumptions: the kernels use infinities as sentinels
 _FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
-_SOURCES: dict[str, tuple[Callable[..., Any], dict[str, Any]]] = {}
-_COMPILED: dict[str, Any] = {}
 
-
-def _kernel(**options: Any) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
-    """A numba kernel compiled when first called: importing numba costs about 0.15 s, and
-    commands that never bound a grasp (`graspkit plugins`, `--help`) should not pay it."""
-
-    def register(fn: Callable[..., Any]) -> Callable[..., Any]:
-        _SOURCES[fn.__name__] = (fn, options)
-
-        @functools.wraps(fn)
-        def call(*args: Any) -> Any:
-            if not _COMPILED:
-                _compile()
-            return _COMPILED[fn.__name__](*args)
-
-        return call
-
-    return register
-
-
-def _compile() -> None:
-    """Turn every kernel into a numba dispatcher (cached on disk), and make the module's globals
-    the dispatchers, so kernels calling kernels are compiled against each other."""
-    from graspkit.lean import njit  # numba's; cached kernels load without its compiler set-up
-
-    for name, (fn, options) in _SOURCES.items():
-        _COMPILED[name] = globals()[name] = njit(cache=True, nogil=True, **options)(fn)
-
-
-@_kernel(fastmath=_FAST)
+@kernel("boolean(float64[:, ::1], float64[::1])", fastmath=_FAST)
 def _solve6(a: np.ndarray, x: np.ndarray) -> bool:
     """Solve a x = 1 in place by Gaussian elimination with partial pivoting; False if singular."""
     n = 6
@@ -95,7 +63,7 @@ def _solve6(a: np.ndarray, x: np.ndarray) -> bool:
     return True
 
 
-@_kernel(fastmath=_FAST)
+@kernel("float64(float64[:, ::1], float64[::1])", fastmath=_FAST)
 def _support(pts: np.ndarray, y: np.ndarray) -> float:
     """max_j pts[j] . y: the support value of the point set in direction y (unnormalised)."""
     hi = -np.inf
@@ -108,7 +76,7 @@ def _support(pts: np.ndarray, y: np.ndarray) -> float:
     return hi
 
 
-@_kernel(fastmath=_FAST)
+@kernel("void(float64[::1], float64[:, ::1], int64)", fastmath=_FAST)
 def _project_off(g: np.ndarray, basis: np.ndarray, rank: int) -> None:
     """Remove from g (6,) its components along the orthonormal rows basis[:rank], in place."""
     for i in range(rank):
@@ -119,7 +87,7 @@ def _project_off(g: np.ndarray, basis: np.ndarray, rank: int) -> None:
             g[c] -= dot * basis[i, c]
 
 
-@_kernel(fastmath=_FAST)
+@kernel("float64(float64[:, ::1], float64[::1], float64, int64, float64[:, ::1], float64[:, ::1])", fastmath=_FAST)
 def facet_descent(
     pts: np.ndarray, start: np.ndarray, decide: float, steps: int, work: np.ndarray, lines: np.ndarray
 ) -> float:
@@ -301,7 +269,10 @@ def facet_descent(
     return min(best, _support(pts, y) / np.sqrt(yy))
 
 
-@_kernel(fastmath=_FAST)
+@kernel(
+    "float64[::1](float64[:, :, ::1], int64[:, ::1], int64[:, ::1], int64[:, ::1], float64[::1], boolean, int64)",
+    fastmath=_FAST,
+)
 def transferred_facet_bounds(
     wrenches: np.ndarray,
     rows: np.ndarray,
@@ -395,7 +366,7 @@ def transferred_facet_bounds(
     return out
 
 
-@_kernel(fastmath=_FAST)
+@kernel("float64[::1](float64[:, ::1], int64[:, ::1])", fastmath=_FAST)
 def gathered_support_bound(support: np.ndarray, index: np.ndarray) -> np.ndarray:
     """min over directions d of max over slots s of support[index[p, s], d], for every row p.
 
@@ -420,7 +391,7 @@ def gathered_support_bound(support: np.ndarray, index: np.ndarray) -> np.ndarray
     return out
 
 
-@_kernel()
+@kernel("boolean[::1](float64[:, :, ::1], float64, int64)")
 def separated(wrench_sets: np.ndarray, tol: float, iterations: int = 64) -> np.ndarray:
     """True where a direction u with max_w u . w < -tol proves the origin outside the hull.
 
@@ -504,7 +475,7 @@ def cone_facet_capacity(edges: int) -> int:
     return edges**3 + 6 * edges**2 + 3
 
 
-@_kernel(fastmath=_FAST)
+@kernel("float64[:, :, :, ::1](float64[::1], float64[::1], float64[::1], int64)", fastmath=_FAST)
 def _part_rows(base: np.ndarray, a: np.ndarray, b: np.ndarray, k: int) -> np.ndarray:
     """Every constraint row on x = (n, d) (row . x = 0) one contact can add to a facet, (4, k, 3, 7):
     [1, j] a vertex j (n . w_j = d), [2, j] an edge j, j + 1 (n . (w_j+1 - w_j) = 0, n . midpoint
@@ -528,7 +499,7 @@ def _part_rows(base: np.ndarray, a: np.ndarray, b: np.ndarray, k: int) -> np.nda
     return out
 
 
-@_kernel(fastmath=_FAST, inline="always")
+@kernel("float64(float64[:, ::1], int64)", fastmath=_FAST, inline="always")
 def _residual(basis: np.ndarray, r: int) -> float:
     """Project basis[r] (7D) off the orthonormal rows basis[:r], in place; the squared norm left."""
     for s in range(r):
@@ -543,14 +514,14 @@ def _residual(basis: np.ndarray, r: int) -> float:
     return norm
 
 
-@_kernel(fastmath=_FAST, inline="always")
+@kernel("void(float64[:, ::1], int64, float64)", fastmath=_FAST, inline="always")
 def _normalise(basis: np.ndarray, r: int, norm: float) -> None:
     root = np.sqrt(norm)
     for c in range(7):
         basis[r, c] /= root
 
 
-@_kernel(fastmath=_FAST, inline="always")
+@kernel("boolean(float64[:, ::1], int64, int64, float64[:, ::1])", fastmath=_FAST, inline="always")
 def _orthonormalise(rows: np.ndarray, first: int, count: int, basis: np.ndarray) -> bool:
     """Modified Gram-Schmidt of rows[first:count] (7D) into basis[first:count], against the
     orthonormal basis[:first]; False if they are (numerically) dependent."""
@@ -566,7 +537,7 @@ def _orthonormalise(rows: np.ndarray, first: int, count: int, basis: np.ndarray)
     return True
 
 
-@_kernel(fastmath=_FAST, inline="always")
+@kernel("boolean(float64[:, ::1], int64)", fastmath=_FAST, inline="always")
 def _complete(basis: np.ndarray, count: int) -> bool:
     """Extend the orthonormal rows basis[:count] to all 7 with coordinate axes (the null space of
     the first `count` in basis[count:]). An axis is kept when more than 0.01 of it is left; the
@@ -585,7 +556,7 @@ def _complete(basis: np.ndarray, count: int) -> bool:
     return have == 7
 
 
-@_kernel(fastmath=_FAST)
+@kernel("int64(float64[:, ::1], int64, float64, float64[:, ::1], int64[:, ::1])", fastmath=_FAST)
 def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplices: np.ndarray) -> int:
     """The facets of the convex hull of three contacts' cone-edge wrenches, without Qhull.
 

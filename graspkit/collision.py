@@ -376,7 +376,7 @@ class ObjectModel:
     def distances(self, query: np.ndarray) -> np.ndarray:
         """Exact unsigned distances of points (Q, 3) to the mesh (Open3D's raycasting scene, float32)."""
         if self._scene is None:
-            from graspkit.hierarchy import import_open3d
+            from graspkit._open3d import import_open3d
 
             o3d = import_open3d()
             self._scene = o3d.t.geometry.RaycastingScene()
@@ -521,7 +521,7 @@ class Level0Check:
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, finger: Fingertip) -> None:
         import multiprocessing as mp
 
-        from graspkit.hierarchy import import_open3d
+        from graspkit._open3d import import_open3d
 
         import_open3d()  # imported once, here: the hierarchy's decimation needs it next, the child inherits it
         self.finger = finger

@@ -7,15 +7,12 @@ normalised midpoints of Eq. (5) and the same centre of mass applies at every lev
 
 from __future__ import annotations
 
-import importlib
-import sys
-import types
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 
+from graspkit._open3d import import_open3d
 from graspkit.mesh import Mesh, clean_arrays, face_normals
 
 
@@ -81,62 +78,6 @@ def level_sizes(n_faces: int, steps: int, top_faces: int) -> list[int]:
         return [n_faces]
     gamma = (top_faces / n_faces) ** (1.0 / steps)
     return [n_faces] + [max(1, round(n_faces * gamma**lv)) for lv in range(1, steps + 1)]
-
-
-#: the Open3D module that imports plotly and dash (about half of Open3D's import time)
-_PLOTLY = "open3d.visualization.draw_plotly"
-
-
-def _real_plotly() -> Any:
-    """Open3D's own `draw_plotly` module, imported in place of the stand-in on first use."""
-    mod = sys.modules.get(_PLOTLY)
-    if mod is None or getattr(mod, "_graspkit_stand_in", False):
-        sys.modules.pop(_PLOTLY, None)
-        package = sys.modules.get("open3d.visualization")
-        bound = getattr(package, "draw_plotly", None)  # Open3D binds the function over the submodule
-        mod = importlib.import_module(_PLOTLY)
-        if package is not None and bound is not None:
-            package.draw_plotly = bound  # type: ignore[attr-defined]
-    return mod
-
-
-def import_open3d() -> Any:
-    """`open3d`, imported without its plotly/dash front end, which graspkit never draws with.
-
-    Until one of its names is used, `open3d.visualization.draw_plotly` is a stand-in module whose
-    functions (and any other attribute) import the real module first, so Open3D behaves as
-    usual; only the import, about 0.5 s of Open3D's 1 s, is saved. Once Open3D is imported (by
-    this or anything else) it is returned as it is.
-    """
-    if "open3d" in sys.modules:
-        return sys.modules["open3d"]
-    stub = types.ModuleType(_PLOTLY, "graspkit's stand-in: the real module is imported when a name is used")
-    stub._graspkit_stand_in = True  # type: ignore[attr-defined]
-
-    def forward(name: str) -> Any:
-        def call(*args: Any, **kwargs: Any) -> Any:
-            return getattr(_real_plotly(), name)(*args, **kwargs)
-
-        call.__name__ = call.__qualname__ = name
-        return call
-
-    for name in ("get_plotly_fig", "draw_plotly", "draw_plotly_server"):
-        setattr(stub, name, forward(name))
-
-    def attribute(name: str) -> Any:  # PEP 562; the import system's probes (__path__, ...) are not uses
-        if name.startswith("__"):
-            raise AttributeError(name)
-        return getattr(_real_plotly(), name)
-
-    stub.__getattr__ = attribute  # type: ignore[attr-defined]
-    sys.modules.setdefault(_PLOTLY, stub)
-    try:
-        import open3d
-    except BaseException:
-        if sys.modules.get(_PLOTLY) is stub:
-            del sys.modules[_PLOTLY]
-        raise
-    return open3d
 
 
 def decimate(vertices: np.ndarray, faces: np.ndarray, target: int) -> tuple[np.ndarray, np.ndarray]:

@@ -15,7 +15,7 @@ class FaceMatcher:
     """A k-d tree (Open3D KDTreeFlann) over one level's 6D face features."""
 
     def __init__(self, features: np.ndarray) -> None:
-        from graspkit.hierarchy import import_open3d
+        from graspkit._open3d import import_open3d
 
         o3d = import_open3d()
 

@@ -7,16 +7,14 @@ and the farthest vertex at distance 1 (Sec. V), with the transform kept for repo
 
 from __future__ import annotations
 
-import functools
 import os
-from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
 from graspkit import readers
 from graspkit.errors import GraspkitError
+from graspkit.kernels import kernel
 
 SUPPORTED_SUFFIXES = (".off", ".ply", ".obj", ".stl")
 
@@ -168,11 +166,12 @@ def clean_indexed(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, 
     return uniq[used], remap[faces], source, notes
 
 
+@kernel("Tuple((int8[::1], boolean))(int64[::1], int64[::1], int8[::1])")
 def _orientation_flips(indptr: np.ndarray, neighbours: np.ndarray, opposed: np.ndarray) -> tuple[np.ndarray, bool]:
     """Breadth-first 2-colouring of the face graph: flip[g] = flip[f] xor opposed[f -> g].
 
     Each connected component keeps its lowest-index face as read. False when the constraints
-    conflict (a non-orientable surface such as a Moebius strip). Compiled by `_flips_kernel`.
+    conflict (a non-orientable surface such as a Moebius strip). A numba kernel (`graspkit.kernels`).
     """
     n = len(indptr) - 1
     flip = np.full(n, -1, dtype=np.int8)
@@ -199,15 +198,6 @@ def _orientation_flips(indptr: np.ndarray, neighbours: np.ndarray, opposed: np.n
     return flip, ok
 
 
-@functools.cache
-def _flips_kernel() -> Callable[..., Any]:
-    """`_orientation_flips` compiled by numba (cached on disk), made when a mesh is first cleaned:
-    importing numba costs about 0.15 s, which a run on a cached hierarchy need not pay here."""
-    from graspkit.lean import njit
-
-    return njit(cache=True)(_orientation_flips)
-
-
 def consistent_orientation(
     faces: np.ndarray, edges: tuple[np.ndarray, np.ndarray] | None = None
 ) -> tuple[np.ndarray, bool]:
@@ -225,7 +215,7 @@ def consistent_orientation(
     order = np.argsort(src, kind="stable")
     indptr = np.zeros(len(faces) + 1, dtype=np.int64)
     indptr[1:] = np.cumsum(np.bincount(src, minlength=len(faces)))
-    flip, ok = _flips_kernel()(indptr, dst[order].astype(np.int64), np.concatenate([same, same])[order])
+    flip, ok = _orientation_flips(indptr, dst[order].astype(np.int64), np.concatenate([same, same])[order])
     if not ok:
         return faces, False
     out = faces.copy()

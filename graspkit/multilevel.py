@@ -177,7 +177,7 @@ class Problem:
         ENTRY_NEIGHBOURS allowed faces within 2r (so grasps within the reach bound can be told
         apart there); the top level when r is large, a finer one for tight bounds."""
         if self._entry is None:
-            from graspkit.lean import cKDTree  # SciPy's, without scipy.spatial's __init__
+            from scipy.spatial import cKDTree
 
             self._entry = 0
             r = 2.0 * self.strategies.reach

@@ -73,11 +73,21 @@ def primitive_wrenches(
 
 
 def _qhull() -> Any:
-    """SciPy's Qhull classes (`graspkit.lean`), loaded when the first hull is computed (listing
-    plugins needs none)."""
-    from graspkit import lean as spatial  # SciPy's ConvexHull and QhullError, without scipy.spatial's __init__
+    """`scipy.spatial`, imported when the first hull is computed (listing plugins needs none)."""
+    import scipy.spatial
 
-    return spatial
+    return scipy.spatial
+
+
+def _low_level_qhull() -> Any:
+    """SciPy's private low-level ``scipy.spatial._qhull._Qhull`` class, or None where this SciPy
+    has none (then `hull_arrays` takes the public `ConvexHull`)."""
+    _qhull()
+    try:
+        from scipy.spatial import _qhull as private
+    except ImportError:
+        return None
+    return getattr(private, "_Qhull", None)
 
 
 def convex_hull(wrenches: np.ndarray) -> ConvexHull | None:
@@ -97,7 +107,7 @@ def hull_arrays(points: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     if this SciPy lacks that interface.
     """
     spatial = _qhull()
-    raw = getattr(spatial, "_Qhull", None)
+    raw = _low_level_qhull()
     if raw is not None:
         try:
             qhull = raw(

@@ -27,7 +27,7 @@ def single_threaded(open3d: bool = False) -> None:
 
     threadpool_limits(1)
     if open3d:
-        from graspkit.hierarchy import import_open3d
+        from graspkit._open3d import import_open3d
 
         o3d = import_open3d()
 

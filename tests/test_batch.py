@@ -21,7 +21,7 @@ import pytest
 
 import graspkit
 from graspkit import files, shapes
-from graspkit.batch import inputs, store
+from graspkit.batch import batch, inputs, store
 from graspkit.errors import GraspkitError
 from graspkit.result import Result
 
@@ -92,7 +92,7 @@ def test_batch_isolates_failures_survives_a_killed_worker_and_resumes(dataset, c
     killer = threading.Thread(target=lambda: killed.append(kill_a_busy_worker(client, done)))
     killer.start()
     try:
-        rows = graspkit.batch([folder, manifest], out, **kw)
+        rows = batch([folder, manifest], out, **kw)
     finally:
         done.set()
         killer.join()
@@ -117,7 +117,7 @@ def test_batch_isolates_failures_survives_a_killed_worker_and_resumes(dataset, c
     # a rerun does nothing new: every mesh, the failures too, comes from the earlier outcome;
     # it removes the temporary file of a writer that died, and not a live process's
     dead_tmp, live_tmp = plant_temporary_files(out / "results")
-    again = graspkit.batch([folder, manifest], out, **kw)
+    again = batch([folder, manifest], out, **kw)
     assert not dead_tmp.exists() and live_tmp.exists()
     live_tmp.unlink()
     assert all(r["reused"] for r in again)
@@ -127,7 +127,7 @@ def test_batch_isolates_failures_survives_a_killed_worker_and_resumes(dataset, c
     gone = [got["bean"], got["box"]]
     for row in gone:
         (out / "results" / f"{row['name']}.json").unlink()
-    third = by_name(graspkit.batch([folder, manifest], out, **kw))
+    third = by_name(batch([folder, manifest], out, **kw))
     assert {n for n, r in third.items() if not r["reused"]} == {"bean", "box"}
     for name in ("bean", "box"):
         assert third[name]["Q"] == got[name]["Q"]
@@ -211,14 +211,14 @@ def test_changed_parameter_reruns_only_the_affected_meshes(dataset, client, tmp_
     manifest = tmp_path / "m.csv"
     manifest.write_text(f"path,reach,contacts\n{a},,\n{b},0.6,\n")
     out = tmp_path / "out"
-    first = by_name(graspkit.batch(manifest, out, client=client, **OPTS))
+    first = by_name(batch(manifest, out, client=client, **OPTS))
     assert all(r["status"] == "ok" and not r["reused"] for r in first.values())
     manifest.write_text(f"path,reach,contacts\n{a},,\n{b},0.7,\n")  # only box's reach changes
-    second = by_name(graspkit.batch(manifest, out, client=client, **OPTS))
+    second = by_name(batch(manifest, out, client=client, **OPTS))
     assert {n for n, r in second.items() if not r["reused"]} == {"box"}
     doc = json.loads((out / "results" / f"{second['box']['name']}.json").read_text())
     assert doc["params"]["reach"] == 0.7
-    third = by_name(graspkit.batch(manifest, out, client=client, **{**OPTS, "seed": 3}))  # a global change: all
+    third = by_name(batch(manifest, out, client=client, **{**OPTS, "seed": 3}))  # a global change: all
     assert not any(r["reused"] for r in third.values())
 
 
@@ -238,9 +238,9 @@ def test_dataframe_and_parquet_summary(dataset, client, tmp_path):
 
     folder, _ = dataset
     out = tmp_path / "out"
-    df = graspkit.batch(folder, out, client=client, frame=True, **OPTS)
+    df = batch(folder, out, client=client, frame=True, **OPTS)
     assert isinstance(df, pd.DataFrame) and tuple(df.columns) == store.COLUMNS and len(df) == len(GOOD) + 1
-    rows = graspkit.batch(folder, out, client=client, **OPTS)  # the same rows, reused, as dicts
+    rows = batch(folder, out, client=client, **OPTS)  # the same rows, reused, as dicts
     assert all(r["reused"] for r in rows)
     assert df["name"].tolist() == [r["name"] for r in rows]
     assert df["status"].tolist() == [r["status"] for r in rows]
@@ -431,7 +431,7 @@ def test_own_local_cluster_a_worker_dying_every_time_is_a_crashed_row(tmp_path):
     shapes.write_off(str(folder / "poison.off"), *shapes.box(divisions=2))  # 48 faces
     for name in ("bean", "sphere"):
         shapes.write_off(str(folder / f"{name}.off"), *GOOD[name])
-    rows = by_name(graspkit.batch(folder, tmp_path / "out", workers=2, retries=1, init=KillsItsWorkerOn48Faces(),
+    rows = by_name(batch(folder, tmp_path / "out", workers=2, retries=1, init=KillsItsWorkerOn48Faces(),
                                   memory_limit="2GB", **OPTS))  # fmt: skip
     assert rows["poison"]["status"] == "crashed" and "worker died" in rows["poison"]["error"]
     assert rows["bean"]["status"] == rows["sphere"]["status"] == "ok"

@@ -6,7 +6,6 @@ import json
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -126,56 +125,3 @@ def test_shared_meshes_give_force_closed_reachable_grasps(shared_mesh, tmp_path)
             assert g["quality"] == pytest.approx(q[0], abs=1e-9)
 
 
-def test_values_known_without_typers_converter_are_what_typer_makes_of_them(tmp_path):
-    """`cli.app.unchanged` against typer's own converters (pydantic), parameter by parameter."""
-    import math
-
-    import typer
-
-    from graspkit.cli import app as cli_app
-    from graspkit.cli.app import CONVERT, unchanged
-
-    typers_own = getattr(typer.core.build_runtime_param, "typers_own", None)
-    if typers_own is None:
-        pytest.skip("this typer has no deferred converters (graspkit leaves its conversion as it is)")
-    group = typer.main.get_command(cli_app)
-    afile, adir = tmp_path / "m.off", tmp_path / "d"
-    afile.write_text("OFF\n")
-    adir.mkdir()
-    inputs = {
-        int: [0, 1, 2, 3, 64, 65, 100_000, -1, 2**70, True, 3.0, "4", " 4", "x"],
-        float: [0.0, 0.5, 100.0, 100.5, -1e-300, -1.0, math.inf, -math.inf, math.nan, 1, "0.5", "x"],
-        str: ["", "x", "adaptive", " a b ", 5, b"x"],
-        bool: [True, False, 0, "yes"],
-        list[str]: [[], (), ["a=b"], ("a=b", "c=d"), ["a", 1], "a"],
-        Path: [str(afile), str(adir), str(tmp_path / "missing.off"), "", "-", afile],
-    }
-    known = 0
-    for name, command in group.commands.items():
-        ctx = command.context_class(command, info_name=name)
-        for param in command.params:
-            descriptor = getattr(param, "type_descriptor", None)
-            if descriptor is None or descriptor.annotation not in inputs:
-                continue
-            real = typers_own(descriptor)
-            defaults = [] if param.default is None or callable(param.default) else [param.default]
-            for value in [*defaults, *inputs[descriptor.annotation]]:
-                try:
-                    expected, refused = real._coerce_value(value, param=param, ctx=ctx), None
-                except Exception as exc:  # typer refuses it (a usage error, one line)
-                    expected, refused = None, exc
-                try:
-                    got = unchanged(descriptor, value, param, ctx)
-                except Exception as exc:
-                    assert refused is not None and type(exc) is type(refused), (name, param.name, value)
-                    assert exc.format_message() == refused.format_message()
-                    continue
-                if got is CONVERT:
-                    continue
-                known += 1
-                assert refused is None, (name, param.name, value, refused)
-                assert type(got) is type(expected), (name, param.name, value, got, expected)
-                assert got == expected or (got != got and expected != expected), (name, param.name, value)
-            if defaults and descriptor.annotation in (int, float, str, list[str]):
-                assert unchanged(descriptor, defaults[0], param, ctx) is not CONVERT, (name, param.name)
-    assert known > 100

@@ -16,39 +16,11 @@ def modules_after(code: str, *args: str) -> dict:
     probe = (
         f"import sys, json\n{code}\n"
         "print(json.dumps({m: m in sys.modules for m in ('open3d', 'dash', 'plotly', 'scipy.optimize', "
-        "'numba', 'numpy', 'fcl', 'pydantic', 'scipy.spatial', 'scipy.linalg', 'scipy.special', "
-        "'numba.np.arraymath')}))"
+        "'numba', 'numpy', 'fcl')}))"
     )
     res = subprocess.run([sys.executable, "-c", probe, *args], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     return json.loads(res.stdout.strip().splitlines()[-1])
-
-
-def test_open3d_comes_without_its_plotly_front_end_until_it_is_used():
-    code = (
-        "from graspkit.hierarchy import import_open3d\n"
-        "o3d = import_open3d()\n"
-        "assert 'dash' not in sys.modules and 'plotly' not in sys.modules\n"
-        "assert import_open3d() is o3d and sys.modules['open3d'] is o3d\n"
-        "fig = o3d.visualization.get_plotly_fig([o3d.geometry.TriangleMesh.create_sphere()])\n"
-        "assert type(fig).__name__ == 'Figure'\n"
-        "assert callable(o3d.visualization.draw_plotly)  # Open3D's function, as without the stand-in\n"
-        "assert callable(sys.modules['open3d.visualization.draw_plotly'].get_mesh_object)  # the real module\n"
-    )
-    seen = modules_after(code)
-    assert seen["open3d"] and seen["plotly"]
-
-
-def test_decimation_imports_no_plotting_package():
-    code = (
-        "import numpy as np\n"
-        "from graspkit import hierarchy\n"
-        "from graspkit.shapes import icosphere\n"
-        "v, f = icosphere(2)\n"
-        "hierarchy.decimate(v, f, 40)\n"
-    )
-    seen = modules_after(code)
-    assert seen["open3d"] and not seen["dash"] and not seen["plotly"]
 
 
 @pytest.mark.parametrize("command", [["--help"], ["plugins"]])
@@ -60,7 +32,6 @@ def test_help_and_plugins_import_no_numerics_beyond_numpy(command):
     )
     seen = modules_after(code, *command)
     assert not seen["open3d"] and not seen["numba"] and not seen["scipy.optimize"] and not seen["fcl"]
-    assert not seen["pydantic"]  # typer's converters are built when a value needs converting
     if command == ["--help"]:
         assert not seen["numpy"]
 
@@ -79,9 +50,7 @@ def test_a_cached_run_imports_neither_open3d_nor_the_optimizer(tmp_path):
     assert first["open3d"] and not first["dash"]  # decimated and fingertip-checked, without plotly
     again = modules_after(code, str(mesh), "-q", "--workers", "1")
     assert not again["open3d"] and not again["scipy.optimize"] and again["fcl"]  # fcl: the clearances
-    # Qhull and the k-d tree come without scipy.spatial's package (scipy.special, scipy.linalg, ...)
-    assert again["numba"] and not again["scipy.spatial"] and not again["scipy.linalg"] and not again["scipy.special"]
-    assert not again["numba.np.arraymath"]  # the cached kernels load without numba's compiler registries
+    assert again["numba"]  # the kernels, loaded from numba's cache
 
 
 def test_option_values_are_converted_and_refused_as_before(tmp_path):
@@ -125,30 +94,3 @@ def test_the_program_exits_with_mains_code_after_the_exit_handlers(code, rc, err
     assert res.stdout.startswith("written") and "thread done" in res.stdout and "not reached" not in res.stdout
     assert res.stderr.strip() == err
     assert flag.read_text() == "yes"
-
-
-def test_batch_workers_and_the_matcher_import_open3d_without_its_plotting_packages():
-    # a batch worker's warm-up (the first thing each Dask worker does) and a k-d tree match, each
-    # in a fresh interpreter: both import Open3D, neither its plotly/dash front end
-    warm = "from graspkit.batch import task\nfrom graspkit.settings import Settings\ntask._preload(Settings())\n"
-    match = (
-        "import numpy as np\nfrom graspkit.matching import FaceMatcher\n"
-        "assert FaceMatcher(np.eye(6)).match(np.eye(6)[[2]]).tolist() == [2]\n"
-    )
-    for code in (warm, match):
-        seen = modules_after(code)
-        assert seen["open3d"] and not seen["plotly"] and not seen["dash"], code
-
-
-def test_a_run_on_defaults_needs_no_pydantic_converter(tmp_path):
-    mesh, out = tmp_path / "sphere.off", tmp_path / "r.json"
-    write_off(str(mesh), *icosphere(2))
-    code = (
-        "sys.argv = ['graspkit', 'run', *sys.argv[1:]]\n"
-        "from graspkit.cli import main\n"
-        "try:\n    main()\nexcept SystemExit as exc:\n    assert not exc.code, exc.code\n"
-    )
-    seen = modules_after(code, str(mesh), "-q", "--no-cache", "--json", str(out))
-    assert not seen["pydantic"]  # the defaults, the path and the flags are known without converting
-    params = json.loads(out.read_text())["params"]
-    assert (params["contacts"], params["reach"], params["neighborhood"], params["levels"]) == (3, 0.5, "adaptive", 4)

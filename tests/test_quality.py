@@ -362,18 +362,16 @@ def test_a_descent_mid_walk_starts_from_the_facets_walked_so_far_and_the_walk_go
 
 def test_the_search_hulls_are_scipys_convex_hulls(monkeypatch):
     """`hull_arrays` (Qhull without ConvexHull's wrapper) returns exactly ConvexHull's arrays."""
-    import scipy.spatial
 
-    from graspkit import lean
+    from scipy.spatial import _qhull
 
-    real, calls = scipy.spatial._qhull._Qhull, []
+    real, calls = _qhull._Qhull, []
 
     def counted(*args, **kwargs):
         calls.append(1)
         return real(*args, **kwargs)
 
-    assert lean._Qhull is real  # graspkit's lean loading gives SciPy's own class
-    monkeypatch.setattr(lean, "_Qhull", counted)
+    monkeypatch.setattr(_qhull, "_Qhull", counted)
     rng = np.random.default_rng(11)
     p = rng.normal(size=(200, 3, 3))
     p /= np.linalg.norm(p, axis=-1, keepdims=True)
@@ -399,9 +397,9 @@ def test_hull_arrays_fall_back_to_convex_hull_when_scipys_private_interface_diff
     w = primitive_wrenches(p, -p, np.zeros(3)).reshape(-1, 6)
     want = convex_hull(w)
     assert want is not None
-    from graspkit import lean
+    from scipy.spatial import _qhull
 
-    monkeypatch.setattr(lean, "_Qhull", changed)
+    monkeypatch.setattr(_qhull, "_Qhull", changed)
     got = hull_arrays(w)
     assert got is not None and np.array_equal(got[0], want.equations) and np.array_equal(got[1], want.simplices)
 

@@ -14,7 +14,6 @@ from __future__ import annotations
 import os
 import statistics
 import sys
-import types
 from collections.abc import Callable, Iterable
 from typing import Any
 
@@ -164,13 +163,3 @@ def table(rows: list[dict[str, Any]], slowest: int = 5) -> str:
 
 __all__ = ["batch", "table"]
 
-
-class _CallableModule(types.ModuleType):
-    """Importing a submodule (``graspkit.batch.store``) binds ``graspkit.batch`` to this package
-    rather than the function; calling the package calls `batch`, so ``graspkit.batch(...)`` always works."""
-
-    def __call__(self, *args: Any, **kwargs: Any) -> Any:
-        return batch(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule

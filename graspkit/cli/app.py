@@ -6,92 +6,9 @@ import atexit
 import os
 import sys
 import threading
-from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import typer
-
-#: `unchanged`'s answer when typer's own converter has to decide
-CONVERT: Any = object()
-
-
-def unchanged(descriptor: Any, value: Any, param: Any = None, ctx: Any = None) -> Any:
-    """What typer's converter returns for `value`, when that is known without building it, else CONVERT.
-
-    typer converts every value with a pydantic TypeAdapter, and the first one imports pydantic
-    (about 0.06 s), although most values a command sees need no conversion: its defaults and
-    its text options. Known here: a str for a str parameter, a bool for a bool one, an int or a
-    float of the declared type within the declared bounds, a list of str for a list[str]
-    parameter, each returned as it is (pydantic's lax validation returns them unchanged), and a
-    str for a plain Path parameter, which becomes ``Path(value)`` (what pydantic makes of any
-    str) and then goes through typer's own path checks. Anything else (a number given as text,
-    a bound crossed, parsers, files, choices, other types, a typer without these internals) is
-    left to typer. `tests/test_cli.py` checks the answers against typer's converters.
-    """
-    try:
-        info, kind = descriptor.parameter_info, descriptor.annotation
-        if info.parser is not None or descriptor.file_annotation is not None:
-            return CONVERT
-        if kind in (str, bool) and type(value) is kind:
-            return value
-        if kind in (int, float) and type(value) is kind and not info.clamp:
-            inside = (info.min is None or value >= info.min) and (info.max is None or value <= info.max)
-            return value if inside else CONVERT
-        if kind == list[str] and type(value) in (list, tuple) and all(type(v) is str for v in value):
-            return list(value)
-        if kind is Path and info.path_type is None and type(value) is str:
-            from typer._param_types import coerce_cli_path
-
-            return coerce_cli_path(Path(value), info, path_type=Path, param=param, ctx=ctx)
-    except (AttributeError, ImportError, TypeError):  # typer's internals differ: its converter decides
-        return CONVERT
-    return CONVERT
-
-
-def _defer_typer_adapters() -> None:
-    """Let typer build a parameter's converter when a value needs converting, not before.
-
-    typer (0.25 and later) builds a pydantic TypeAdapter for every parameter it processes, even
-    when the value is None and nothing is converted (the --help flag of every command), and the
-    first one imports pydantic (0.1-0.2 s): `graspkit plugins` paid that for nothing. The
-    converter typer would build is built on first use instead, and not at all for a value
-    `unchanged` knows the result for, so every value is converted, and every bad value
-    reported, exactly as before. A typer without these internals is left as it is.
-    """
-    try:
-        from typer import core as typer_core
-        from typer._coercion import RuntimeParam
-    except ImportError:
-        return
-    build = getattr(typer_core, "build_runtime_param", None)
-    if build is None or getattr(build, "deferred", False) or not hasattr(RuntimeParam, "_coerce_value"):
-        return
-
-    @dataclass(frozen=True)
-    class Deferred(RuntimeParam):  # type: ignore[misc]
-        descriptor: Any = None
-        built: list[Any] = field(default_factory=list)
-
-        def _coerce_value(self, value: Any, param: Any, ctx: Any) -> Any:
-            if not self.built:
-                known = unchanged(self.descriptor, value, param, ctx)
-                if known is not CONVERT:
-                    return known
-                self.built.append(build(self.descriptor))
-            return self.built[0]._coerce_value(value, param=param, ctx=ctx)
-
-    def deferred(descriptor: Any) -> Any:
-        return Deferred(
-            parameter_info=descriptor.parameter_info, annotation=descriptor.annotation, descriptor=descriptor
-        )
-
-    deferred.deferred = True  # type: ignore[attr-defined]
-    deferred.typers_own = build  # type: ignore[attr-defined]  # typer's builder (tests compare with it)
-    typer_core.build_runtime_param = deferred
-
-
-_defer_typer_adapters()
 
 app = typer.Typer(
     add_completion=False,
