@@ -140,7 +140,8 @@ class Warmed:
 
     name: str
     compiled: bool
-    seconds: float
+    seconds: float  #: wall time
+    cpu_seconds: float  #: this process's CPU time (less sensitive to other jobs on the machine)
 
 
 def warm(progress: Callable[[Warmed], None] | None = None) -> list[Warmed]:
@@ -153,11 +154,11 @@ def warm(progress: Callable[[Warmed], None] | None = None) -> list[Warmed]:
     for entry in [k for top in list(KERNELS.values()) for k in _closure(top)]:
         if entry.dispatcher is not None:
             continue
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         compiled = not cached(entry)
         dispatch(entry)
         if not entry.inlined:  # an inlined kernel is compiled with its callers, timed with them
-            done.append(Warmed(_key(entry.fn), compiled, time.perf_counter() - t0))
+            done.append(Warmed(_key(entry.fn), compiled, time.perf_counter() - t0, time.process_time() - c0))
             if progress is not None:
                 progress(done[-1])
     return done

@@ -40,7 +40,7 @@ def ident(obj, deep=True):
     func = getattr(obj, "__func__", obj)
     code = getattr(func, "__code__", None)
     name = f"{getattr(func, '__module__', None)}.{getattr(func, '__qualname__', type(func).__qualname__)}"
-    if code is not None:
+    if isinstance(code, types.CodeType):
         return f"function {name} {code.co_filename}:{code.co_firstlineno}"
     if isinstance(obj, type):
         if not deep:
@@ -77,7 +77,7 @@ def fingerprint():
 '''
 
 #: the interpreter that uses graspkit: a run on the bean, the command line's help, a batch import
-WITH_GRASPKIT = r'''
+WITH_GRASPKIT = r"""
 import io, contextlib
 import graspkit
 result = graspkit.synthesize(%(bean)r, seed=0, restarts=1, workers=1)
@@ -101,19 +101,29 @@ patched = sorted(name for name, k in kernels if type(k._cache) is FunctionCache 
 state = fingerprint()
 state["patched_caches"] = patched
 print("FINGERPRINT " + json.dumps(state))
-'''
+"""
 
-#: the interpreter without graspkit: the same watched modules, imported directly
-WITHOUT_GRASPKIT = r'''
+#: the interpreter without graspkit: the same watched modules, imported directly, and a typer
+#: program's help shown (typer installs its exception hook when a program runs)
+WITHOUT_GRASPKIT = r"""
 for name in %(names)r:
     try:
         importlib.import_module(name)
     except Exception:
         pass
+import contextlib, io, typer
+program = typer.Typer()
+program.command("a")(lambda: None)
+program.command("b")(lambda: None)
+with contextlib.redirect_stdout(io.StringIO()):
+    try:
+        program(["a", "--help"], standalone_mode=False)
+    except SystemExit:
+        pass
 state = fingerprint()
 state["patched_caches"] = []
 print("FINGERPRINT " + json.dumps(state))
-'''
+"""
 
 
 def interpreter(body: str) -> dict:
@@ -130,17 +140,21 @@ def interpreter(body: str) -> dict:
 def test_importing_and_running_graspkit_changes_no_other_package():
     used = interpreter(WITH_GRASPKIT % {"bean": str(REPO / "meshes" / "bean.off")})
     alone = interpreter(WITHOUT_GRASPKIT % {"names": sorted(used["modules"])})
-    assert used["meta_path"] == alone["meta_path"], "graspkit changed sys.meta_path"
-    assert used["path_hooks"] == alone["path_hooks"], "graspkit changed sys.path_hooks"
-    assert used["stand_ins"] == alone["stand_ins"], "stand-in modules in sys.modules"
-    assert used["graspkit_modules_not_plain"] == [], "a graspkit module whose class was swapped"
-    assert used["patched_caches"] == [], "numba cache loaders replaced on graspkit's kernels"
+    problems = []
+    for what in ("meta_path", "path_hooks"):
+        if used[what] != alone[what]:
+            problems.append(f"sys.{what} differs: {used[what]} with graspkit, {alone[what]} without")
+    if used["stand_ins"] != alone["stand_ins"]:
+        problems.append(f"stand-in modules in sys.modules: {sorted(set(used['stand_ins']) ^ set(alone['stand_ins']))}")
+    if used["graspkit_modules_not_plain"]:
+        problems.append(f"graspkit modules whose class was swapped: {used['graspkit_modules_not_plain']}")
+    if used["patched_caches"]:
+        problems.append(f"numba cache loaders replaced on graspkit's kernels: {used['patched_caches']}")
     both = sorted(set(used["modules"]) & set(alone["modules"]))
     assert len(both) > 100 and {"numba", "scipy.spatial", "typer", "open3d"} <= set(both)
-    changed = {}
     for name in both:
         mine, theirs = used["modules"][name], alone["modules"][name]
         diff = sorted(n for n in set(mine) | set(theirs) if mine.get(n) != theirs.get(n))
-        if diff:
-            changed[name] = {n: (mine.get(n), theirs.get(n)) for n in diff[:5]}
-    assert not changed, f"attributes of other packages differ with graspkit: {changed}"
+        for n in diff[:5]:
+            problems.append(f"{name}.{n}: {mine.get(n)} with graspkit, {theirs.get(n)} without")
+    assert not problems, "graspkit changed other packages:\n" + "\n".join(p[:400] for p in problems)

@@ -94,3 +94,54 @@ def test_the_program_exits_with_mains_code_after_the_exit_handlers(code, rc, err
     assert res.stdout.startswith("written") and "thread done" in res.stdout and "not reached" not in res.stdout
     assert res.stderr.strip() == err
     assert flag.read_text() == "yes"
+
+
+def _fresh_numba(tmp_path, name: str) -> dict:
+    """The environment with an empty numba cache of its own (and no logging configured)."""
+    import os
+
+    return {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / name)}
+
+
+def test_a_process_that_compiles_says_so_once_before_and_one_that_loads_says_nothing(tmp_path):
+    code = (
+        "import numpy as np, sys\n"
+        "from graspkit import bounds\n"
+        "sys.stderr.write('before\\n'); sys.stderr.flush()\n"
+        "support, index = np.arange(12.0).reshape(3, 4), np.array([[0, 2], [1, 1]])\n"
+        "print(bounds.gathered_support_bound(support, index).tolist())\n"
+        "print(bounds.gathered_support_bound(support, index[:1]).tolist())\n"
+    )
+    env = _fresh_numba(tmp_path, "numba")
+    runs = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600, env=env)
+            for _ in range(2)]  # fmt: skip
+    for res in runs:
+        assert res.returncode == 0, res.stderr
+        assert res.stdout.split() == ["[8.0,", "4.0]", "[8.0]"]  # min over d of max(rows 0, 2) = 8; of row 1 = 4
+    first, second = (res.stderr.strip().splitlines() for res in runs)
+    assert first[0] == "before" and len(first) == 2  # after the import, before the compile, once
+    assert first[1].startswith("graspkit: compiling numba kernels once (about ") and "graspkit warm" in first[1]
+    assert second == ["before"]  # loaded from numba's cache: nothing to say
+
+
+@pytest.mark.slow
+def test_warm_compiles_every_kernel_and_then_nothing_is_left_to_compile(tmp_path):
+    env = _fresh_numba(tmp_path, "numba")
+    warm = subprocess.run([sys.executable, "-m", "graspkit", "warm"], capture_output=True, text=True, timeout=1800,
+                          env=env)  # fmt: skip
+    assert warm.returncode == 0, warm.stderr
+    lines = warm.stdout.strip().splitlines()
+    from graspkit import kernels
+
+    standalone = [k for k in kernels.KERNELS.values() if not k.inlined]
+    assert len(lines) == len(standalone) + 1 and all(" compiled in " in line for line in lines[:-1])
+    assert lines[-1].startswith(f"graspkit: warm: {len(standalone)} kernels ready, {len(standalone)} compiled")
+    again = subprocess.run([sys.executable, "-m", "graspkit", "warm"], capture_output=True, text=True, timeout=600,
+                           env=env)  # fmt: skip
+    assert again.returncode == 0 and "already in numba's cache" in again.stdout and " 0 compiled" in again.stdout
+    mesh, out = tmp_path / "sphere.off", tmp_path / "r.json"
+    write_off(str(mesh), *icosphere(2))
+    run = subprocess.run([sys.executable, "-m", "graspkit", "run", str(mesh), "--no-cache", "-q", "--workers", "1",
+                          "--json", str(out)], capture_output=True, text=True, timeout=600, env=env)  # fmt: skip
+    assert run.returncode == 0, run.stderr
+    assert "compiling numba kernels" not in run.stderr
