@@ -27,7 +27,7 @@ from graspkit.kernels import kernel
 _FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
 
-@kernel("boolean(float64[:, ::1], float64[::1])", fastmath=_FAST)
+@kernel("boolean(float64[:, ::1], float64[::1])", fastmath=_FAST, no_cpython_wrapper=True)
 def _solve6(a: np.ndarray, x: np.ndarray) -> bool:
     """Solve a x = 1 in place by Gaussian elimination with partial pivoting; False if singular."""
     n = 6
@@ -63,7 +63,7 @@ def _solve6(a: np.ndarray, x: np.ndarray) -> bool:
     return True
 
 
-@kernel("float64(float64[:, ::1], float64[::1])", fastmath=_FAST)
+@kernel("float64(float64[:, ::1], float64[::1])", fastmath=_FAST, no_cpython_wrapper=True)
 def _support(pts: np.ndarray, y: np.ndarray) -> float:
     """max_j pts[j] . y: the support value of the point set in direction y (unnormalised)."""
     hi = -np.inf
@@ -76,7 +76,7 @@ def _support(pts: np.ndarray, y: np.ndarray) -> float:
     return hi
 
 
-@kernel("void(float64[::1], float64[:, ::1], int64)", fastmath=_FAST)
+@kernel("void(float64[::1], float64[:, ::1], int64)", fastmath=_FAST, no_cpython_wrapper=True)
 def _project_off(g: np.ndarray, basis: np.ndarray, rank: int) -> None:
     """Remove from g (6,) its components along the orthonormal rows basis[:rank], in place."""
     for i in range(rank):
@@ -475,12 +475,17 @@ def cone_facet_capacity(edges: int) -> int:
     return edges**3 + 6 * edges**2 + 3
 
 
-@kernel("float64[:, :, :, ::1](float64[::1], float64[::1], float64[::1], int64)", fastmath=_FAST)
-def _part_rows(base: np.ndarray, a: np.ndarray, b: np.ndarray, k: int) -> np.ndarray:
-    """Every constraint row on x = (n, d) (row . x = 0) one contact can add to a facet, (4, k, 3, 7):
+@kernel(
+    "void(float64[::1], float64[::1], float64[::1], int64, float64[:, :, :, ::1])",
+    fastmath=_FAST,
+    no_cpython_wrapper=True,
+)
+def _part_rows(base: np.ndarray, a: np.ndarray, b: np.ndarray, k: int, out: np.ndarray) -> None:
+    """Every constraint row on x = (n, d) (row . x = 0) one contact can add to a facet, into out (4, k, 3, 7):
     [1, j] a vertex j (n . w_j = d), [2, j] an edge j, j + 1 (n . (w_j+1 - w_j) = 0, n . midpoint
-    = d), [3, 0] the whole polygon (n . a = n . b = 0, n . base = d); w_j = base + cos t_j a + sin t_j b."""
-    out = np.zeros((4, k, 3, 7))
+    = d), [3, 0] the whole polygon (n . a = n . b = 0, n . base = d); w_j = base + cos t_j a + sin t_j b.
+    Written in place (an array assignment of the result would cost a third of `cone_facets`' compile time)."""
+    out.fill(0.0)
     for j in range(k):
         t0, t1 = 2.0 * np.pi * j / k, 2.0 * np.pi * (j + 1) / k
         for c in range(6):
@@ -496,10 +501,9 @@ def _part_rows(base: np.ndarray, a: np.ndarray, b: np.ndarray, k: int) -> np.nda
         out[3, 0, 1, c] = b[c]
         out[3, 0, 2, c] = base[c]
     out[3, 0, 2, 6] = -1.0
-    return out
 
 
-@kernel("float64(float64[:, ::1], int64)", fastmath=_FAST, inline="always")
+@kernel("float64(float64[:, ::1], int64)", fastmath=_FAST, no_cpython_wrapper=True)
 def _residual(basis: np.ndarray, r: int) -> float:
     """Project basis[r] (7D) off the orthonormal rows basis[:r], in place; the squared norm left."""
     for s in range(r):
@@ -514,14 +518,14 @@ def _residual(basis: np.ndarray, r: int) -> float:
     return norm
 
 
-@kernel("void(float64[:, ::1], int64, float64)", fastmath=_FAST, inline="always")
+@kernel("void(float64[:, ::1], int64, float64)", fastmath=_FAST, no_cpython_wrapper=True)
 def _normalise(basis: np.ndarray, r: int, norm: float) -> None:
     root = np.sqrt(norm)
     for c in range(7):
         basis[r, c] /= root
 
 
-@kernel("boolean(float64[:, ::1], int64, int64, float64[:, ::1])", fastmath=_FAST, inline="always")
+@kernel("boolean(float64[:, ::1], int64, int64, float64[:, ::1])", fastmath=_FAST, no_cpython_wrapper=True)
 def _orthonormalise(rows: np.ndarray, first: int, count: int, basis: np.ndarray) -> bool:
     """Modified Gram-Schmidt of rows[first:count] (7D) into basis[first:count], against the
     orthonormal basis[:first]; False if they are (numerically) dependent."""
@@ -537,7 +541,7 @@ def _orthonormalise(rows: np.ndarray, first: int, count: int, basis: np.ndarray)
     return True
 
 
-@kernel("boolean(float64[:, ::1], int64)", fastmath=_FAST, inline="always")
+@kernel("boolean(float64[:, ::1], int64)", fastmath=_FAST, no_cpython_wrapper=True)
 def _complete(basis: np.ndarray, count: int) -> bool:
     """Extend the orthonormal rows basis[:count] to all 7 with coordinate axes (the null space of
     the first `count` in basis[count:]). An axis is kept when more than 0.01 of it is left; the
@@ -607,7 +611,7 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
                     return -1
     parts = np.empty((m, 4, k, 3, 7))
     for i in range(m):
-        parts[i] = _part_rows(base[i], a[i], b[i], k)
+        _part_rows(base[i], a[i], b[i], k, parts[i])
     rows = np.empty((6, 7))
     basis = np.empty((7, 7))
     proj = np.empty((3, 4))

@@ -46,11 +46,6 @@ class Kernel:
     def name(self) -> str:
         return self.fn.__name__
 
-    @property
-    def inlined(self) -> bool:
-        """Whether numba inlines it into its callers (then it is never compiled on its own)."""
-        return self.options.get("inline") == "always"
-
     def callees(self) -> list[Kernel]:
         """The kernels this kernel's code calls (its global names that are kernels)."""
         names = set(self.fn.__code__.co_names)
@@ -104,9 +99,7 @@ def dispatch(entry: Kernel) -> Any:
             announce()
         from numba import njit
 
-        # an inlined kernel is compiled into its callers only: its dispatcher gets no signature
-        signature = () if entry.inlined else (entry.signature,)
-        entry.dispatcher = njit(*signature, cache=True, nogil=True, **entry.options)(entry.fn)
+        entry.dispatcher = njit(entry.signature, cache=True, nogil=True, **entry.options)(entry.fn)
         entry.fn.__globals__[entry.name] = entry.dispatcher
         return entry.dispatcher
 
@@ -120,8 +113,6 @@ def cached(entry: Kernel) -> bool:
     """Whether numba's on-disk cache holds `entry` for its signature (and its current source), read
     from numba's cache index without changing anything; True when that cannot be told, so that a
     numba whose cache layout differs gets no false notice (it then compiles silently)."""
-    if entry.inlined:
-        return True
     try:
         from numba import typeof  # noqa: F401  (numba's types, so that the index unpickles)
         from numba.core import sigutils
@@ -157,10 +148,9 @@ def warm(progress: Callable[[Warmed], None] | None = None) -> list[Warmed]:
         t0, c0 = time.perf_counter(), time.process_time()
         compiled = not cached(entry)
         dispatch(entry)
-        if not entry.inlined:  # an inlined kernel is compiled with its callers, timed with them
-            done.append(Warmed(_key(entry.fn), compiled, time.perf_counter() - t0, time.process_time() - c0))
-            if progress is not None:
-                progress(done[-1])
+        done.append(Warmed(_key(entry.fn), compiled, time.perf_counter() - t0, time.process_time() - c0))
+        if progress is not None:
+            progress(done[-1])
     return done
 
 

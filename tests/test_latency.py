@@ -133,7 +133,7 @@ def test_warm_compiles_every_kernel_and_then_nothing_is_left_to_compile(tmp_path
     lines = warm.stdout.strip().splitlines()
     from graspkit import kernels
 
-    standalone = [k for k in kernels.KERNELS.values() if not k.inlined]
+    standalone = list(kernels.KERNELS.values())
     assert len(lines) == len(standalone) + 1 and all(" compiled in " in line for line in lines[:-1])
     assert lines[-1].startswith(f"graspkit: warm: {len(standalone)} kernels ready, {len(standalone)} compiled")
     again = subprocess.run([sys.executable, "-m", "graspkit", "warm"], capture_output=True, text=True, timeout=600,
