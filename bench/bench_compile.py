@@ -15,7 +15,8 @@ temporary directory) and a fresh hierarchy cache (GRASPKIT_CACHE), as after an i
   otherwise fresh), and the run after that (everything cached), as ``graspkit run`` processes.
 
 With ``--against DIR`` the same figures for another checkout's code (PYTHONPATH=DIR, e.g. the
-previous commit's), measured right before this one's in the same session. CPU
+previous commit's): the cold runs of both codes run at the same time, so that both see the same
+machine load, ``--repeats`` times (minimum shown). CPU
 seconds are the process's own (user + system): on a busy machine wall time stretches, CPU time
 much less. Takes a few minutes per code on a quiet 2-core machine.
 """
@@ -30,6 +31,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -104,13 +106,26 @@ def has_warm(code: str) -> bool:
     return (Path(code) / "graspkit" / "kernels.py").exists()
 
 
+def cold(codes: dict[str, str], mesh: str, repeats: int) -> dict[str, dict[str, dict]]:
+    """The cold rows of every code, all codes at once (so that they see the same machine load),
+    `repeats` times; each figure is its minimum over the repeats."""
+    out: dict[str, dict[str, dict]] = {label: {} for label in codes}
+    for _ in range(repeats):
+        with ThreadPoolExecutor(len(codes)) as pool:
+            runs = dict(zip(codes, pool.map(lambda code: child(code, fresh(), mesh, "all"), codes.values()), strict=True))
+        for label, allk in runs.items():
+            got = {"compile all": {"wall": allk["compile_wall"], "cpu": allk["compile_cpu"]},
+                   "first run": {"wall": allk["first"]["wall"], "cpu": allk["first"]["cpu"]},
+                   "its compiling": {"wall": allk["first"]["compile_wall"], "cpu": allk["first"]["compile_cpu"]}}  # fmt: skip
+            for name, row in got.items():
+                old = out[label].get(name)
+                out[label][name] = row if old is None else {k: min(v, old[k]) for k, v in row.items()}
+    return out
+
+
 def measure(code: str, mesh: str) -> dict[str, dict]:
-    """Every row for one code."""
+    """The rows after `warm`, for code that has it."""
     rows: dict[str, dict] = {}
-    allk = child(code, fresh(), mesh, "all")
-    rows["compile all"] = {"wall": allk["compile_wall"], "cpu": allk["compile_cpu"]}
-    rows["first run"] = {"wall": allk["first"]["wall"], "cpu": allk["first"]["cpu"]}
-    rows["its compiling"] = {"wall": allk["first"]["compile_wall"], "cpu": allk["first"]["compile_cpu"]}
     if has_warm(code):
         env = fresh()
         warm = child(code, env, mesh, "warm")
@@ -124,11 +139,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--against", help="another checkout whose code is measured the same way")
     parser.add_argument("--mesh", default=str(ROOT / "meshes" / "bean.off"))
+    parser.add_argument("--repeats", type=int, default=2, help="cold runs of each code (the minimum is shown)")
     args = parser.parse_args()
     codes = {"this": str(ROOT)} | ({"against": str(Path(args.against).resolve())} if args.against else {})
-    results: dict[str, dict[str, dict]] = {}
-    for label, code in sorted(codes.items(), reverse=True):  # the baseline first
-        results[label] = measure(code, args.mesh)
+    results = cold(codes, args.mesh, args.repeats)
+    for label, code in codes.items():
+        results[label].update(measure(code, args.mesh))
     names = ["compile all", "first run", "its compiling", "warm", "after warm", "second"]
     head = f"{'row':<16}" + "".join(f"{label + ' wall':>14}{label + ' cpu':>13}" for label in results)
     print(head)

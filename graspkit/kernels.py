@@ -27,8 +27,8 @@ from typing import Any
 
 LOG = logging.getLogger("graspkit")
 
-#: what a cold compile of every kernel takes on a quiet 2-core machine (docs/performance-startup.md)
-COMPILE_ALL_S = 20
+#: seconds a cold compile of every kernel takes, its CPU time in `bench/bench_compile.py` (docs/performance-startup.md)
+COMPILE_ALL_S = 10
 
 NOTICE = "graspkit: compiling numba kernels once (about {seconds:.0f} s; `graspkit warm` does this ahead)"
 
@@ -87,20 +87,19 @@ def kernel(signature: str, **options: Any) -> Callable[[Callable[..., Any]], Cal
 
 def dispatch(entry: Kernel) -> Any:
     """`entry`'s numba dispatcher, made (loaded from numba's cache, or compiled) with its callees
-    first; the callees' dispatchers replace their names in the module, so they are compiled against
-    each other."""
+    first. A callee's dispatcher replaces its name in the module (numba compiles the caller against
+    it); a kernel only Python calls keeps its Python name, which fills in default arguments."""
     with _LOCK:
         if entry.dispatcher is not None:
             return entry.dispatcher
-        for callee in entry.callees():
-            dispatch(callee)
+        for callee in entry.callees():  # numba resolves them by name: the caller's globals name the dispatchers
+            entry.fn.__globals__[callee.name] = dispatch(callee)
         if not _ANNOUNCED[0] and not cached(entry):
             _ANNOUNCED[0] = True
             announce()
         from numba import njit
 
         entry.dispatcher = njit(entry.signature, cache=True, nogil=True, **entry.options)(entry.fn)
-        entry.fn.__globals__[entry.name] = entry.dispatcher
         return entry.dispatcher
 
 

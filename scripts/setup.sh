@@ -19,4 +19,5 @@ python3 -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "graspkit
 [ -x .venv/bin/python ] || python3 -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip
 .venv/bin/python -m pip install -q -e ".[test,osmesa]" -e plugins/graspkit-isotropy
+.venv/bin/graspkit warm
 echo "setup: ready (.venv/bin/graspkit)"

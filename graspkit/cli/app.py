@@ -74,11 +74,12 @@ def run_program() -> None:
     """The `graspkit` program: `main`, then, for a command that allowed it (`fast_exit`), the
     process ends without tearing the interpreter down.
 
-    Tearing down what a run imported (numba and its compiled kernels, SciPy, fcl, ...) took about
-    0.5 s after every command had finished. Instead the exit handlers run (threads joined, atexit
+    Tearing down what a run imported (numba and its compiled kernels, SciPy, fcl, ...) costs a
+    cached run on the bean about 0.25 s of CPU, 15-20% of it (``bench/bench_exit.py``,
+    docs/performance-startup.md). Instead the exit handlers run (threads joined, atexit
     callbacks, e.g. multiprocessing's), the standard streams are flushed and the process exits
-    with `main`'s code, as `sys.exit` would have. Only for the program itself: `main` called from
-    Python still raises SystemExit.
+    with `main`'s code, as `sys.exit` would have. Only here, in the program's own exit: `main`
+    called from Python (and every library function) returns or raises SystemExit as usual.
     """
     try:
         main()
