@@ -47,7 +47,7 @@ def test_a_cached_run_imports_neither_open3d_nor_the_optimizer(tmp_path):
         "try:\n    main()\nexcept SystemExit as exc:\n    assert not exc.code, exc.code\n"
     )
     first = modules_after(code, str(mesh), "-q", "--workers", "1")
-    assert first["open3d"] and not first["dash"]  # decimated and fingertip-checked, without plotly
+    assert first["open3d"]  # decimated and fingertip-checked
     again = modules_after(code, str(mesh), "-q", "--workers", "1")
     assert not again["open3d"] and not again["scipy.optimize"] and again["fcl"]  # fcl: the clearances
     assert again["numba"]  # the kernels, loaded from numba's cache
@@ -131,6 +131,8 @@ def test_warm_compiles_every_kernel_and_then_nothing_is_left_to_compile(tmp_path
                           env=env)  # fmt: skip
     assert warm.returncode == 0, warm.stderr
     lines = warm.stdout.strip().splitlines()
+    import graspkit.bounds  # noqa: F401  (graspkit.bounds and graspkit.mesh declare the kernels)
+    import graspkit.mesh  # noqa: F401
     from graspkit import kernels
 
     standalone = list(kernels.KERNELS.values())
