@@ -11,7 +11,9 @@ from graspkit.batching.command import batch_command
 from graspkit.cli import certify as _certify  # noqa: F401 (registers `graspkit certify`)
 from graspkit.cli import commands
 from graspkit.cli.app import app, interrupted, main
+from graspkit.cli.warm import warm_command
 
 app.command("batch")(batch_command)
+app.command("warm")(warm_command)
 
 __all__ = ["app", "commands", "interrupted", "main"]
