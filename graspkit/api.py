@@ -83,23 +83,54 @@ def _arrays(source: Any, label: str) -> tuple[np.ndarray, np.ndarray]:
     return check_arrays(vertices, faces, label)
 
 
+#: a mesh file this large (bytes), or a mesh with this many faces, gets a line when each stage starts
+LARGE_FILE, LARGE_MESH = 16 << 20, 200_000
+
+
+def _announcing(label: str, settings: Settings, on_mesh: Callable[[Mesh], None] | None, log: Log | None,
+                t0: float) -> Callable[[Mesh], None] | None:  # fmt: skip
+    """`on_mesh`, first saying (for a large mesh, or a slow read) that the hierarchy build starts."""
+    if log is None:
+        return on_mesh
+
+    def announce(model: Mesh) -> None:
+        seconds = time.perf_counter() - t0
+        if len(model.faces) >= LARGE_MESH or seconds > 5.0:
+            log(f"graspkit: {label}: {len(model.faces)} faces read and cleaned in {seconds:.1f} s; "
+                f"building the hierarchy ({settings.levels} coarsening steps)...")  # fmt: skip
+        if on_mesh is not None:
+            on_mesh(model)
+
+    return announce
+
+
 def mesh_and_hierarchy(
-    source: Any, settings: Settings, name: str | None = None, on_mesh: Callable[[Mesh], None] | None = None
-) -> tuple[str, Mesh, Hierarchy, dict[str, Any]]:
+    source: Any, settings: Settings, name: str | None = None, on_mesh: Callable[[Mesh], None] | None = None,
+    log: Log | None = None,
+) -> tuple[str, Mesh, Hierarchy, dict[str, Any]]:  # fmt: skip
     """(label, mesh, hierarchy, loading info) for a source; files go through the on-disk cache.
-    `on_mesh(mesh)` is called before a hierarchy is built (not when it comes from the cache)."""
+    `on_mesh(mesh)` is called before a hierarchy is built (not when it comes from the cache);
+    `log` hears when each long stage of a large mesh starts."""
     from graspkit import hierarchy as hier
     from graspkit.cache import load_hierarchy
 
+    t0 = time.perf_counter()
     if isinstance(source, str | os.PathLike):
         path = str(source)
-        model, hierarchy, loading = load_hierarchy(path, settings.levels, settings.top_faces, settings.cache, on_mesh)
+        try:
+            size = os.path.getsize(path)
+        except OSError:
+            size = 0
+        if log is not None and size >= LARGE_FILE:
+            log(f"graspkit: {path}: reading {size / 2**20:.0f} MiB (parsing, cleaning, orienting)...")
+        announce = _announcing(path, settings, on_mesh, log, t0)
+        model, hierarchy, loading = load_hierarchy(path, settings.levels, settings.top_faces, settings.cache, announce)
         return path, model, hierarchy, loading
-    t0 = time.perf_counter()
     model = load(source, name)
     t1 = time.perf_counter()
-    if on_mesh is not None:
-        on_mesh(model)
+    announce = _announcing(name or "<arrays>", settings, on_mesh, log, t0)
+    if announce is not None:
+        announce(model)
     hierarchy = hier.build(model, settings.levels, settings.top_faces)
     loading = {"load_s": t1 - t0, "hierarchy_s": time.perf_counter() - t1, "cache": "off"}
     return name or "<arrays>", model, hierarchy, loading
@@ -349,7 +380,7 @@ def prepare(source: Any, settings: Settings, log: Log | None = None, name: str |
     strat, used = strategies(settings)
     early = _EarlyFingertip(settings) if _EarlyFingertip.wanted(settings) else None
     try:
-        path, model, hierarchy, loading = mesh_and_hierarchy(source, settings, name, on_mesh=early)
+        path, model, hierarchy, loading = mesh_and_hierarchy(source, settings, name, on_mesh=early, log=log)
         check_work(path, hierarchy, settings.contacts, settings.neighborhood, log)
         feas = fingertip_masks(path, model, hierarchy, settings, loading.get("key"), early)
     finally:

@@ -161,7 +161,7 @@ class SetTree:
 def set_tree(hierarchy: Hierarchy, allowed: np.ndarray | None) -> SetTree:
     """Compose the levels into a tree: each level-l face's parent is the level-(l+1) face nearest in
     Eq. (5)'s 6D features; empty sets are dropped, single-child sets merged into the child."""
-    from graspkit.lean import cKDTree
+    from scipy.spatial import cKDTree
 
     levels = hierarchy.levels
     n = levels[0].n_faces

@@ -82,7 +82,7 @@ import io, contextlib
 import graspkit
 result = graspkit.synthesize(%(bean)r, seed=0, restarts=1, workers=1)
 assert result.grasp is not None
-import graspkit.batch
+import graspkit.batching
 import graspkit.cli
 from graspkit.cli import main
 sys.argv = ["graspkit", "run", "--help"]

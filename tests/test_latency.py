@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from graspkit.shapes import icosphere, write_off
+from graspkit.shapes import bean, icosphere, write_off
 
 
 def modules_after(code: str, *args: str) -> dict:
@@ -37,8 +37,8 @@ def test_help_and_plugins_import_no_numerics_beyond_numpy(command):
 
 
 def test_a_cached_run_imports_neither_open3d_nor_the_optimizer(tmp_path):
-    mesh, cache = tmp_path / "sphere.off", tmp_path / "cache"
-    write_off(str(mesh), *icosphere(3))
+    mesh, cache = tmp_path / "bean.off", tmp_path / "cache"
+    write_off(str(mesh), *bean(3))  # a mesh with a reachable grasp: exit code 0
     code = (
         "import os\n"
         f"os.environ['GRASPKIT_CACHE'] = {str(cache)!r}\n"
@@ -141,8 +141,8 @@ def test_warm_compiles_every_kernel_and_then_nothing_is_left_to_compile(tmp_path
     again = subprocess.run([sys.executable, "-m", "graspkit", "warm"], capture_output=True, text=True, timeout=600,
                            env=env)  # fmt: skip
     assert again.returncode == 0 and "already in numba's cache" in again.stdout and " 0 compiled" in again.stdout
-    mesh, out = tmp_path / "sphere.off", tmp_path / "r.json"
-    write_off(str(mesh), *icosphere(2))
+    mesh, out = tmp_path / "bean.off", tmp_path / "r.json"
+    write_off(str(mesh), *bean(3))
     run = subprocess.run([sys.executable, "-m", "graspkit", "run", str(mesh), "--no-cache", "-q", "--workers", "1",
                           "--json", str(out)], capture_output=True, text=True, timeout=600, env=env)  # fmt: skip
     assert run.returncode == 0, run.stderr

@@ -314,7 +314,7 @@ def test_fuzzed_option_values_give_a_result_or_one_line(tiny_mesh, option, value
         sys.argv = old
     text = err.getvalue().strip()
     assert "Traceback" not in text, (argv, text)
-    assert stop.value.code in (0, 2), (argv, stop.value.code, text)
+    assert stop.value.code in (0, 2, 3), (argv, stop.value.code, text)  # 3: a result without a usable grasp
     if stop.value.code == 2:
         lines = [line for line in text.splitlines() if not line.startswith("graspkit: warning:")]
         assert len(lines) == 1 and lines[0].startswith("graspkit: error:"), (argv, text)

@@ -38,3 +38,25 @@ def test_a_metric_without_a_fast_path_is_said_once():
     assert len(notes) == 1 and "'PlainL1'" in notes[0], said
     fast = graspkit.synthesize(icosphere(1), levels=0, fingertip=False)
     assert res.grasp.faces.tolist() == fast.grasp.faces.tolist()  # same metric, same grasp, slower route
+
+
+def test_each_long_stage_of_a_large_mesh_is_announced_before_it_starts(tmp_path, monkeypatch):
+    from graspkit import api
+    from graspkit.shapes import bean, write_off
+
+    path = tmp_path / "bean.off"
+    write_off(str(path), *bean(3))  # 1,280 faces; "large" is lowered to that for the test
+    monkeypatch.setattr(api, "LARGE_MESH", 1000)
+    monkeypatch.setattr(api, "LARGE_FILE", 1000)
+    said: list[str] = []
+    graspkit.synthesize(str(path), levels=2, fingertip=False, cache=False, log=said.append)
+    reading = [i for i, line in enumerate(said) if "reading" in line and "MiB" in line]
+    building = [i for i, line in enumerate(said) if "1280 faces read and cleaned" in line and "building the hierarchy" in line]
+    planned = [i for i, line in enumerate(said) if "faces per level" in line]
+    assert len(reading) == 1 and len(building) == 1 and len(planned) == 1, said
+    assert reading[0] < building[0] < planned[0]  # in the order the stages run
+    said.clear()
+    monkeypatch.setattr(api, "LARGE_MESH", 10**9)
+    monkeypatch.setattr(api, "LARGE_FILE", 10**12)
+    graspkit.synthesize(str(path), levels=2, fingertip=False, cache=False, log=said.append)
+    assert not [line for line in said if "reading" in line or "building the hierarchy" in line]  # small: quiet

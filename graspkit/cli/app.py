@@ -6,7 +6,7 @@ import atexit
 import os
 import sys
 import threading
-from typing import Any
+from typing import Annotated, Any
 
 import typer
 
@@ -15,6 +15,34 @@ app = typer.Typer(
     no_args_is_help=True,
     help="Multilevel contact-level grasp synthesis on triangle meshes (Hang et al., ICRA 2014).",
 )
+
+
+def _print_version(value: bool) -> None:
+    if value:
+        from graspkit import __version__
+
+        typer.echo(f"graspkit {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: Annotated[
+        bool | None,
+        typer.Option("--version", callback=_print_version, is_eager=True, help="Print graspkit's version and exit."),
+    ] = None,
+) -> None:
+    """Multilevel contact-level grasp synthesis on triangle meshes (Hang et al., ICRA 2014)."""
+
+
+_INTERRUPT_SAID = [False]
+
+
+def say_interrupted() -> None:
+    """'graspkit: interrupted' on stderr, once per process (a command and `main` may both see the Ctrl-C)."""
+    if not _INTERRUPT_SAID[0]:
+        _INTERRUPT_SAID[0] = True
+        typer.echo("graspkit: interrupted", err=True)
 
 
 _SIGINT_SEEN = [False]
@@ -101,7 +129,8 @@ def run_program() -> None:
         code = 1
     for stream in (sys.stdout, sys.stderr):
         try:
-            stream.flush()
+            if stream is not None:  # None: the stream was closed when the program started (``>&-``)
+                stream.flush()
         except (OSError, ValueError):  # a closed pipe or stream: nothing more can be said
             pass
     os._exit(code & 0xFF if code >= 0 else 1)
@@ -124,7 +153,9 @@ def main() -> None:
             typer.echo(f"graspkit: error: {' '.join(exc.format_message().split())}{where}", err=True)
             sys.exit(2)
         if isinstance(exc, (KeyboardInterrupt, *abort)):
-            typer.echo("graspkit: interrupted", err=True)
+            say_interrupted()
             sys.exit(130)
         raise
+    if code == 130:  # a Ctrl-C typer itself turned into exit code 130 (while parsing), or a command's
+        say_interrupted()
     sys.exit(code if isinstance(code, int) else 0)

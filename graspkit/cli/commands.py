@@ -9,7 +9,7 @@ from typing import Annotated, Any
 
 import typer
 
-from graspkit.cli.app import app, fast_exit, interrupted
+from graspkit.cli.app import app, fast_exit, interrupted, say_interrupted
 from graspkit.cli.options import (
     Height,
     JsonOut,
@@ -32,7 +32,7 @@ from graspkit.settings import DEFAULTS, SPECS, Settings
 
 def stop_interrupted() -> None:
     """Ctrl-C: say so and end with exit code 130 (typer would end with 130 silently)."""
-    echo_err("graspkit: interrupted")
+    say_interrupted()
     raise typer.Exit(130)
 
 
