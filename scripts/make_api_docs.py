@@ -38,6 +38,19 @@ Conventions: lengths are in the paper's normalised frame (centroid at the origin
 at distance 1) unless a name says `_input`; arrays are numpy arrays, `m` is the number of
 contacts, `B` a batch of grasps. Bad input raises `graspkit.GraspkitError` whose message names the
 file or setting and the problem.
+
+```python
+import graspkit
+
+mesh = graspkit.load("meshes/bean.off")                         # a cleaned, normalised graspkit.Mesh
+settings = graspkit.Settings(restarts=2, fingertip=False)       # every parameter, checked
+result = graspkit.synthesize(mesh, settings, reach=0.4)         # keyword arguments replace fields
+best = result.grasp                                             # a graspkit.Grasp
+print(best.faces, best.quality, best.reachability <= 0.4, [run.seed for run in result.runs])
+result.to_json("bean.json")                                     # also returns the JSON text
+again = graspkit.Result.from_json("bean.json")
+assert again.grasp.faces.tolist() == best.faces.tolist()
+```
 """
 
 
@@ -185,7 +198,7 @@ def describe_class(name: str, cls: type) -> list[str]:
     elif dataclasses.is_dataclass(cls):
         frozen = ", dataclass"
     lines += [f"*{kind}{frozen}*{base_text}, defined in `{cls.__module__}`", ""]
-    lines += ["```python", signature(cls, name), "```", ""]
+    lines += ["```", signature(cls, name), "```", ""]
     if doc(cls):
         lines += [doc(cls), ""]
     if dataclasses.is_dataclass(cls):
@@ -217,7 +230,7 @@ def describe_class(name: str, cls: type) -> list[str]:
         else:
             head = signature(value, f"{name}.{mname}", skip_self=True)
             text = doc(value)
-        lines += [f"### `{name}.{mname}` ({mkind})", "", "```python", head, "```", ""]
+        lines += [f"### `{name}.{mname}` ({mkind})", "", "```", head, "```", ""]
         if text:
             lines += [text, ""]
     return lines
@@ -225,7 +238,7 @@ def describe_class(name: str, cls: type) -> list[str]:
 
 def describe_function(name: str, fn: Any) -> list[str]:
     lines = [f"## `graspkit.{name}`", "", f"*function*, defined in `{fn.__module__}`", ""]
-    lines += ["```python", signature(fn, name), "```", ""]
+    lines += ["```", signature(fn, name), "```", ""]
     if doc(fn):
         lines += [doc(fn), ""]
     return lines
