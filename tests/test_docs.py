@@ -226,7 +226,8 @@ HISTORY = [
     (re.compile(r"\b(?=[0-9a-f]*\d)(?=[0-9a-f]*[a-f])[0-9a-f]{7,40}\b"), "a commit hash"),
     (re.compile(r"\bissues?\s*#?\d+|#\d{1,3}\b", re.I), "an issue number"),
     (re.compile(r"\bruns? [A-J]\b(?![a-z])"), "a lettered run"),
-    (re.compile(r"\bload(?: average)? (?:of |about )?\d", re.I), "the machine's load"),
+    # "load 1.1-1.4", "at load average 2.2", "(load about 2)"; not a timing such as "load 0.41s"
+    (re.compile(r"\bload(?: average)?(?: of| about)? \d+(?:\.\d+)?(?!\d|\.\d|s\b)", re.I), "the machine's load"),
 ]
 
 
