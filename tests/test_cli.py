@@ -109,6 +109,7 @@ def test_bad_options_are_clear(small_mesh, tmp_path):
     assert res.returncode == 2 and "does not exist" in res.stderr
 
 
+@pytest.mark.slow
 def test_shared_meshes_give_force_closed_reachable_grasps(shared_mesh, tmp_path):
     """At r = 0.5 most seeds give force-closed reachable grasps, and Q is recomputable from the JSON."""
     for name in ["bunny.off", "dinopet.off"]:

@@ -320,6 +320,7 @@ def shared_run(path, out, *extra: str) -> dict:
     return json.loads(out.read_text())
 
 
+@pytest.mark.slow
 @pytest.mark.shared
 @pytest.mark.parametrize("name", ["dinopet.off", "octopus.off"])
 def test_final_grasps_on_concave_meshes_pass_an_independent_fcl_check(shared_mesh, tmp_path, name):
@@ -414,6 +415,7 @@ def _same_result(a, b):
     assert _untimed(a.doc) == _untimed(b.doc)
 
 
+@pytest.mark.slow
 def test_level0_check_beside_the_hierarchy_gives_the_same_masks_and_result(tmp_path, monkeypatch):
     import graspkit
     from graspkit import api

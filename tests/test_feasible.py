@@ -165,6 +165,7 @@ def _beam_by_hand(problem, seed, entry):
     return start, objective, starts, rng
 
 
+@pytest.mark.slow
 def test_the_beam_compares_its_strands_on_level_0():
     """Every strand is carried to level 0 (a coarse level's ranking of strands often misleads), so
     the run is at least as good as the best of its strands descended one by one. (At r = 0.33 on
@@ -181,6 +182,7 @@ def test_the_beam_compares_its_strands_on_level_0():
             assert run.feasible and run.quality >= max(feasible) - 1e-12, (reach, seed)
 
 
+@pytest.mark.slow
 def test_strands_are_added_until_the_best_grasp_is_met_twice():
     """Beyond the beam's 3 strands a run starts one more at a time (from the entry level's other
     faces, in a random order drawn after the beam's) until two strands end at or within 1% of the
@@ -314,6 +316,7 @@ def test_cli_objective_and_budget_options(small_mesh, tmp_path):
     assert p.returncode == 0 and json.loads(out.read_text())["params"]["objective"] == "paper"
 
 
+@pytest.mark.slow
 def test_best_known_experiment_on_a_small_mesh(small_mesh, tmp_path):
     args = ["--levels", "1", "--top-faces", "60", "--runs", "2", "--restarts", "2", "--samples", "300"]
     p = graspkit("experiment", "best-known", str(small_mesh), *args, "--out", str(tmp_path), "-q", "--workers", "1")

@@ -220,6 +220,7 @@ def test_outputs_never_destroy(mesh_file, tmp_path):
     one_line_error(cli("run", str(copy), "--json", str(tmp_path / ("n" * 300)), *FAST), "too long")
 
 
+@pytest.mark.slow
 def test_workers_end_with_their_parent(shared_mesh, tmp_path):
     """Kill -9 the parent of a 2-worker run: its workers get SIGTERM from the kernel and go."""
     mesh = shared_mesh("stanford-bunny.obj")
