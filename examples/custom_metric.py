@@ -1,11 +1,11 @@
 """A custom quality metric passed to `graspkit.synthesize` as an object (no package, no entry point).
 
-`UpperL1` is graspkit's L1 quality weighted towards contacts on the object's upper half (a toy
-preference, e.g. for a top grasp). It delegates to `graspkit.quality.L1` and keeps the fast path:
+`EndL1` is graspkit's L1 quality weighted towards contacts near one end of the object, the +x end
+of the bean's long axis (a toy preference, e.g. for grasping a tool by its handle). It delegates to `graspkit.quality.L1` and keeps the fast path:
 `for_level` returns an evaluator whose bounds stay upper bounds (weights are <= 1 and Q >= 0), so
 the search still prunes. The conformance checks of `graspkit.testing` run first.
 
-    python examples/custom_metric.py [OUT_DIR]     # writes OUT_DIR/upper_l1.json
+    python examples/custom_metric.py [OUT_DIR]     # writes OUT_DIR/end_l1.json
 """
 
 from __future__ import annotations
@@ -23,14 +23,14 @@ MESH = Path(__file__).resolve().parent.parent / "meshes" / "bean.off"
 
 
 def weight(points: np.ndarray) -> np.ndarray:
-    """Per contact: 1 on the upper half of the object (z >= 0), down to 0.2 at its bottom; (..., 3) -> (...)."""
-    return np.clip(1.0 + 0.8 * points[..., 2], 0.2, 1.0)
+    """Per contact: 1 at the +x end of the object (x = 1), falling linearly to 0.2 at the -x end; (..., 3) -> (...)."""
+    return 0.6 + 0.4 * np.clip(points[..., 0], -1.0, 1.0)
 
 
-class UpperL1:
-    """L1 quality times the mean height weight of the contacts."""
+class EndL1:
+    """L1 quality times the mean end weight of the contacts."""
 
-    description = "L1 quality, preferring contacts on the upper half"
+    description = "L1 quality, preferring contacts near the +x end"
 
     def __init__(self, mu: float = 1.0, edges: int = 8) -> None:
         self.l1 = L1(mu=mu, edges=edges)
@@ -39,12 +39,12 @@ class UpperL1:
         """(B, m, 3), (B, m, 3), (3,) -> (B,)."""
         return self.l1(points, normals, center) * weight(points).mean(axis=1)
 
-    def for_level(self, midpoints: np.ndarray, normals: np.ndarray, center: np.ndarray) -> UpperL1Level:
-        return UpperL1Level(self.l1.for_level(midpoints, normals, center), weight(midpoints))
+    def for_level(self, midpoints: np.ndarray, normals: np.ndarray, center: np.ndarray) -> EndL1Level:
+        return EndL1Level(self.l1.for_level(midpoints, normals, center), weight(midpoints))
 
 
-class UpperL1Level:
-    """Q of (B, m) face grasps of one level, and upper bounds on it (L1's bounds: weights <= 1)."""
+class EndL1Level:
+    """Q of (B, m) face grasps of one level, and upper bounds on it (L1's bounds: weights <= 1, Q >= 0)."""
 
     def __init__(self, base, face_weight: np.ndarray) -> None:
         self.base = base
@@ -58,16 +58,16 @@ class UpperL1Level:
 
 
 def main(out: Path) -> None:
-    check_plugin("quality", UpperL1())  # the same checks an installed plugin passes
+    check_plugin("quality", EndL1())  # the same checks an installed plugin passes
     out.mkdir(parents=True, exist_ok=True)
     plain = graspkit.synthesize(MESH, fingertip=False)
-    upper = graspkit.synthesize(MESH, quality=UpperL1(), fingertip=False)
-    for label, result in (("l1", plain), ("upper-l1", upper)):
+    preferred = graspkit.synthesize(MESH, quality=EndL1(), fingertip=False)
+    for label, result in (("l1", plain), ("end-l1", preferred)):
         g = result.grasp
         print(f"{label:9s} faces {g.faces.tolist()}  objective {g.objective:.4f}  "
-              f"mean contact height {g.points[:, 2].mean():+.3f}")
-    upper.to_json(out / "upper_l1.json")
-    print(f"wrote {out / 'upper_l1.json'} (params.quality = {upper.params['quality']!r})")
+              f"mean contact x {g.points[:, 0].mean():+.3f}")
+    preferred.to_json(out / "end_l1.json")
+    print(f"wrote {out / 'end_l1.json'} (params.quality = {preferred.params['quality']!r})")
 
 
 if __name__ == "__main__":

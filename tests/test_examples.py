@@ -74,13 +74,13 @@ def test_sweep_friction(tmp_path):
 def test_custom_metric(tmp_path):
     out = tmp_path / "out"
     stdout = run_example("custom_metric.py", out)
-    assert "upper-l1" in stdout
-    doc = result(out / "upper_l1.json")
-    assert doc["params"]["quality"] == "UpperL1"
+    assert "end-l1" in stdout
+    doc = result(out / "end_l1.json")
+    assert doc["params"]["quality"] == "EndL1"
     g = doc["grasp"]
     points, normals = np.array(g["points"]), np.array(g["normals"])
     q = l1_quality(points[None], normals[None], np.array(doc["mesh"]["center_of_mass"]))[0]
-    weight = np.clip(1.0 + 0.8 * points[:, 2], 0.2, 1.0).mean()  # the example's weight, written out again
+    weight = (0.6 + 0.4 * points[:, 0]).mean()  # the example's weight, written out again (|x| <= 1)
     assert g["quality"] == pytest.approx(q * weight, rel=1e-6, abs=1e-9)
 
 
@@ -94,8 +94,11 @@ def test_dataset_batch(tmp_path):
     assert sorted(Path(r["path"]).name for r in rows) == meshes
     assert all(r["status"] == "ok" for r in rows)
     assert f"second run: {len(meshes)} of {len(meshes)} results reused" in stdout
-    for path in (out / "batch" / "results").glob("*.json"):
-        assert result(path)["grasp"]["force_closed"]
+    docs = {Path(r["path"]).stem: result(out / "batch" / "results" / f"{r['name']}.json") for r in rows}
+    assert docs["bean"]["grasp"]["force_closed"] and docs["box"]["grasp"]["force_closed"]
+    # on the unit sphere no 3 contacts within reach 0.5 are force-closed: their friction cones
+    # (45 degrees at mu = 1) all open into one half-space of forces
+    assert docs["icosphere3"]["grasp"]["quality"] == 0.0
 
 
 def test_read_results(tmp_path):
