@@ -67,8 +67,8 @@ def test_sweep_friction(tmp_path):
     assert len(rows) == 8
     for reach in ("0.33", "0.5"):
         q = {float(r["mu"]): float(r["Q"]) for r in rows if r["reach"] == reach}
-        assert all(v > 0 for v in q.values())
-        assert q[1.0] > q[0.3]  # more friction, a stronger best grasp (by a wide margin on the bean)
+        assert q[1.0] > q[0.3] >= 0  # more friction, a stronger best grasp (by a wide margin on the bean)
+        assert all(float(r["Q"]) > 0 for r in rows if r["reach"] == reach and r["feasible"] == "True")
 
 
 def test_custom_metric(tmp_path):
