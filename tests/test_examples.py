@@ -114,6 +114,7 @@ def test_read_results(tmp_path):
         assert [float(r["Q"]) for r in mine] == [run["grasp"]["quality"] for run in doc["runs"]]
 
 
+@pytest.mark.slow
 def test_report_for_result(tmp_path):
     out = tmp_path / "out"
     run_example("report_for_result.py", out)

@@ -492,6 +492,7 @@ def _check_level0_record(run):
     assert lv.steps == len(lv.path) - 1 - len(lv.jumps) and all(0 < j < len(lv.path) for j in lv.jumps)
 
 
+@pytest.mark.slow
 def test_kicks_replayed_by_hand_and_never_worse():
     """`kick` from a strand's level-0 end equals the same iterated local search by hand (same
     draws), every kick moves each contact 2-4 rings, and a kick's result is never worse."""

@@ -152,6 +152,7 @@ def test_the_renderers_are_a_full_strategy_group():
     assert "render(scene, camera)" in registry.interface_problem("renderer", NoRender())
 
 
+@pytest.mark.slow
 def test_open3d_renderer_passes_the_renderer_checks():
     import subprocess
     import sys

@@ -84,6 +84,7 @@ def test_contacts_on_one_side_are_not_force_closed():
     assert l1_quality(p[None], -p[None], np.zeros(3))[0] == 0.0
 
 
+@pytest.mark.slow
 def test_box_grasps_match_brute_force():
     # contacts on faces of the box [-1,1] x [-0.5,0.5] x [-0.3,0.3], inward normals
     center = np.zeros(3)

@@ -411,6 +411,7 @@ def hue_matches(pixel: np.ndarray, color: tuple[float, float, float]) -> bool:
     return int(np.argmax(p)) == int(np.argmax(color)) and p.max() - p.min() > 40
 
 
+@pytest.mark.slow
 def test_window_shows_the_contacts_where_they_project(window_run, session):
     o = window_run["start"]
     img = np.load(window_run["_out"] + ".start.npy")
@@ -440,6 +441,7 @@ def test_window_shows_the_contacts_where_they_project(window_run, session):
     assert o["shown"]["object"] == level.n_faces
 
 
+@pytest.mark.slow
 def test_window_switches_level_and_run(window_run, session):
     runs = session.doc["runs"]
     lv1 = window_run["level1"]
@@ -458,6 +460,7 @@ def test_window_switches_level_and_run(window_run, session):
         assert st["level"] == 2 and st["faces"] == top["path"][-1]
 
 
+@pytest.mark.slow
 def test_window_plays_the_search_path(window_run):
     p = window_run["play"]
     assert p["played"][0] == 0 and p["end"] == p["steps"] - 1
@@ -466,6 +469,7 @@ def test_window_plays_the_search_path(window_run):
     assert p["texts"]["step"].startswith(f"step {p['steps']}/{p['steps']}: level 0")
 
 
+@pytest.mark.slow
 def test_window_pick_moves_the_contact_and_rescores(window_run, session):
     import open3d as o3d
 
@@ -489,6 +493,7 @@ def test_window_pick_moves_the_contact_and_rescores(window_run, session):
     assert c["start"] == o["faces"] and c["texts"]["message"].startswith("climb: ")
 
 
+@pytest.mark.slow
 def test_window_search_runs_in_the_background(window_run):
     s = window_run["search"]
     assert s["busy"] == ["search"]  # it was still running when start_search returned
@@ -499,6 +504,7 @@ def test_window_search_runs_in_the_background(window_run):
     assert s["texts"]["message"].startswith("search: 2 run(s), best Q")
 
 
+@pytest.mark.slow
 def test_window_saves_json_and_png(window_run):
     out = window_run["_out"]
     doc = report.load_result(out + ".shown.json")
@@ -511,6 +517,7 @@ def test_window_saves_json_and_png(window_run):
     assert window_run["saved"] == f"wrote {out}.view.png"
 
 
+@pytest.mark.slow
 @needs_xvfb
 def test_screenshot_option_writes_the_window(result_json, tmp_path):
     from PIL import Image
@@ -536,6 +543,7 @@ def test_screenshot_option_writes_the_window(result_json, tmp_path):
     assert (img[:, :400] < 200).any(axis=2).mean() > 0.05  # the object in the 3D view
 
 
+@pytest.mark.slow
 @needs_xvfb
 def test_view_of_a_mesh_searches_at_once(tmp_path):
     from PIL import Image
