@@ -65,7 +65,6 @@ def check_runs(rows: list[dict[str, str]], mesh_path: str) -> None:
             assert int(r["evaluations"]) >= 0 and float(r["seconds"]) > 0
 
 
-@pytest.mark.slow
 def test_levels_and_steps_table(small, tmp_path):
     s = run_experiment("levels", [small], cfg(runs=2, levels=[0, 1, 2]), str(tmp_path), progress=False)
     rows = check_outputs(tmp_path, "levels", s, 6)
@@ -94,7 +93,6 @@ def test_neighbors_are_ring_sizes(small, tmp_path):
         assert float(r["nb_max"]) == max(counts) and float(r["nb_min"]) == min(counts)
 
 
-@pytest.mark.slow
 def test_complexity_neighborhood_contacts(small, tmp_path):
     s = run_experiment("complexity", [small], cfg(runs=2), str(tmp_path), progress=False)
     rows = check_outputs(tmp_path, "complexity", s, 2)
@@ -111,7 +109,6 @@ def test_complexity_neighborhood_contacts(small, tmp_path):
     assert sorted(len(r["faces"].split(";")) for r in rows) == [3, 4]
 
 
-@pytest.mark.slow
 def test_sampling_and_heuristic_pairs(small, tmp_path):
     s = run_experiment("sampling", [small], cfg(), str(tmp_path), progress=False)
     rows = check_outputs(tmp_path, "sampling", s, 2)
