@@ -173,6 +173,7 @@ def test_partial_task_rows_are_redone(small, tmp_path):
     assert sorted(r["run"] for r in read(tmp_path / "sampling.csv")) == ["0", "0", "1", "1"]
 
 
+@pytest.mark.slow
 def test_cli_parallel_and_errors(small, tmp_path):
     out = tmp_path / "o"
     cmd = [sys.executable, "-m", "graspkit", "experiment"]
@@ -201,6 +202,7 @@ def test_every_experiment_is_a_module_behind_the_interface():
     assert len(modules) == len(experiments.EXPERIMENTS)  # one module per experiment
 
 
+@pytest.mark.slow
 def test_feasibility_and_anytime_experiments(small, tmp_path, monkeypatch):
     from graspkit.study import anytime
 
