@@ -33,8 +33,7 @@ NOT_RUN = re.compile(r"<!--\s*not-run:\s*(?P<reason>.*?)\s*-->\s*$")
 PENDING_PAGES = {"cli.md", "install.md", "algorithm.md", "result-format.md", "meshes.md", "certify.md",
                  "performance-startup.md"}  # fmt: skip
 #: the user pages this suite holds to "no commits, lettered runs, issue numbers or machine load"
-USER_PAGES = ["README.md", "docs/api.md", "docs/plugins.md", "docs/batch.md", "docs/viewer.md",
-              "docs/performance.md", "docs/results.md"]  # fmt: skip
+USER_PAGES = ["README.md", *sorted(str(p.relative_to(REPO)) for p in (REPO / "docs").glob("*.md"))]
 
 
 @dataclass(frozen=True)
