@@ -41,6 +41,7 @@ _EXPORTS = {
     "MeshNotFound": "graspkit.errors",
     "MissingExtra": "graspkit.errors",
     "register": "graspkit.plugin",
+    "Client": "graspkit.serve.client",
 }
 
 if TYPE_CHECKING:  # the same names, for type checkers (tests/test_package.py checks they match _EXPORTS)
@@ -51,6 +52,7 @@ if TYPE_CHECKING:  # the same names, for type checkers (tests/test_package.py ch
     from graspkit.multilevel import Run
     from graspkit.plugin import register
     from graspkit.result import Grasp, Result, RunRecord
+    from graspkit.serve.client import Client
     from graspkit.settings import Settings
 
 
@@ -69,6 +71,7 @@ def __dir__() -> list[str]:
 
 
 __all__ = [
+    "Client",
     "Grasp",
     "GraspkitError",
     "Mesh",

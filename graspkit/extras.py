@@ -1,8 +1,9 @@
 """Optional dependencies ("extras"): one place that imports them and says what to install.
 
 The core install carries what ``graspkit run``, reports and the Python API need; Dask (``batch``),
-pyarrow and pandas (``parquet``) and VTK (``osmesa``) are extras. `require` imports one of their
-modules or raises `MissingExtra` naming the feature and the ``pip install`` that brings it.
+pyarrow and pandas (``parquet``), VTK (``osmesa``) and FastAPI, uvicorn and httpx (``serve``) are
+extras. `require` imports one of their modules or raises `MissingExtra` naming the feature and
+the ``pip install`` that brings it.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ EXTRAS: dict[str, tuple[str, ...]] = {
     "batch": ("dask", "distributed"),
     "parquet": ("pyarrow", "pandas"),
     "osmesa": ("vtkmodules",),
+    "serve": ("fastapi", "uvicorn", "httpx"),
 }
 
 

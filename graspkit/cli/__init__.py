@@ -10,7 +10,9 @@ field, so `run`, `sample`, `close`, `view` and `batch` share names, defaults and
 from graspkit.batching.command import batch_command
 from graspkit.cli import commands
 from graspkit.cli.app import app, interrupted, main
+from graspkit.cli.serve import serve_command
 
 app.command("batch")(batch_command)
+app.command("serve")(serve_command)
 
 __all__ = ["app", "commands", "interrupted", "main"]

@@ -1,0 +1,112 @@
+"""The `graspkit serve` command: start the grasp service (`graspkit.serve`) and print its URL when warm."""
+
+from __future__ import annotations
+
+import ipaddress
+import os
+import socket
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from graspkit.cli.options import fail
+from graspkit.errors import GraspkitError
+
+Host = Annotated[str, typer.Option("--host", help="Address to bind; anything but loopback needs --token-file.")]
+Port = Annotated[int, typer.Option("--port", min=0, max=65535, help="TCP port (0: any free port, printed).")]
+Workers = Annotated[int, typer.Option("--workers", min=0, help="Search processes (0: one per core).")]
+MeshRoot = Annotated[
+    list[Path] | None,
+    typer.Option("--mesh-root", help="Folder whose mesh files requests may name by path; repeatable (default: none)."),
+]
+TokenFile = Annotated[
+    Path | None, typer.Option("--token-file", help="File holding the bearer token every /v1 request must send.")
+]
+MaxUpload = Annotated[float, typer.Option("--max-upload-mb", min=0.001, help="Largest request body (upload, arrays), MB.")]
+CacheMb = Annotated[float, typer.Option("--cache-mb", min=0, help="Memory for prepared meshes, MB, shared by the workers.")]
+Timeout = Annotated[
+    float | None, typer.Option("--timeout", min=0.001, help="Seconds a search may take before it is stopped (504).")
+]
+
+
+def loopback(host: str) -> bool:
+    """Whether `host` is a loopback address (or ``localhost``)."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def read_token(path: Path) -> str:
+    """The token in `path` (surrounding whitespace removed); GraspkitError if unreadable or empty."""
+    try:
+        token = path.read_text().strip()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise GraspkitError(str(path), f"cannot read the token file: {exc}") from None
+    if len(token) < 16 or any(c.isspace() for c in token):
+        raise GraspkitError(str(path), "the token must be one word of at least 16 characters")
+    return token
+
+
+def serve_command(
+    host: Host = "127.0.0.1",
+    port: Port = 8765,
+    workers: Workers = 0,
+    mesh_root: MeshRoot = None,
+    token_file: TokenFile = None,
+    max_upload_mb: MaxUpload = 64.0,
+    cache_mb: CacheMb = 512.0,
+    timeout: Timeout = None,
+) -> None:
+    """Serve grasp synthesis over HTTP/JSON with warm worker processes (see docs/serve.md).
+
+    Prints one line with the URL once every worker is warm; SIGTERM or Ctrl-C stops it,
+    cancelling searches that still run, with exit code 0.
+    """
+    try:
+        from graspkit.extras import require
+
+        uvicorn = require("uvicorn", "serve", "graspkit serve")
+        from graspkit.serve.app import Config, create_app
+
+        if not loopback(host) and token_file is None:
+            raise GraspkitError("--host", f"{host} is not a loopback address: give --token-file so requests need a token")
+        token = None if token_file is None else read_token(token_file)
+        roots = []
+        for root in mesh_root or ():
+            real = Path(os.path.realpath(root))
+            if not real.is_dir():
+                raise GraspkitError(str(root), "--mesh-root must be an existing folder")
+            roots.append(real)
+        n = workers or (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
+        family = socket.AF_INET6 if ":" in host else socket.AF_INET
+        sock = socket.socket(family, socket.SOCK_STREAM)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            sock.bind((host, port))
+        except OSError as exc:
+            raise GraspkitError("--port", f"cannot listen on {host}:{port}: {exc.strerror}") from None
+        sock.listen(128)
+    except GraspkitError as exc:
+        fail(str(exc))
+        return
+    bound = sock.getsockname()[1]
+    shown = f"[{host}]" if family == socket.AF_INET6 else host
+    url = f"http://{shown}:{bound}"
+
+    def ready() -> None:
+        typer.echo(f"graspkit serve: listening on {url} ({n} worker(s); API docs at {url}/docs)")
+
+    config = Config(workers=n, mesh_roots=tuple(roots), token=token, max_upload=int(max_upload_mb * (1 << 20)),
+                    cache_bytes=int(cache_mb * (1 << 20)), timeout=timeout, ready=ready)  # fmt: skip
+    server = uvicorn.Server(uvicorn.Config(create_app(config), log_level="warning", timeout_graceful_shutdown=10,
+                                           lifespan="on"))  # fmt: skip
+    try:
+        server.run(sockets=[sock])
+    finally:
+        sock.close()
+    if not server.started:
+        fail("the service did not start (see the messages above)", 1)
