@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ipaddress
 import os
+import signal
 import socket
 from pathlib import Path
 from typing import Annotated
@@ -104,9 +105,13 @@ def serve_command(
                     cache_bytes=int(cache_mb * (1 << 20)), timeout=timeout, ready=ready)  # fmt: skip
     server = uvicorn.Server(uvicorn.Config(create_app(config), log_level="warning", timeout_graceful_shutdown=10,
                                            lifespan="on"))  # fmt: skip
+    # uvicorn re-raises the signal that stopped it once it has shut down; a stop asked for is a clean exit
+    stopped = {sig: signal.signal(sig, lambda *_: None) for sig in (signal.SIGTERM, signal.SIGINT)}
     try:
         server.run(sockets=[sock])
     finally:
         sock.close()
+        for sig, handler in stopped.items():
+            signal.signal(sig, handler)
     if not server.started:
         fail("the service did not start (see the messages above)", 1)

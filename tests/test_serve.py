@@ -1,0 +1,346 @@
+"""`graspkit serve` for real: a server subprocess on 127.0.0.1, httpx and `graspkit.Client` as clients."""
+
+from __future__ import annotations
+
+import os
+import re
+import select
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import graspkit
+from graspkit import shapes
+
+httpx = pytest.importorskip("httpx")
+pytest.importorskip("fastapi")
+pytest.importorskip("uvicorn")
+
+REPO = Path(__file__).resolve().parent.parent
+BEAN = REPO / "meshes" / "bean.off"
+TOKEN = "s3cret-token-for-the-tests-0123"
+#: a search that takes minutes: something to cancel, kill or time out
+LONG = {"restarts": 5000}
+
+
+def start(*args: str, timeout: float = 240.0) -> tuple[subprocess.Popen[str], str]:
+    """A `graspkit serve` process on a free port, and its URL once it says it is ready."""
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    proc = subprocess.Popen([sys.executable, "-m", "graspkit", "serve", "--port", "0", *args], cwd=REPO, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        ready, _, _ = select.select([proc.stdout], [], [], 1.0)
+        if ready:
+            line = proc.stdout.readline()
+            match = re.search(r"listening on (http://\S+)", line)
+            if match:
+                return proc, match.group(1)
+        if proc.poll() is not None:
+            raise AssertionError(f"graspkit serve exited {proc.returncode}: {proc.stderr.read()}")
+    proc.kill()
+    raise AssertionError("graspkit serve did not get ready in time")
+
+
+def stop(proc: subprocess.Popen[str]) -> None:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+@pytest.fixture(scope="module")
+def root(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A --mesh-root with the bean, a symlink out of it, a FIFO and a folder."""
+    base = tmp_path_factory.mktemp("serve")
+    root = base / "meshes"
+    root.mkdir()
+    (root / "bean.off").write_bytes(BEAN.read_bytes())
+    (base / "secret.off").write_bytes(BEAN.read_bytes())
+    (root / "out.off").symlink_to(base / "secret.off")
+    (root / "inside.off").symlink_to(root / "bean.off")
+    os.mkfifo(root / "fifo.off")
+    (root / "folder.off").mkdir()
+    return root
+
+
+@pytest.fixture(scope="module")
+def server(root: Path, tmp_path_factory: pytest.TempPathFactory):
+    """Two workers, a token, a 1 MB upload limit."""
+    token_file = tmp_path_factory.mktemp("token") / "token"
+    token_file.write_text(TOKEN + "\n")
+    proc, url = start("--workers", "2", "--mesh-root", str(root), "--token-file", str(token_file),
+                      "--max-upload-mb", "1")  # fmt: skip
+    yield url
+    stop(proc)
+
+
+@pytest.fixture(scope="module")
+def http(server: str):
+    with httpx.Client(base_url=server, headers={"Authorization": f"Bearer {TOKEN}"}, timeout=300) as client:
+        yield client
+
+
+@pytest.fixture(scope="module")
+def client(server: str):
+    with graspkit.Client(server, token=TOKEN) as c:
+        yield c
+
+
+@pytest.fixture(scope="module")
+def local() -> graspkit.Result:
+    """The library's own answer for the bean with seed 5."""
+    return graspkit.synthesize(str(BEAN), seed=5)
+
+
+def same_grasp(a: graspkit.Result, b: graspkit.Result) -> None:
+    assert list(a.grasp.faces) == list(b.grasp.faces)
+    assert a.grasp.quality == pytest.approx(b.grasp.quality, rel=1e-12)
+    assert [(r["seed"], r["start_faces"], r["grasp"]["faces"]) for r in a.doc["runs"]] == [
+        (r["seed"], r["start_faces"], r["grasp"]["faces"]) for r in b.doc["runs"]
+    ]
+    assert a.doc["params"] == b.doc["params"]
+
+
+def wait_busy(http, timeout: float = 60.0) -> list[int]:
+    """The pids of the workers that are running a search, once there is one."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        busy = [w["pid"] for w in http.get("/v1/health").json()["workers"] if w["busy"]]
+        if busy:
+            return busy
+        time.sleep(0.05)
+    raise AssertionError("no worker became busy")
+
+
+def wait_workers(http, n: int, timeout: float = 180.0) -> None:
+    end = time.monotonic() + timeout
+    while len(http.get("/v1/health").json()["workers"]) < n:
+        assert time.monotonic() < end, "the pool did not get its workers back"
+        time.sleep(0.2)
+
+
+# --------------------------------------------------------------------------- answers
+
+
+@pytest.mark.slow
+def test_same_grasp_as_the_library(client: graspkit.Client, local: graspkit.Result, root: Path) -> None:
+    by_path = client.synthesize("bean.off", seed=5)
+    same_grasp(by_path, local)
+    assert by_path.doc["schema"] == local.doc["schema"]
+    graspkit.result.validate(by_path.doc)
+    again = client.synthesize(str(root / "bean.off"), seed=5)  # absolute, inside the root; the worker holds it now
+    same_grasp(again, local)
+    uploaded = client.synthesize(BEAN, upload=True, seed=5)
+    same_grasp(uploaded, local)
+    assert uploaded.doc["mesh"]["path"] == "bean.off"
+    assert "search_s" in by_path.doc["timings"]
+
+
+@pytest.mark.slow
+def test_arrays_match_the_library(client: graspkit.Client) -> None:
+    vertices, faces = shapes.icosphere(2)
+    vertices = vertices * np.array([1.0, 0.7, 0.5])
+    served = client.synthesize((vertices, faces), seed=2, fingertip=False, restarts=2)
+    same_grasp(served, graspkit.synthesize((vertices, faces), seed=2, fingertip=False, restarts=2))
+    assert served.doc["mesh"]["path"] == "<arrays>"
+
+
+@pytest.mark.slow
+def test_four_concurrent_requests(client: graspkit.Client, local: graspkit.Result) -> None:
+    seeds = [5, 6, 5, 7]
+    out: dict[int, graspkit.Result] = {}
+
+    def one(i: int) -> None:
+        out[i] = client.synthesize("bean.off", seed=seeds[i])
+
+    threads = [threading.Thread(target=one, args=(i,)) for i in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(300)
+    assert sorted(out) == [0, 1, 2, 3]
+    same_grasp(out[0], local)
+    same_grasp(out[2], local)
+    for i in (1, 3):
+        assert out[i].doc["runs"][0]["seed"] == seeds[i]
+        same_grasp(out[i], graspkit.synthesize(str(BEAN), seed=seeds[i]))
+
+
+def test_settings_and_plugins(client: graspkit.Client) -> None:
+    fields = {f["name"]: f for f in client.settings()}
+    assert fields["contacts"]["default"] == 3 and fields["contacts"]["low"] == 2
+    assert fields["mu"]["help"] == graspkit.settings.SPECS["mu"].help
+    assert "workers" not in fields  # the service decides it
+    assert "l1" in {p["name"] for p in client.plugins()["quality"]}
+
+
+# --------------------------------------------------------------------------- jobs and workers
+
+
+@pytest.mark.slow
+def test_job_polled_to_done(client: graspkit.Client, local: graspkit.Result) -> None:
+    job = client.submit("bean.off", seed=5)
+    assert client.job(job)["status"] in ("queued", "running", "done")
+    same_grasp(client.wait(job, timeout=300), local)
+    state = client.job(job)
+    assert state["status"] == "done" and state["progress"]["runs_done"] == state["progress"]["runs_total"] == 1
+
+
+@pytest.mark.slow
+def test_job_cancelled_frees_its_worker(client: graspkit.Client, http) -> None:
+    job = client.submit("bean.off", **LONG)
+    busy = wait_busy(http)
+    state = client.cancel(job)
+    assert state["status"] == "cancelled"
+    with pytest.raises(graspkit.GraspkitError, match="cancelled"):
+        client.wait(job)
+    pids = [w["pid"] for w in http.get("/v1/health").json()["workers"]]
+    assert not set(busy) & set(pids)  # the worker that ran it was stopped
+    wait_workers(http, 2)
+    assert client.synthesize("bean.off", seed=5).grasp.quality > 0
+
+
+@pytest.mark.slow
+def test_killed_worker_fails_only_its_request(client: graspkit.Client, http, local: graspkit.Result) -> None:
+    wait_workers(http, 2)
+    replaced = http.get("/v1/health").json()["replaced"]
+    answer: dict[str, httpx.Response] = {}
+    t = threading.Thread(target=lambda: answer.setdefault("r", http.post("/v1/grasps", json={
+        "mesh": {"path": "bean.off"}, "settings": LONG})))  # fmt: skip
+    t.start()
+    pid = wait_busy(http)[0]
+    other = client.submit("bean.off", seed=5)  # runs on the other worker while the first dies
+    os.kill(pid, signal.SIGKILL)
+    t.join(60)
+    r = answer["r"]
+    assert r.status_code == 500
+    assert f"worker process {pid} was killed by signal 9" in r.json()["error"]
+    same_grasp(client.wait(other, timeout=300), local)
+    same_grasp(client.synthesize("bean.off", seed=5), local)
+    wait_workers(http, 2)
+    health = http.get("/v1/health").json()
+    assert health["replaced"] == replaced + 1 and pid not in [w["pid"] for w in health["workers"]]
+
+
+# --------------------------------------------------------------------------- hostile payloads
+
+
+@pytest.mark.parametrize(
+    ("path", "code", "reason"),
+    [
+        ("../secret.off", 403, "'..' is not allowed"),
+        ("sub/../../secret.off", 403, "'..' is not allowed"),
+        ("/etc/passwd", 403, "outside every --mesh-root"),
+        ("out.off", 403, "a symlink out"),
+        ("fifo.off", 400, "not a regular file"),
+        ("folder.off", 400, "not a regular file"),
+        ("nothere.off", 404, "no such file"),
+    ],
+)
+def test_paths_outside_the_root_are_refused(http, path: str, code: int, reason: str) -> None:
+    r = http.post("/v1/grasps", json={"mesh": {"path": path}})
+    assert r.status_code == code, r.text
+    assert r.json()["error"].startswith(f"{path}: ") and reason in r.json()["error"]
+
+
+def test_a_symlink_inside_the_root_is_followed(http) -> None:
+    r = http.post("/v1/grasps", json={"mesh": {"path": "inside.off"}, "settings": {"levels": 1, "fingertip": False}})
+    assert r.status_code == 200, r.text
+
+
+def test_huge_upload_is_413(http) -> None:
+    big = b"OFF\n" + b"0 0 0\n" * 400_000  # 2.4 MB against a 1 MB limit
+    r = http.post("/v1/grasps", files={"file": ("big.off", big)})
+    assert r.status_code == 413 and "--max-upload-mb" in r.json()["error"]
+
+    def chunks():  # no Content-Length: refused while streaming
+        for _ in range(40):
+            yield b"x" * 65536
+
+    r = http.post("/v1/grasps", content=chunks(), headers={"Content-Type": "application/json"})
+    assert r.status_code == 413
+
+
+def test_malformed_and_wrong_types(http) -> None:
+    r = http.post("/v1/grasps", content=b'{"mesh": {"path": "bean.off"', headers={"Content-Type": "application/json"})
+    assert r.status_code == 400 and r.json()["error"].startswith("body: not valid JSON")
+    r = http.post("/v1/grasps", json={"mesh": {"path": "bean.off"}, "settings": {"contacts": "three"}})
+    assert r.status_code == 422
+    with pytest.raises(graspkit.GraspkitError) as exc:
+        graspkit.Settings.of({"contacts": "three"}).check()
+    assert r.json()["error"] == str(exc.value)  # the CLI's line
+    r = http.post("/v1/grasps", json={"mesh": {"path": "bean.off"}, "settings": {"mu": -1}})
+    assert r.status_code == 422 and r.json()["error"].startswith("mu: ")
+    r = http.post("/v1/grasps", json={"mesh": {"path": "bean.off"}, "settings": {"colour": 1}})
+    assert r.status_code == 422 and r.json()["error"].startswith("colour: unknown setting")
+    r = http.post("/v1/grasps", json={"mesh": {"vertices": [[0, 0, "a"]], "faces": [[0, 1, 2]]}})
+    assert r.status_code == 422 and r.json()["error"].startswith("mesh.vertices: ")
+    r = http.post("/v1/grasps", json={"mesh": {"vertices": [[0, 0, 0]] * 3, "faces": [[0, 1.5, 2]]}})
+    assert r.status_code == 422 and r.json()["error"].startswith("mesh.faces: ")
+    r = http.post("/v1/grasps", json={"mesh": "bean.off"})
+    assert r.status_code == 422 and r.json()["error"].startswith("mesh: ")
+    r = http.post("/v1/grasps", json={"mesh": {"path": "bean.off"}, "settings": {"workers": 4}})
+    assert r.status_code == 422 and r.json()["error"].startswith("workers: ")
+
+
+def test_bad_mesh_is_400_with_the_cli_reason(http, client: graspkit.Client) -> None:
+    r = http.post("/v1/grasps", files={"file": ("bad.off", b"OFF\n3 1 0\n0 0 0\n1 0 0\n")})
+    assert r.status_code == 400, r.text
+    with pytest.raises(graspkit.GraspkitError) as served:
+        client.synthesize(("not", "arrays"))
+    assert "mesh.vertices" in str(served.value)
+
+
+def test_token_required(server: str) -> None:
+    with httpx.Client(base_url=server) as anon:
+        r = anon.get("/v1/health")
+        assert r.status_code == 401 and r.headers["www-authenticate"] == "Bearer"
+        r = anon.post("/v1/grasps", json={"mesh": {"path": "bean.off"}}, headers={"Authorization": "Bearer nope"})
+        assert r.status_code == 401 and "token" in r.json()["error"]
+    with pytest.raises(graspkit.GraspkitError, match="bearer token"):
+        graspkit.Client(server, token="wrong-token").plugins()
+
+
+def test_non_loopback_host_needs_a_token() -> None:
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    r = subprocess.run([sys.executable, "-m", "graspkit", "serve", "--host", "0.0.0.0"], cwd=REPO, env=env,
+                       capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert r.returncode == 2 and "--token-file" in r.stderr and "Traceback" not in r.stderr
+    assert r.stderr.count("\n") == 1
+
+
+# --------------------------------------------------------------------------- time limit and shutdown
+
+
+@pytest.mark.slow
+def test_timeout_then_sigterm_exits_0() -> None:
+    proc, url = start("--workers", "1", "--timeout", "2", "--mesh-root", str(REPO / "meshes"))
+    try:
+        with httpx.Client(base_url=url, timeout=120) as http:
+            first = http.get("/v1/health").json()["workers"][0]["pid"]
+            t0 = time.monotonic()
+            r = http.post("/v1/grasps", json={"mesh": {"path": "bean.off"}, "settings": LONG})
+            assert r.status_code == 504 and "--timeout" in r.json()["error"]
+            assert time.monotonic() - t0 < 30
+            wait_workers(http, 1)
+            assert http.get("/v1/health").json()["workers"][0]["pid"] != first  # recycled
+            job = http.post("/v1/jobs", json={"mesh": {"path": "bean.off"}, "settings": LONG}).json()["id"]
+            pid = wait_busy(http)[0]
+            assert http.get(f"/v1/jobs/{job}").json()["status"] == "running"
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(60) == 0
+        time.sleep(0.5)
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
+    finally:
+        stop(proc)
