@@ -68,9 +68,9 @@ def serve_command(
     cancelling searches that still run, with exit code 0.
     """
     try:
-        from graspkit.extras import require
+        from graspkit import extras
 
-        uvicorn = require("uvicorn", "serve", "graspkit serve")
+        uvicorn = extras.require("uvicorn", "serve", "graspkit serve")
         from graspkit.serve.app import Config, create_app
 
         if not loopback(host) and token_file is None:

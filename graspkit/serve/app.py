@@ -6,8 +6,6 @@ prints, with 400 (bad mesh), 401 (token), 403 (path outside --mesh-root), 404, 4
 422 (bad settings or body), 499 (cancelled), 500 (a worker died) or 504 (over --timeout).
 """
 
-from __future__ import annotations
-
 import asyncio
 import contextlib
 import hashlib
@@ -22,18 +20,19 @@ from collections.abc import AsyncIterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from graspkit import extras
 from graspkit.errors import GraspkitError
-from graspkit.extras import require
 from graspkit.serve.pool import CANCELLED, DONE, FAILED, QUEUED, RUNNING, Pool, Task
 from graspkit.settings import SPECS, STRATEGY, Settings
 
-fastapi = require("fastapi", "serve", "graspkit serve")
-from fastapi import APIRouter, Depends, FastAPI, Request  # noqa: E402
-from fastapi.responses import JSONResponse, Response  # noqa: E402
+if TYPE_CHECKING:
+    from fastapi import FastAPI
+    from starlette.requests import Request
+    from starlette.responses import Response
 
 #: mesh file types an upload may have
 MESH_SUFFIXES = (".off", ".ply", ".obj", ".stl")
@@ -64,9 +63,11 @@ class HTTPProblem(Exception):
         self.code, self.source, self.problem = code, source, problem
 
 
-def error_response(code: int, source: str, problem: str) -> JSONResponse:
+def error_response(code: int, source: str, problem: str) -> "Response":
+    """The JSON answer of an error: the one line, and its source and problem apart."""
+    responses = extras.require("fastapi.responses", "serve", "graspkit serve")
     headers = {"WWW-Authenticate": "Bearer"} if code == 401 else None
-    return JSONResponse({"error": f"{source}: {problem}", "source": source, "problem": problem}, code, headers)
+    return responses.JSONResponse({"error": f"{source}: {problem}", "source": source, "problem": problem}, code, headers)
 
 
 # --------------------------------------------------------------------------- checks (pure)
@@ -210,7 +211,7 @@ class Service:
         self.pool.run(task)
 
 
-async def read_body(request: Request, limit: int) -> bytes:
+async def read_body(request: "Request", limit: int) -> bytes:
     """The request body, refused with 413 as soon as it (or its Content-Length) exceeds `limit`."""
     length = request.headers.get("content-length")
     if length is not None:
@@ -227,7 +228,7 @@ async def read_body(request: Request, limit: int) -> bytes:
     return b"".join(chunks)
 
 
-async def parse_task(service: Service, request: Request) -> Task:
+async def parse_task(service: Service, request: "Request") -> Task:
     """The `Task` of a grasp request: a JSON body (mesh path or arrays) or a multipart upload."""
     body = await read_body(request, service.config.max_upload)
     ctype = request.headers.get("content-type", "")
@@ -261,10 +262,9 @@ async def parse_task(service: Service, request: Request) -> Task:
     return Task(source, settings, service.config.timeout)
 
 
-async def upload_task(service: Service, request: Request, body: bytes) -> Task:
+async def upload_task(service: Service, request: "Request", body: bytes) -> Task:
     """The `Task` of a multipart upload: the mesh in field ``file``, settings JSON in ``settings``."""
-    from starlette.requests import Request as StarletteRequest
-
+    requests = extras.require("starlette.requests", "serve", "graspkit serve")
     sent = False
 
     async def receive() -> dict[str, Any]:
@@ -275,7 +275,7 @@ async def upload_task(service: Service, request: Request, body: bytes) -> Task:
         return {"type": "http.request", "body": body, "more_body": False}
 
     try:
-        form = await StarletteRequest(request.scope, receive).form(max_files=1, max_fields=4)
+        form = await requests.Request(request.scope, receive).form(max_files=1, max_fields=4)
     except Exception as exc:
         raise HTTPProblem(400, "body", f"not a readable multipart form: {exc}") from None
     upload = form.get("file")
@@ -312,8 +312,9 @@ def file_hash(path: str) -> str:
     return h.hexdigest()
 
 
-def answer(task: Task) -> Response:
+def answer(task: Task) -> "Response":
     """A finished task's answer: its result document, or its error."""
+    responses = extras.require("fastapi.responses", "serve", "graspkit serve")
     if task.status == DONE and task.result is not None:
         text = task.result
         name = task.source.get("name")
@@ -321,7 +322,7 @@ def answer(task: Task) -> Response:
             doc = json.loads(text)
             doc["mesh"]["path"] = name
             text = json.dumps(doc)
-        return Response(text, media_type="application/json")
+        return responses.Response(text, media_type="application/json")
     source, problem = task.error or ("request", "failed")
     return error_response(task.status_code, source, problem)
 
@@ -344,8 +345,12 @@ REQUEST_BODY = {
 }  # fmt: skip
 
 
-def create_app(config: Config) -> FastAPI:
+def create_app(config: Config) -> "FastAPI":
     """The FastAPI application; its lifespan starts the warm pool and stops it (cancelling) at shutdown."""
+    extras.require("fastapi", "serve", "graspkit serve")
+    from fastapi import APIRouter, Depends, FastAPI, Request
+    from fastapi.responses import Response
+
     from graspkit import __version__
 
     state: dict[str, Service] = {}

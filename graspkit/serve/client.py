@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
+from graspkit import extras
 from graspkit.errors import GraspkitError
-from graspkit.extras import require
 from graspkit.result import Result
 
 #: job states after which a job changes no more
@@ -35,7 +35,7 @@ class Client:
     """
 
     def __init__(self, url: str, token: str | None = None, timeout: float | None = None) -> None:
-        httpx = require("httpx", "serve", "graspkit.Client")
+        httpx = extras.require("httpx", "serve", "graspkit.Client")
         self.url = url.rstrip("/")
         headers = {} if token is None else {"Authorization": f"Bearer {token}"}
         self._http = httpx.Client(base_url=self.url, headers=headers, timeout=timeout)
