@@ -64,8 +64,8 @@ def serve_command(
 ) -> None:
     """Serve grasp synthesis over HTTP/JSON with warm worker processes (see docs/serve.md).
 
-    Prints one line with the URL once every worker is warm; SIGTERM or Ctrl-C stops it,
-    cancelling searches that still run, with exit code 0.
+    Prints one line with the URL once every worker is warm. SIGTERM or Ctrl-C stops it with exit
+    code 0: a request still searching gets up to 10 s to finish, then it and every job are cancelled.
     """
     try:
         from graspkit import extras
