@@ -200,6 +200,11 @@ def test_job_polled_to_done(client: graspkit.Client, local: graspkit.Result) -> 
 def test_job_cancelled_frees_its_worker(client: graspkit.Client, http) -> None:
     job = client.submit("bean.off", **LONG)
     busy = wait_busy(http)
+    end = time.monotonic() + 120
+    while (progress := client.job(job)["progress"])["runs_done"] < 1:  # progress is reported while it runs
+        assert time.monotonic() < end
+        time.sleep(0.1)
+    assert progress["runs_total"] == LONG["restarts"] and progress["best_q"] > 0
     state = client.cancel(job)
     assert state["status"] == "cancelled"
     with pytest.raises(graspkit.GraspkitError, match="cancelled"):
@@ -230,6 +235,35 @@ def test_killed_worker_fails_only_its_request(client: graspkit.Client, http, loc
     wait_workers(http, 2)
     health = http.get("/v1/health").json()
     assert health["replaced"] == replaced + 1 and pid not in [w["pid"] for w in health["workers"]]
+
+
+@pytest.mark.slow
+def test_a_client_that_disconnects_cancels_its_search(server: str, http) -> None:
+    wait_workers(http, 2)
+    replaced = http.get("/v1/health").json()["replaced"]
+    with httpx.Client(base_url=server, headers={"Authorization": f"Bearer {TOKEN}"}, timeout=3) as impatient:
+        with pytest.raises(httpx.ReadTimeout):
+            impatient.post("/v1/grasps", json={"mesh": {"path": "bean.off"}, "settings": LONG})
+    end = time.monotonic() + 30
+    while http.get("/v1/health").json()["replaced"] == replaced:  # its worker was stopped, not left searching
+        assert time.monotonic() < end, "the search went on after its client left"
+        time.sleep(0.2)
+    wait_workers(http, 2)
+
+
+def test_memory_cache_is_least_recently_used_within_its_bytes() -> None:
+    from graspkit.serve.worker import Entry, MeshCache, nbytes
+
+    assert nbytes([np.zeros(10)], {"a": np.zeros((2, 5), dtype=np.float32)}) == 80 + 40
+    cache = MeshCache(limit=250)
+    for key in "abc":
+        cache.put((key,), Entry(key, None, None, None, nbytes=100))
+    assert list(cache.entries) == [("b",), ("c",)]  # a out: 300 bytes do not fit in 250
+    assert cache.get(("b",)) is not None
+    cache.put(("d",), Entry("d", None, None, None, nbytes=100))
+    assert list(cache.entries) == [("b",), ("d",)]  # c was the least recently used
+    cache.put(("e",), Entry("e", None, None, None, nbytes=1000))
+    assert list(cache.entries) == [("e",)]  # one entry over the limit is kept alone
 
 
 # --------------------------------------------------------------------------- hostile payloads
@@ -293,9 +327,14 @@ def test_malformed_and_wrong_types(http) -> None:
     assert r.status_code == 422 and r.json()["error"].startswith("workers: ")
 
 
-def test_bad_mesh_is_400_with_the_cli_reason(http, client: graspkit.Client) -> None:
-    r = http.post("/v1/grasps", files={"file": ("bad.off", b"OFF\n3 1 0\n0 0 0\n1 0 0\n")})
+def test_bad_mesh_is_400_with_the_cli_reason(http, client: graspkit.Client, tmp_path: Path) -> None:
+    bad = tmp_path / "bad.off"
+    bad.write_bytes(b"OFF\n3 1 0\n0 0 0\n1 0 0\n")
+    with pytest.raises(graspkit.GraspkitError) as cli:
+        graspkit.load(str(bad))
+    r = http.post("/v1/grasps", files={"file": ("bad.off", bad.read_bytes())})
     assert r.status_code == 400, r.text
+    assert r.json()["error"] == str(cli.value).replace(str(bad), "bad.off")  # the CLI's reason, the upload's name
     with pytest.raises(graspkit.GraspkitError) as served:
         client.synthesize(("not", "arrays"))
     assert "mesh.vertices" in str(served.value)

@@ -318,12 +318,15 @@ def answer(task: Task) -> "Response":
     if task.status == DONE and task.result is not None:
         text = task.result
         name = task.source.get("name")
-        if name is not None and "vertices" not in task.source:  # an upload: its file name, not the temporary path
+        if name is not None and "path" in task.source:  # an upload: its file name, not the temporary path
             doc = json.loads(text)
             doc["mesh"]["path"] = name
             text = json.dumps(doc)
         return responses.Response(text, media_type="application/json")
     source, problem = task.error or ("request", "failed")
+    name = task.source.get("name")
+    if name is not None and "path" in task.source:  # an upload's errors name its file, not the temporary copy
+        source, problem = source.replace(task.source["path"], name), problem.replace(task.source["path"], name)
     return error_response(task.status_code, source, problem)
 
 
