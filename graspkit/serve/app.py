@@ -3,7 +3,8 @@
 Requests and answers are JSON (the answer to a search is the `graspkit.result/1` document); an
 error is ``{"error": "source: problem", "source": ..., "problem": ...}``, the same line the CLI
 prints, with 400 (bad mesh), 401 (token), 403 (path outside --mesh-root), 404, 413 (too large),
-422 (bad settings or body), 499 (cancelled), 500 (a worker died) or 504 (over --timeout).
+422 (bad settings or body), 499 (cancelled), 500 (a worker died), 503 (shutting down) or 504
+(over --timeout).
 """
 
 import asyncio
@@ -250,7 +251,7 @@ async def parse_task(service: Service, request: "Request") -> Task:
     if "path" in mesh:
         path = mesh_path(mesh["path"], service.config.mesh_roots)
         loop = asyncio.get_running_loop()
-        digest = await loop.run_in_executor(service.executor, file_hash, path)
+        digest = await loop.run_in_executor(None, file_hash, path)  # not behind searches waiting for a worker
         source: dict[str, Any] = {"path": path, "hash": digest}
     else:
         name = mesh.get("name", "<arrays>")
@@ -449,7 +450,7 @@ def create_app(config: Config) -> "FastAPI":
         task = service().job(job_id)
         if not task.finished.is_set():
             task.cancel_requested = True
-            await asyncio.get_running_loop().run_in_executor(service().executor, task.finished.wait, 30)
+            await asyncio.get_running_loop().run_in_executor(None, task.finished.wait, 30)
         return task.state()
 
     app.include_router(v1)

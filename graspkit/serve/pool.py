@@ -8,7 +8,6 @@ killed; a worker that dies fails only its task. Either way a fresh worker takes 
 
 from __future__ import annotations
 
-import itertools
 import multiprocessing as mp
 import threading
 import time
@@ -57,6 +56,10 @@ class Task:
         if self.error is not None:
             out.update(error=f"{self.error[0]}: {self.error[1]}", source=self.error[0], problem=self.error[1])
         return out
+
+
+class NoWorkers(Exception):
+    """Every worker is gone and none is starting: a task cannot run."""
 
 
 class Worker:
@@ -108,7 +111,7 @@ class Pool:
         self.cond = threading.Condition()
         self.closing = False
         self.replaced = 0
-        self._ids = itertools.count()
+        self.starting = 0  # replacements warming up
 
     def start(self) -> None:
         """Start and warm every worker (in parallel); RuntimeError if one cannot start."""
@@ -135,6 +138,8 @@ class Pool:
             while True:
                 if self.closing or task.cancel_requested:
                     return None
+                if not self.workers and not self.starting:
+                    raise NoWorkers
                 free = [w for w in self.workers if not w.busy]
                 if free:
                     chosen = next((w for w in free if digest in w.recent), free[0])
@@ -149,21 +154,30 @@ class Pool:
 
     def _replace(self, worker: Worker) -> None:
         """Kill `worker` and start a fresh one in its place (in the background; it joins when warm)."""
-        with self.cond:
+        with self.cond:  # one step, so that no task sees the pool empty with nothing starting
             if worker in self.workers:
                 self.workers.remove(worker)
+            self.replaced += 1
+            if not self.closing:
+                self.starting += 1
         worker.kill()
-        self.replaced += 1
         if self.closing:
             return
 
         def start() -> None:
+            fresh = None
             try:
                 fresh = Worker(self.ctx, self.cache_bytes)
                 fresh.wait_ready(self.start_timeout)
             except Exception:
+                if fresh is not None:
+                    fresh.kill()
+                with self.cond:
+                    self.starting -= 1
+                    self.cond.notify_all()
                 return
             with self.cond:
+                self.starting -= 1
                 if self.closing:
                     fresh.kill()
                     return
@@ -175,7 +189,11 @@ class Pool:
     def run(self, task: Task) -> None:
         """Search `task` in a worker until it is done, failed, over its time limit or cancelled."""
         try:
-            worker = self._acquire(task)
+            try:
+                worker = self._acquire(task)
+            except NoWorkers:
+                task.fail(FAILED, 503, "service", "no worker process is running: replacements failed to start")
+                return
             if worker is None:
                 task.fail(CANCELLED, 499, "request", "cancelled before it started")
                 return
@@ -196,8 +214,10 @@ class Pool:
             return
         while True:
             if task.cancel_requested or self.closing:
-                why = "the service is shutting down" if self.closing else "by the client"
-                task.fail(CANCELLED, 499, "request", f"cancelled {why}")
+                if self.closing:
+                    task.fail(CANCELLED, 503, "request", "cancelled: the service is shutting down")
+                else:
+                    task.fail(CANCELLED, 499, "request", "cancelled by the client")
                 self._replace(worker)
                 return
             if deadline is not None and time.monotonic() > deadline:
@@ -213,7 +233,7 @@ class Pool:
                 message = worker.conn.recv()
             except (EOFError, OSError):
                 if self.closing:
-                    task.fail(CANCELLED, 499, "request", "cancelled: the service is shutting down")
+                    task.fail(CANCELLED, 503, "request", "cancelled: the service is shutting down")
                     return
                 worker.process.join(1)
                 code = worker.process.exitcode
