@@ -442,7 +442,7 @@ def create_app(config: Config) -> "FastAPI":
         task = service().job(job_id)
         state_doc = json.dumps(task.state())
         if task.status == DONE and task.result is not None:
-            state_doc = state_doc[:-1] + ', "result": ' + answer(task).body.decode() + "}"
+            state_doc = state_doc[:-1] + ', "result": ' + bytes(answer(task).body).decode() + "}"
         return Response(state_doc, media_type="application/json")
 
     @v1.delete("/jobs/{job_id}", summary="Cancel a job (its worker is freed)")

@@ -112,6 +112,7 @@ def search(cache: MeshCache, source: dict[str, Any], settings: Settings, progres
         timings.update(collision_s=0.0, collision_cache="memory")
     elif s.fingertip:
         feas = api.fingertip_masks(path, model, hierarchy, s, entry.cache_key)
+        assert feas is not None  # the fingertip model is on
         timings.update(collision_s=float(sum(feas.seconds)), collision_cache="hit" if feas.cached else "computed")
     entry.feas[finger_key] = feas
     if s.cache:
