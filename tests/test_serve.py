@@ -323,6 +323,12 @@ def test_malformed_and_wrong_types(http) -> None:
     assert r.status_code == 422 and r.json()["error"].startswith("mesh.faces: ")
     r = http.post("/v1/grasps", json={"mesh": "bean.off"})
     assert r.status_code == 422 and r.json()["error"].startswith("mesh: ")
+    r = http.post("/v1/grasps", json={"mesh": {"path": "bean.off"}, "settings": {"quality": "no-such-metric"}})
+    assert r.status_code == 422 and "no-such-metric" in r.json()["error"]
+    r = http.post("/v1/grasps", json={"mesh": {"path": "bean.off"}, "settings": {"options": {"quality": {"nope": 1}}}})
+    assert r.status_code == 422 and "nope" in r.json()["error"]
+    r = http.get("/v1/grasps")
+    assert r.status_code == 405 and r.json()["error"] == "GET /v1/grasps: Method Not Allowed"
     r = http.post("/v1/grasps", json={"mesh": {"path": "bean.off"}, "settings": {"workers": 4}})
     assert r.status_code == 422 and r.json()["error"].startswith("workers: ")
 

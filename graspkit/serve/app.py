@@ -135,8 +135,10 @@ def request_settings(given: Any) -> dict[str, Any]:
     for name in SERVICE_SETTINGS:
         if name in given:
             raise HTTPProblem(422, name, "set by the service (graspkit serve --workers): each search runs in one worker")
+    from graspkit import api
+
     try:
-        Settings.of(given).check()
+        api.strategies(Settings.of(given).check())  # strategy names and their options too, before a worker is busy
     except GraspkitError as exc:
         raise HTTPProblem(422, exc.source, exc.problem) from None
     except TypeError as exc:
@@ -354,6 +356,7 @@ def create_app(config: Config) -> "FastAPI":
     extras.require("fastapi", "serve", "graspkit serve")
     from fastapi import APIRouter, Depends, FastAPI, Request
     from fastapi.responses import Response
+    from starlette.exceptions import HTTPException as StarletteHTTPException
 
     from graspkit import __version__
 
@@ -394,6 +397,10 @@ def create_app(config: Config) -> "FastAPI":
     @app.exception_handler(HTTPProblem)
     async def on_problem(request: Request, exc: HTTPProblem) -> Response:
         return error_response(exc.code, exc.source, exc.problem)
+
+    @app.exception_handler(StarletteHTTPException)
+    async def on_http(request: Request, exc: StarletteHTTPException) -> Response:  # unknown route, wrong method
+        return error_response(exc.status_code, f"{request.method} {request.url.path}", str(exc.detail))
 
     @v1.get("/health", summary="Liveness, the worker processes and the jobs")
     async def health() -> dict[str, Any]:
