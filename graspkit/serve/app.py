@@ -367,6 +367,7 @@ def create_app(config: Config) -> "FastAPI":
         pool = Pool(config.workers, config.cache_bytes // max(1, config.workers))
         loop = asyncio.get_running_loop()
         await loop.run_in_executor(None, pool.start)
+        await loop.run_in_executor(None, request_settings, {})  # the strategies' modules, imported before a request
         with tempfile.TemporaryDirectory(prefix="graspkit-serve-") as uploads:
             executor = ThreadPoolExecutor(max_workers=64, thread_name_prefix="graspkit-serve")
             state["service"] = Service(config, pool, executor, Path(uploads))
