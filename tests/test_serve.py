@@ -369,7 +369,7 @@ def test_non_loopback_host_needs_a_token() -> None:
 
 @pytest.mark.slow
 def test_timeout_then_sigterm_exits_0() -> None:
-    proc, url = start("--workers", "1", "--timeout", "2", "--mesh-root", str(REPO / "meshes"))
+    proc, url = start("--workers", "1", "--timeout", "4", "--grace", "0.5", "--mesh-root", str(REPO / "meshes"))
     try:
         with httpx.Client(base_url=url, timeout=120) as http:
             first = http.get("/v1/health").json()["workers"][0]["pid"]
@@ -379,10 +379,16 @@ def test_timeout_then_sigterm_exits_0() -> None:
             assert time.monotonic() - t0 < 30
             wait_workers(http, 1)
             assert http.get("/v1/health").json()["workers"][0]["pid"] != first  # recycled
-            job = http.post("/v1/jobs", json={"mesh": {"path": "bean.off"}, "settings": LONG}).json()["id"]
+            answer: dict[str, httpx.Response] = {}
+            t = threading.Thread(target=lambda: answer.setdefault("r", http.post("/v1/grasps", json={
+                "mesh": {"path": "bean.off"}, "settings": LONG})))  # fmt: skip
+            t.start()
             pid = wait_busy(http)[0]
-            assert http.get(f"/v1/jobs/{job}").json()["status"] == "running"
-        proc.send_signal(signal.SIGTERM)
+            job = http.post("/v1/jobs", json={"mesh": {"path": "bean.off"}, "settings": LONG}).json()["id"]
+            assert http.get(f"/v1/jobs/{job}").json()["status"] == "queued"  # the one worker is busy
+            proc.send_signal(signal.SIGTERM)
+            t.join(60)  # the running search gets its grace period, then its request is answered (before --timeout)
+            assert answer["r"].status_code == 503 and "shutting down" in answer["r"].json()["error"]
         assert proc.wait(60) == 0
         time.sleep(0.5)
         with pytest.raises(ProcessLookupError):

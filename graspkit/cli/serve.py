@@ -7,7 +7,7 @@ import os
 import signal
 import socket
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -26,6 +26,9 @@ TokenFile = Annotated[
 ]
 MaxUpload = Annotated[float, typer.Option("--max-upload-mb", min=0.001, help="Largest request body (upload, arrays), MB.")]
 CacheMb = Annotated[float, typer.Option("--cache-mb", min=0, help="Memory for prepared meshes, MB, shared by the workers.")]
+Grace = Annotated[
+    float, typer.Option("--grace", min=0, help="Seconds a search running at SIGTERM may take to finish (then 503).")
+]
 Timeout = Annotated[
     float | None, typer.Option("--timeout", min=0.001, help="Seconds a search may take before it is stopped (504).")
 ]
@@ -61,17 +64,20 @@ def serve_command(
     max_upload_mb: MaxUpload = 64.0,
     cache_mb: CacheMb = 512.0,
     timeout: Timeout = None,
+    grace: Grace = 10.0,
 ) -> None:
     """Serve grasp synthesis over HTTP/JSON with warm worker processes (see docs/serve.md).
 
     Prints one line with the URL once every worker is warm. SIGTERM or Ctrl-C stops it with exit
-    code 0: a request still searching gets up to 10 s to finish, then it and every job are cancelled.
+    code 0: a search still running gets --grace seconds to finish, then it is cancelled (503), as are
+    the queued ones at once.
     """
     try:
         from graspkit import extras
 
         uvicorn = extras.require("uvicorn", "serve", "graspkit serve")
         from graspkit.serve.app import Config, create_app
+        from graspkit.serve.pool import Pool
 
         if not loopback(host) and token_file is None:
             raise GraspkitError("--host", f"{host} is not a loopback address: give --token-file so requests need a token")
@@ -103,13 +109,29 @@ def serve_command(
 
     config = Config(workers=n, mesh_roots=tuple(roots), token=token, max_upload=int(max_upload_mb * (1 << 20)),
                     cache_bytes=int(cache_mb * (1 << 20)), timeout=timeout, ready=ready)  # fmt: skip
-    server = uvicorn.Server(uvicorn.Config(create_app(config), log_level="warning", timeout_graceful_shutdown=10,
-                                           lifespan="on"))  # fmt: skip
+    pool = Pool(n, config.cache_bytes // n)
+    try:
+        pool.start()
+    except RuntimeError as exc:
+        sock.close()
+        fail(f"graspkit serve: the worker processes did not start: {exc}", 1)
+
+    class Server(uvicorn.Server):  # type: ignore[misc,name-defined]
+        """uvicorn's server; a stop signal also starts the pool's grace period, so that a search
+        still running after `grace` seconds is cancelled and its request answered (503)."""
+
+        def handle_exit(self, sig: int, frame: Any) -> None:
+            pool.stop(grace)
+            super().handle_exit(sig, frame)
+
+    server = Server(uvicorn.Config(create_app(config, pool), log_level="warning", lifespan="on",
+                                   timeout_graceful_shutdown=int(grace) + 5))  # fmt: skip
     # uvicorn re-raises the signal that stopped it once it has shut down; a stop asked for is a clean exit
     stopped = {sig: signal.signal(sig, lambda *_: None) for sig in (signal.SIGTERM, signal.SIGINT)}
     try:
         server.run(sockets=[sock])
     finally:
+        pool.close()
         sock.close()
         for sig, handler in stopped.items():
             signal.signal(sig, handler)

@@ -351,8 +351,8 @@ REQUEST_BODY = {
 }  # fmt: skip
 
 
-def create_app(config: Config) -> "FastAPI":
-    """The FastAPI application; its lifespan starts the warm pool and stops it (cancelling) at shutdown."""
+def create_app(config: Config, pool: Pool) -> "FastAPI":
+    """The FastAPI application over a started `pool`, which its lifespan closes at shutdown."""
     extras.require("fastapi", "serve", "graspkit serve")
     from fastapi import APIRouter, Depends, FastAPI, Request
     from fastapi.responses import Response
@@ -364,9 +364,7 @@ def create_app(config: Config) -> "FastAPI":
 
     @contextlib.asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        pool = Pool(config.workers, config.cache_bytes // max(1, config.workers))
         loop = asyncio.get_running_loop()
-        await loop.run_in_executor(None, pool.start)
         await loop.run_in_executor(None, request_settings, {})  # the strategies' modules, imported before a request
         with tempfile.TemporaryDirectory(prefix="graspkit-serve-") as uploads:
             executor = ThreadPoolExecutor(max_workers=64, thread_name_prefix="graspkit-serve")

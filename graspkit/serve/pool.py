@@ -110,6 +110,7 @@ class Pool:
         self.workers: list[Worker] = []
         self.cond = threading.Condition()
         self.closing = False
+        self.stop_at: float | None = None  # set by `stop`: searches still running then are cancelled
         self.replaced = 0
         self.starting = 0  # replacements warming up
 
@@ -131,12 +132,25 @@ class Pool:
         with self.cond:
             return [{"pid": w.pid, "busy": w.busy, "meshes": len(w.recent)} for w in self.workers]
 
+    @property
+    def stopping(self) -> bool:
+        """Whether the pool is shutting down: no search starts any more."""
+        return self.closing or self.stop_at is not None
+
+    def stop(self, grace: float) -> None:
+        """Begin a shutdown: queued tasks are cancelled now, running ones after `grace` seconds.
+
+        Safe to call from a signal handler (it only sets a time the tasks' threads look at).
+        """
+        if self.stop_at is None:
+            self.stop_at = time.monotonic() + grace
+
     def _acquire(self, task: Task) -> Worker | None:
         """A free worker for `task` (one that knows its mesh first); None if it was cancelled first."""
         digest = task.source["hash"]
         with self.cond:
             while True:
-                if self.closing or task.cancel_requested:
+                if self.stopping or task.cancel_requested:
                     return None
                 if not self.workers and not self.starting:
                     raise NoWorkers
@@ -158,10 +172,10 @@ class Pool:
             if worker in self.workers:
                 self.workers.remove(worker)
             self.replaced += 1
-            if not self.closing:
+            if not self.stopping:
                 self.starting += 1
         worker.kill()
-        if self.closing:
+        if self.stopping:
             return
 
         def start() -> None:
@@ -195,7 +209,10 @@ class Pool:
                 task.fail(FAILED, 503, "service", "no worker process is running: replacements failed to start")
                 return
             if worker is None:
-                task.fail(CANCELLED, 499, "request", "cancelled before it started")
+                if self.stopping:
+                    task.fail(CANCELLED, 503, "request", "cancelled: the service is shutting down")
+                else:
+                    task.fail(CANCELLED, 499, "request", "cancelled by the client before it started")
                 return
             task.status, task.worker_pid = RUNNING, worker.pid
             self._search(worker, task)
@@ -213,8 +230,9 @@ class Pool:
             self._replace(worker)
             return
         while True:
-            if task.cancel_requested or self.closing:
-                if self.closing:
+            over = self.stop_at is not None and time.monotonic() > self.stop_at
+            if task.cancel_requested or self.closing or over:
+                if self.closing or over:
                     task.fail(CANCELLED, 503, "request", "cancelled: the service is shutting down")
                 else:
                     task.fail(CANCELLED, 499, "request", "cancelled by the client")
