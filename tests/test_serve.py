@@ -153,6 +153,11 @@ def test_arrays_match_the_library(client: graspkit.Client) -> None:
     served = client.synthesize((vertices, faces), seed=2, fingertip=False, restarts=2)
     same_grasp(served, graspkit.synthesize((vertices, faces), seed=2, fingertip=False, restarts=2))
     assert served.doc["mesh"]["path"] == "<arrays>"
+    mesh = graspkit.load((vertices * 3.0 + 1.0, faces))  # normalised; the client sends it in its input frame
+    again = client.synthesize(mesh, seed=2, fingertip=False, restarts=2)
+    local = graspkit.synthesize(mesh, seed=2, fingertip=False, restarts=2)
+    assert again.grasp.quality == pytest.approx(local.grasp.quality, rel=1e-12)  # faces index each input's own list
+    assert np.allclose(np.sort(again.grasp.points_input, axis=0), np.sort(local.grasp.points_input, axis=0))
 
 
 @pytest.mark.slow

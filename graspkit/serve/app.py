@@ -237,8 +237,8 @@ async def parse_task(service: Service, request: "Request") -> Task:
     ctype = request.headers.get("content-type", "")
     if ctype.startswith("multipart/form-data"):
         return await upload_task(service, request, body)
-    try:
-        data = json.loads(body)
+    try:  # a large body (arrays) is decoded off the event loop, which keeps answering meanwhile
+        data = json.loads(body) if len(body) < 1 << 20 else await asyncio.to_thread(json.loads, body)
     except (ValueError, UnicodeDecodeError) as exc:
         raise HTTPProblem(400, "body", f"not valid JSON: {exc}") from None
     if not isinstance(data, dict):
@@ -259,7 +259,7 @@ async def parse_task(service: Service, request: "Request") -> Task:
         name = mesh.get("name", "<arrays>")
         if not isinstance(name, str):
             raise HTTPProblem(422, "mesh.name", "must be text")
-        vertices, faces = mesh_arrays(mesh)
+        vertices, faces = mesh_arrays(mesh) if len(body) < 1 << 20 else await asyncio.to_thread(mesh_arrays, mesh)
         digest = hashlib.sha256(b"arrays" + vertices.tobytes() + faces.tobytes()).hexdigest()
         source = {"vertices": vertices, "faces": faces, "name": name, "hash": digest}
     return Task(source, settings, service.config.timeout)

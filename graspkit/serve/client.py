@@ -84,6 +84,13 @@ class Client:
             return {"files": {"file": (path.name, data)}, "data": {"settings": json.dumps(settings)}}
         if upload:
             raise GraspkitError("upload", "only a mesh file can be uploaded; arrays are sent as JSON")
+        if hasattr(mesh, "vertices") and hasattr(mesh, "faces"):  # a trimesh.Trimesh, a graspkit Mesh
+            from graspkit.mesh import Mesh
+
+            if isinstance(mesh, Mesh):  # normalised: sent back in its input frame, as its file had it
+                mesh = (mesh.vertices * mesh.scale + mesh.centroid, mesh.faces)
+            else:
+                mesh = (mesh.vertices, mesh.faces)
         if isinstance(mesh, tuple | list) and len(mesh) == 2:
             vertices, faces = (np.asarray(a) for a in mesh)
             body = {"vertices": vertices.tolist(), "faces": faces.tolist()}
@@ -94,7 +101,8 @@ class Client:
 
     def synthesize(self, mesh: Any, *, upload: bool = False, **settings: Any) -> Result:
         """The `Result` of a search on `mesh` (a path on the server under its --mesh-root, a local
-        file with ``upload=True``, or ``(vertices, faces)``) with `settings` (Settings fields)."""
+        file with ``upload=True``, ``(vertices, faces)`` or an object with ``vertices`` and
+        ``faces``: a ``trimesh.Trimesh``, a `graspkit.Mesh`) with `settings` (Settings fields)."""
         return Result(self._call("POST", "/v1/grasps", **self._request(mesh, upload, settings)))
 
     def submit(self, mesh: Any, *, upload: bool = False, **settings: Any) -> str:
