@@ -11,9 +11,11 @@ from graspkit.batching.command import batch_command
 from graspkit.cli import certify as _certify  # noqa: F401 (registers `graspkit certify`)
 from graspkit.cli import commands
 from graspkit.cli.app import app, interrupted, main
+from graspkit.cli.serve import serve_command
 from graspkit.cli.warm import warm_command
 
 app.command("batch")(batch_command)
+app.command("serve")(serve_command)
 app.command("warm")(warm_command)
 
 __all__ = ["app", "commands", "interrupted", "main"]
