@@ -1,7 +1,8 @@
 """A custom quality metric passed to `graspkit.synthesize` as an object (no package, no entry point).
 
 `EndL1` is graspkit's L1 quality weighted towards contacts near one end of the object, the +x end
-of the bean's long axis (a toy preference, e.g. for grasping a tool by its handle). It delegates to `graspkit.quality.L1` and keeps the fast path:
+of the bean's long axis seen from its centre of mass (a toy preference, e.g. for grasping a tool
+by its handle; measured from the centre, so moving the object moves the preference with it). It delegates to `graspkit.quality.L1` and keeps the fast path:
 `for_level` returns an evaluator whose bounds stay upper bounds (weights are <= 1 and Q >= 0), so
 the search still prunes. The conformance checks of `graspkit.testing` run first.
 
@@ -22,9 +23,10 @@ from graspkit.testing import check_plugin
 MESH = Path(__file__).resolve().parent.parent / "meshes" / "bean.off"
 
 
-def weight(points: np.ndarray) -> np.ndarray:
-    """Per contact: 1 at the +x end of the object (x = 1), falling linearly to 0.2 at the -x end; (..., 3) -> (...)."""
-    return 0.6 + 0.4 * np.clip(points[..., 0], -1.0, 1.0)
+def weight(arms: np.ndarray) -> np.ndarray:
+    """Per contact, from its arm p - c: 1 at the +x end (x = 1 from the centre), falling linearly to
+    0.2 at the -x end; (..., 3) -> (...)."""
+    return 0.6 + 0.4 * np.clip(arms[..., 0], -1.0, 1.0)
 
 
 class EndL1:
@@ -37,10 +39,10 @@ class EndL1:
 
     def __call__(self, points: np.ndarray, normals: np.ndarray, center: np.ndarray) -> np.ndarray:
         """(B, m, 3), (B, m, 3), (3,) -> (B,)."""
-        return self.l1(points, normals, center) * weight(points).mean(axis=1)
+        return self.l1(points, normals, center) * weight(points - center).mean(axis=1)
 
     def for_level(self, midpoints: np.ndarray, normals: np.ndarray, center: np.ndarray) -> EndL1Level:
-        return EndL1Level(self.l1.for_level(midpoints, normals, center), weight(midpoints))
+        return EndL1Level(self.l1.for_level(midpoints, normals, center), weight(midpoints - center))
 
 
 class EndL1Level:

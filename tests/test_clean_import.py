@@ -80,7 +80,7 @@ def fingerprint():
 WITH_GRASPKIT = r"""
 import io, contextlib
 import graspkit
-result = graspkit.synthesize(%(bean)r, seed=0, restarts=1, workers=1)
+result = graspkit.synthesize(%(bean)r, seed=0, restarts=1, workers=1, cache=False)  # builds: Open3D is used
 assert result.grasp is not None
 import graspkit.batching
 import graspkit.cli
