@@ -195,6 +195,16 @@ def wrench_set_quality(wrenches: np.ndarray) -> np.ndarray:
 _THREADS = min(2, os.cpu_count() or 1)
 
 
+def limit_hull_threads(n: int) -> None:
+    """Compute Qhull's hulls on at most `n` threads in this process (default: 2, or the cores).
+
+    A process that shares the cores with others of its kind (one search per core: the forked
+    restarts, batch's searches, the service's workers) should use 1, so that the processes, not
+    threads inside each, take the cores."""
+    global _THREADS
+    _THREADS = max(1, min(int(n), os.cpu_count() or 1))
+
+
 def l1_quality(
     points: np.ndarray,
     normals: np.ndarray,

@@ -38,13 +38,16 @@ def run_one(problem: Problem, start: np.ndarray, seed: int = 0, beam: int | None
 
 
 def single_threaded(open3d: bool = False) -> None:
-    """Limit this process's native thread pools to one thread: BLAS and OpenMP (threadpoolctl)
-    and, with `open3d`, Open3D's TBB (its raycasting distances). With one process per core,
+    """Limit this process's thread pools to one thread: BLAS and OpenMP (threadpoolctl), graspkit's
+    hull threads (`quality.limit_hull_threads`) and, with `open3d`, Open3D's TBB (its raycasting distances). With one process per core,
     threads on top only fight over the cores (this machine lost up to a fifth of its speed-up)
     and make one process look faster than it is. The limits hold for libraries already loaded."""
     from threadpoolctl import threadpool_limits
 
+    from graspkit.quality import limit_hull_threads
+
     threadpool_limits(1)
+    limit_hull_threads(1)
     if open3d:
         from graspkit._open3d import import_open3d
 

@@ -31,6 +31,7 @@ OPTS = {"levels": 2, "fingertip": False}  # small hierarchies, no fingertip chec
 CLI_OPTS = ["--levels", "2", "--no-collision"]
 GOOD = {"bean": shapes.bean(2), "sphere": shapes.icosphere(2), "box": shapes.box(divisions=3), "bean3": shapes.bean(3),
         "sphere3": shapes.icosphere(3), "longbox": shapes.box((2.0, 1.0, 0.6), divisions=4)}  # fmt: skip
+SPHERES = ("sphere", "sphere3")  # no force-closed grasp within r = 0.5 on a sphere: status no-grasp
 TIMEOUT = 20.0  # the slow mesh's 100000 restarts take far longer; every good mesh far less
 
 
@@ -105,7 +106,7 @@ def test_batch_isolates_failures_survives_a_killed_worker_and_resumes(dataset, c
         res = Result.from_json(out / "results" / f"{row['name']}.json")  # complete and checked
         # ok exactly when the best grasp is force-closed and reachable (a sphere has no grasp within r = 0.5)
         assert row["status"] == ("ok" if res.grasp.force_closed and res.grasp.reachable else "no-grasp"), row
-        assert (row["status"] == "ok") == (name not in ("sphere", "sphere3")), row
+        assert (row["status"] == "ok") == (name not in SPHERES), row
         assert res.doc["batch"]["content_hash"] == store.content_hash(row["path"])
         assert res.grasp.quality == pytest.approx(row["Q"])
     assert got["bad"]["status"] == "failed" and "bad.off" in got["bad"]["error"] and "OFF" in got["bad"]["error"]
@@ -139,8 +140,9 @@ def test_batch_isolates_failures_survives_a_killed_worker_and_resumes(dataset, c
     for name in ("bean", "sphere3"):
         path = got[name]["path"]
         target = tmp_path / f"{name}-run.json"
-        subprocess.run([sys.executable, "-m", "graspkit", "run", path, *CLI_OPTS, "-q", "--json", str(target)],
-                       check=True, env=env())  # fmt: skip
+        ran_cli = subprocess.run([sys.executable, "-m", "graspkit", "run", path, *CLI_OPTS, "-q", "--json", str(target)],
+                                 env=env())  # fmt: skip
+        assert ran_cli.returncode == (3 if name in SPHERES else 0)  # 3: a result, but no grasp within reach
         ran = json.loads(target.read_text())["grasp"]
         batch_doc = json.loads((out / "results" / f"{got[name]['name']}.json").read_text())
         assert batch_doc["grasp"]["faces"] == ran["faces"]
@@ -247,7 +249,7 @@ def test_dataframe_and_parquet_summary(dataset, client, tmp_path):
     assert all(r["reused"] for r in rows)
     assert df["name"].tolist() == [r["name"] for r in rows]
     assert df["status"].tolist() == [r["status"] for r in rows]
-    assert sorted(df["status"]) == ["failed", *["ok"] * len(GOOD)]
+    assert sorted(df["status"]) == ["failed", *["no-grasp"] * len(SPHERES), *["ok"] * (len(GOOD) - len(SPHERES))]
     ok = df[df["status"] == "ok"]
     assert ok["Q"].tolist() == [r["Q"] for r in rows if r["status"] == "ok"]
     assert pd.isna(df.loc[df["status"] == "failed", "Q"]).all()
@@ -261,8 +263,8 @@ def test_dataframe_and_parquet_summary(dataset, client, tmp_path):
     for p, c, r in zip(parquet, text, rows, strict=True):
         assert p["status"] == c["status"] == r["status"] and p["key"] == c["key"] == r["key"]
         assert p["reused"] is True and p["faces"] == r["faces"]
-        if r["status"] == "ok":
-            assert p["Q"] == r["Q"] and float(c["Q"]) == pytest.approx(r["Q"], rel=1e-5)
+        if r["status"] in ("ok", "no-grasp"):  # both have a result: its Q (0 without force closure)
+            assert p["Q"] == r["Q"] and float(c["Q"]) == pytest.approx(r["Q"], rel=1e-5, abs=1e-12)
         else:
             assert p["Q"] is None and c["Q"] == "" and "bad.off" in p["error"]
 
@@ -293,7 +295,7 @@ def test_cli_on_a_dask_scheduler_and_worker_started_by_hand(dataset, tmp_path):
                *CLI_OPTS, "--seed", "1"]  # fmt: skip
         proc = subprocess.run(cmd, capture_output=True, text=True, env=env(), timeout=600)
         assert proc.returncode == 1, proc.stderr  # the bad mesh failed; everything else is ok
-        assert "1 failed" in proc.stderr and f"{len(GOOD)} ok" in proc.stderr
+        assert "1 failed" in proc.stderr and f"{len(SPHERES)} no-grasp, {len(GOOD) - len(SPHERES)} ok" in proc.stderr
         assert "meshes/min" in proc.stderr and "median Q" in proc.stderr
         rows = (out / "summary.csv").read_text().splitlines()
         assert len(rows) == 1 + len(GOOD) + 1
@@ -437,4 +439,4 @@ def test_own_local_cluster_a_worker_dying_every_time_is_a_crashed_row(tmp_path):
     rows = by_name(batch(folder, tmp_path / "out", workers=2, retries=1, init=KillsItsWorkerOn48Faces(),
                                   memory_limit="2GB", **OPTS))  # fmt: skip
     assert rows["poison"]["status"] == "crashed" and "worker died" in rows["poison"]["error"]
-    assert rows["bean"]["status"] == rows["sphere"]["status"] == "ok"
+    assert rows["bean"]["status"] == "ok" and rows["sphere"]["status"] == "no-grasp"  # no grasp within r = 0.5

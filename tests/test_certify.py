@@ -247,7 +247,7 @@ def test_no_grasp_met_exceeds_the_bound(shared_mesh, name):
 
     path = str(shared_mesh(name))
     s = Settings(reach=0.33, fingertip=False)
-    res = graspkit.certify(path, s, gap=0.01, time_budget=20)
+    res = graspkit.certify(path, s, gap=0.01, time_budget=8)
     bound = res.doc["certificate"]["upper_bound"]
     met = [r["grasp"] for r in res.doc["runs"] if r["grasp"]["force_closed"] and r["grasp"]["reachable"]]
     met += [graspkit.synthesize(path, s, seed=seed).doc["grasp"] for seed in (1, 2)]

@@ -92,7 +92,8 @@ def test_dataset_batch(tmp_path):
     with open(out / "batch" / "summary.csv") as f:
         rows = list(csv.DictReader(f))
     assert sorted(Path(r["path"]).name for r in rows) == meshes
-    assert all(r["status"] == "ok" for r in rows)
+    status = {Path(r["path"]).stem: r["status"] for r in rows}
+    assert status == {"bean": "ok", "box": "ok", "icosphere3": "no-grasp"}, status  # a sphere: no grasp within 0.5
     assert f"second run: {len(meshes)} of {len(meshes)} results reused" in stdout
     docs = {Path(r["path"]).stem: result(out / "batch" / "results" / f"{r['name']}.json") for r in rows}
     assert docs["bean"]["grasp"]["force_closed"] and docs["box"]["grasp"]["force_closed"]

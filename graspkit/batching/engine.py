@@ -179,7 +179,7 @@ class Progress:
 
     def update(self, row: dict[str, Any]) -> None:
         self.done += 1
-        self.failed += row.get("status") != store.OK
+        self.failed += row.get("status") not in store.WITH_RESULT  # a no-grasp mesh has its result
         now = time.monotonic()
         if self.tty or now - self._last > 5.0 or self.done == self.total:
             self._last = now

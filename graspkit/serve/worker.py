@@ -160,6 +160,9 @@ def main(conn: Any, cache_bytes: int) -> None:
     or ``("fail", text)`` (anything else).
     """
     try:
+        from graspkit.restarts import single_threaded
+
+        single_threaded(open3d=True)  # the service's parallelism is its workers, one per core
         warm_up()
     except Exception as exc:
         conn.send(("fail", f"warm-up failed: {type(exc).__name__}: {exc}"))
