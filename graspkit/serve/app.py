@@ -231,11 +231,33 @@ async def read_body(request: "Request", limit: int) -> bytes:
     return b"".join(chunks)
 
 
-async def parse_task(service: Service, request: "Request") -> Task:
-    """The `Task` of a grasp request: a JSON body (mesh path or arrays) or a multipart upload."""
+def certify_options(given: Any) -> dict[str, Any]:
+    """The ``certify`` field of a certify request: ``gap`` (0 <= G < 1, default 0.01) and
+    ``time_budget`` (seconds > 0, default none); 422 naming the field otherwise."""
+    if given is None:
+        given = {}
+    if not isinstance(given, dict):
+        raise HTTPProblem(422, "certify", 'must be an object such as {"gap": 0.01, "time_budget": 30}')
+    unknown = sorted(set(given) - {"gap", "time_budget"})
+    if unknown:
+        raise HTTPProblem(422, f"certify.{unknown[0]}", "unknown field; certify takes 'gap' and 'time_budget'")
+    gap = given.get("gap", 0.01)
+    if isinstance(gap, bool) or not isinstance(gap, int | float) or not 0.0 <= gap < 1.0:
+        raise HTTPProblem(422, "certify.gap", f"must be a number in [0, 1), got {gap!r}")
+    budget = given.get("time_budget")
+    if budget is not None and (isinstance(budget, bool) or not isinstance(budget, int | float) or not 0 < budget < 1e9):
+        raise HTTPProblem(422, "certify.time_budget", f"must be a positive number of seconds, got {budget!r}")
+    return {"gap": float(gap), "time_budget": None if budget is None else float(budget)}
+
+
+async def parse_task(service: Service, request: "Request", kind: str = "grasps") -> Task:
+    """The `Task` of a grasp (or certify) request: a JSON body (mesh path or arrays) or, for a
+    grasp request, a multipart upload."""
     body = await read_body(request, service.config.max_upload)
     ctype = request.headers.get("content-type", "")
     if ctype.startswith("multipart/form-data"):
+        if kind != "grasps":
+            raise HTTPProblem(422, "body", "a certify request is JSON: a mesh path or arrays")
         return await upload_task(service, request, body)
     try:  # a large body (arrays) is decoded off the event loop, which keeps answering meanwhile
         data = json.loads(body) if len(body) < 1 << 20 else await asyncio.to_thread(json.loads, body)
@@ -243,10 +265,12 @@ async def parse_task(service: Service, request: "Request") -> Task:
         raise HTTPProblem(400, "body", f"not valid JSON: {exc}") from None
     if not isinstance(data, dict):
         raise HTTPProblem(422, "body", "must be a JSON object with 'mesh' and optional 'settings'")
-    unknown = sorted(set(data) - {"mesh", "settings"})
+    fields = {"mesh", "settings", "certify"} if kind == "certify" else {"mesh", "settings"}
+    unknown = sorted(set(data) - fields)
     if unknown:
-        raise HTTPProblem(422, unknown[0], "unknown field; a request has 'mesh' and 'settings'")
+        raise HTTPProblem(422, unknown[0], f"unknown field; a request has {', '.join(repr(f) for f in sorted(fields))}")
     settings = request_settings(data.get("settings"))
+    options = certify_options(data.get("certify")) if kind == "certify" else {}
     mesh = data.get("mesh")
     if not isinstance(mesh, dict) or not ({"path"} == set(mesh) or {"vertices", "faces"} <= set(mesh)):
         raise HTTPProblem(422, "mesh", 'must be {"path": ...} or {"vertices": [[x, y, z], ...], "faces": [[i, j, k], ...]}')
@@ -262,7 +286,7 @@ async def parse_task(service: Service, request: "Request") -> Task:
         vertices, faces = mesh_arrays(mesh) if len(body) < 1 << 20 else await asyncio.to_thread(mesh_arrays, mesh)
         digest = hashlib.sha256(b"arrays" + vertices.tobytes() + faces.tobytes()).hexdigest()
         source = {"vertices": vertices, "faces": faces, "name": name, "hash": digest}
-    return Task(source, settings, service.config.timeout)
+    return Task(source, settings, service.config.timeout, kind=kind, options=options)
 
 
 async def upload_task(service: Service, request: "Request", body: bytes) -> Task:
@@ -424,6 +448,21 @@ def create_app(config: Config, pool: Pool) -> "FastAPI":
     async def grasps(request: Request) -> Response:
         s = service()
         task = await parse_task(s, request)
+        future = s.submit(task)
+        while not task.finished.is_set():
+            done, _ = await asyncio.wait({future}, timeout=0.25)
+            if not done and await request.is_disconnected():  # nobody waits for it: free the worker
+                task.cancel_requested = True
+                await future
+                break
+        await future
+        return answer(task)
+
+    @v1.post("/certify", summary="A proven upper bound on the best grasp (graspkit.certify)",
+             openapi_extra={"requestBody": REQUEST_BODY})  # fmt: skip
+    async def certify(request: Request) -> Response:
+        s = service()
+        task = await parse_task(s, request, kind="certify")
         future = s.submit(task)
         while not task.finished.is_set():
             done, _ = await asyncio.wait({future}, timeout=0.25)

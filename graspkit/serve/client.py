@@ -105,6 +105,13 @@ class Client:
         ``faces``: a ``trimesh.Trimesh``, a `graspkit.Mesh`) with `settings` (Settings fields)."""
         return Result(self._call("POST", "/v1/grasps", **self._request(mesh, upload, settings)))
 
+    def certify(self, mesh: Any, *, gap: float = 0.01, time_budget: float | None = None, **settings: Any) -> Result:
+        """The `Result` of `graspkit.certify` on `mesh` (a path under the server's --mesh-root, or
+        arrays): ``result.doc["certificate"]`` holds the proven upper bound, the best grasp and the gap."""
+        request = self._request(mesh, False, settings)
+        request["json"]["certify"] = {"gap": gap, "time_budget": time_budget}
+        return Result(self._call("POST", "/v1/certify", **request))
+
     def submit(self, mesh: Any, *, upload: bool = False, **settings: Any) -> str:
         """Start the search as a job; its id at once (follow it with `job`, `wait`, `cancel`)."""
         return str(self._call("POST", "/v1/jobs", **self._request(mesh, upload, settings))["id"])

@@ -32,6 +32,8 @@ class Task:
     source: dict[str, Any]
     settings: dict[str, Any]
     timeout: float | None = None
+    kind: str = "grasps"  # "grasps" (a search) or "certify" (a certified bound, `graspkit.certify`)
+    options: dict[str, Any] = field(default_factory=dict)  # certify: gap, time_budget
     id: str = field(default_factory=lambda: uuid.uuid4().hex)
     status: str = QUEUED
     done: int = 0
@@ -224,7 +226,7 @@ class Pool:
     def _search(self, worker: Worker, task: Task) -> None:
         deadline = None if task.timeout is None else time.monotonic() + task.timeout
         try:
-            worker.conn.send((task.source, task.settings))
+            worker.conn.send((task.source, task.settings, task.kind, task.options))
         except OSError:
             task.fail(FAILED, 500, "worker", f"worker process {worker.pid} died before the search; it was replaced")
             self._replace(worker)

@@ -152,6 +152,17 @@ def warm_up() -> None:
     api.synthesize(shapes.icosphere(1), levels=0, fingertip=False, workers=1, cache=False)
 
 
+def certify(source: dict[str, Any], settings: Settings, options: dict[str, Any]) -> dict[str, Any]:
+    """The `graspkit.certify` document of `settings` on `source` (its ``certificate``: the proven
+    bound), in this process; `options` holds ``gap`` and ``time_budget``."""
+    from graspkit.certification import certify as certify_mesh
+
+    mesh = source["path"] if "path" in source else (source["vertices"], source["faces"])
+    res = certify_mesh(mesh, settings.replace(workers=1), gap=options.get("gap", 0.01),
+                       time_budget=options.get("time_budget"), name=source.get("name"))  # fmt: skip
+    return res.doc
+
+
 def main(conn: Any, cache_bytes: int) -> None:
     """The worker's loop: warm up, say ready, then answer one request after another until EOF.
 
@@ -171,7 +182,7 @@ def main(conn: Any, cache_bytes: int) -> None:
     cache = MeshCache(cache_bytes)
     while True:
         try:
-            source, values = conn.recv()
+            source, values, kind, options = conn.recv()
         except (EOFError, OSError):  # the server is gone
             return
 
@@ -179,7 +190,10 @@ def main(conn: Any, cache_bytes: int) -> None:
             conn.send(("progress", done, total, best))
 
         try:
-            doc = search(cache, source, Settings.of(values), progress)
+            if kind == "certify":
+                doc = certify(source, Settings.of(values), options)
+            else:
+                doc = search(cache, source, Settings.of(values), progress)
             conn.send(("done", json.dumps(doc)))
         except GraspkitError as exc:
             conn.send(("error", exc.source, exc.problem))
