@@ -435,6 +435,7 @@ def synthesize(
         if log is not None and not hasattr(prep.problem.strategies.quality, "for_level"):
             log(f"graspkit: note: the quality metric {strategy_name(s.quality)!r} has no for_level fast path: "
                 "every candidate grasp is scored through its __call__, which can take minutes per run")  # fmt: skip
+            prep.problem.on_level = _level_progress(log)
         workers = _workers(s.workers, len(tasks) if tasks else 1 << 30, log)
         if s.time_budget is not None:
             runs = restarts.run_budget(prep.problem, prep.tasks, s.time_budget, workers, step)
@@ -454,7 +455,25 @@ def synthesize(
     return finish(prep, runs, timings, restarts=s.restarts if s.time_budget is None else len(runs))
 
 
-@functools.cache
+#: least seconds between two progress lines from within a run (`_level_progress`)
+LEVEL_PROGRESS_EVERY = 5.0
+
+
+def _level_progress(log: Log) -> Callable[[Any], None]:
+    """A `Problem.on_level` that says, at most every `LEVEL_PROGRESS_EVERY` seconds, which level a
+    run has climbed (for runs too slow to wait for silently: a metric without a fast path)."""
+    last = [time.monotonic()]
+
+    def said(record: Any) -> None:
+        now = time.monotonic()
+        if now - last[0] >= LEVEL_PROGRESS_EVERY:
+            last[0] = now
+            log(f"graspkit: search: level {record.level} climbed ({record.steps} step(s), Q {record.quality:.4f}, "
+                f"{record.seconds:.1f} s)")  # fmt: skip
+
+    return said
+
+
 def _workers(asked: int, runs: int, log: Log | None) -> int:
     """Processes for the runs: one per core and per run at most (more only add memory), said when capped."""
     from graspkit import restarts
@@ -467,6 +486,7 @@ def _workers(asked: int, runs: int, log: Log | None) -> int:
     return n
 
 
+@functools.cache
 def default_mesh() -> str:
     """The path of the bean graspkit ships (package data ``graspkit/data/bean.off``), every command's default.
 

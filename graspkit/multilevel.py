@@ -174,6 +174,10 @@ class Problem:
         self._matchers: dict[int, tuple[FaceMatcher, np.ndarray]] = {}
         self._entry: int | None = None
         self._proofs: dict[int, Proof | None] = {}
+        #: `time.monotonic()` after which every climb stops where it is (set by a time budget)
+        self.deadline: float | None = None
+        #: called with each `LevelRecord` as a run finishes a level's climb (progress within a run)
+        self.on_level: Callable[[LevelRecord], None] | None = None
 
     @property
     def top(self) -> int:
@@ -253,6 +257,7 @@ class Problem:
             grasp_filter=None if gf is None else (lambda rows: gf(lv, rows)),
             hard=hard,
             track_feasible=lv == 0 and s.objective == "feasible",
+            deadline=self.deadline,
         )
 
     def extend(self, grasp: np.ndarray, lv: int) -> np.ndarray:
@@ -294,8 +299,9 @@ class Problem:
 def level_record(
     problem: Problem, lv: int, start: np.ndarray, climb: Climb, evaluations: int, candidates: int, t0: float
 ) -> LevelRecord:
-    """The record of a climb on level `lv` from `start` (its work: `evaluations`, `candidates`)."""
-    return LevelRecord(
+    """The record of a climb on level `lv` from `start` (its work: `evaluations`, `candidates`);
+    `problem.on_level(record)`, when set, hears of it (progress within a run)."""
+    record = LevelRecord(
         level=lv,
         faces=problem.hierarchy.levels[lv].n_faces,
         start_faces=np.asarray(start).tolist(),
@@ -309,6 +315,9 @@ def level_record(
         path=climb.path,
         seconds=time.perf_counter() - t0,
     )
+    if problem.on_level is not None:
+        problem.on_level(record)
+    return record
 
 
 def ended(

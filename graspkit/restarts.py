@@ -218,6 +218,10 @@ def run_all(
     return out
 
 
+#: seconds beyond a time budget (or a quarter of it, if more) after which every climb stops where it is
+BUDGET_GRACE = 1.0
+
+
 def run_budget(
     problem: Problem,
     task: Callable[[int], list[tuple[np.ndarray, int]]],
@@ -232,10 +236,31 @@ def run_budget(
 
     A task starts only while the time spent plus the mean time of the finished tasks fits the
     budget, so the call ends near the budget rather than a whole run after it; the first task
-    always runs. With `quick_first` the first task is a quick run (a level-0 climb from the best of
+    always runs. On the real clock a run still climbing `BUDGET_GRACE` seconds (or a quarter of the
+    budget) after it stops where it is (`Problem.deadline`), so a slow strategy cannot outlast the
+    budget by minutes. With `quick_first` the first task is a quick run (a level-0 climb from the best of
     a chunk of random reachable grasps, `default_run.quick_run`), so that a feasible answer exists
     early; the others use the strategies' beam. Runs come back in the order they were started.
     """
+    before = problem.deadline
+    if clock is time.monotonic:  # on the real clock the budget also caps a run that would outlast it
+        problem.deadline = clock() + budget + max(BUDGET_GRACE, 0.25 * budget)
+    try:
+        return _run_budget(problem, task, budget, workers, progress, clock, quick_first)
+    finally:
+        problem.deadline = before
+
+
+def _run_budget(
+    problem: Problem,
+    task: Callable[[int], list[tuple[np.ndarray, int]]],
+    budget: float,
+    workers: int = 1,
+    progress: Callable[[Run], None] | None = None,
+    clock: Callable[[], float] = time.monotonic,
+    quick_first: bool = True,
+) -> list[Run]:
+    """`run_budget` without the deadline."""
     t0 = clock()
     queue: list[tuple[np.ndarray, int]] = []
     spent: list[float] = []

@@ -21,6 +21,7 @@ go through the same pruned search. Every strategy output is checked where it ent
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -82,6 +83,8 @@ class LevelObjective:
     candidates: int = 0
     #: the highest Q of a force-closed candidate within the bound that `best` evaluated
     feasible_q: float = FORCE_CLOSURE_TOL
+    #: `time.monotonic()` after which a climb stops where it is (a time budget's cap; None: never)
+    deadline: float | None = None
 
     def penalties(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Reachability R and its penalty for grasps (B, m): Eq. (2), or the hard one."""
@@ -297,7 +300,8 @@ def hill_climb(objective: LevelObjective, neighborhood: Callable[..., list[np.nd
 
     A start that the grasp filter rejects (e.g. overlapping fingertips after extension) counts as
     theta = -inf, so the climb must move to a feasible grasp if the neighbourhood has one. A grasp
-    at the objective's `ceiling` stops the climb without a neighbourhood: nothing can beat it.
+    at the objective's `ceiling` stops the climb without a neighbourhood: nothing can beat it. Past
+    the objective's `deadline` the climb stops at the grasp it has (a time budget's cap).
     """
     current = np.asarray(start, dtype=np.int64)
     theta, q, r = objective.score(current)
@@ -305,6 +309,8 @@ def hill_climb(objective: LevelObjective, neighborhood: Callable[..., list[np.nd
     path = [current.tolist()]
     steps = 0
     while objective.ceiling > (theta if feasible else -np.inf) + IMPROVEMENT:
+        if objective.deadline is not None and time.monotonic() >= objective.deadline:
+            break
         sets = contracts.neighbourhoods(
             neighborhood(objective.level.adjacency, current, q > 0), current, objective.level.n_faces
         )

@@ -657,3 +657,30 @@ def test_default_run_on_exact_hulls_everywhere_is_the_same_run():
             assert a.quality == pytest.approx(b.quality, abs=1e-12)
             jumped += bool(a.levels[-1].jumps)
     assert jumped  # some run kicked or took the best grasp met, so the level-0 steps ran
+
+
+def test_a_passed_deadline_stops_every_climb_where_it_is(bean_hierarchy):
+    """Past `Problem.deadline` no climb takes a step: the default run and Alg. 1 return the start
+    carried down the levels (a time budget's cap on a run that would outlast it)."""
+    for objective in ("feasible", "paper"):
+        p = problem_for(bean_hierarchy, objective=objective)
+        start = multilevel.starts_for(p, 3, 0)[0]
+        free = restarts.run_one(p, start, 0)
+        assert sum(rec.steps for rec in free.levels) > 0  # without a deadline the climbs move
+        p.deadline = 0.0  # long past on the monotonic clock
+        capped = restarts.run_one(p, start, 0)
+        assert all(rec.steps == 0 for rec in capped.levels), objective
+        if objective == "paper":  # Alg. 1 without climbs: the start carried down by Eq. (5) alone
+            grasp = np.asarray(start)
+            for lv in range(p.top - 1, -1, -1):
+                grasp = p.extend(grasp, lv)
+            assert list(capped.levels[-1].end_faces) == grasp.tolist()
+
+
+def test_a_time_budget_sets_the_deadline_for_its_runs_only(bean_hierarchy):
+    p = problem_for(bean_hierarchy, beam=1)
+    seen: list[float | None] = []
+    runs = restarts.run_budget(p, lambda i: [(multilevel.starts_for(p, 3, i)[0], i)], 0.2,
+                               progress=lambda run: seen.append(p.deadline))  # fmt: skip
+    assert runs and seen and all(d is not None for d in seen)  # the runs saw a deadline
+    assert p.deadline is None  # and the problem is left as it was

@@ -60,3 +60,18 @@ def test_each_long_stage_of_a_large_mesh_is_announced_before_it_starts(tmp_path,
     monkeypatch.setattr(api, "LARGE_FILE", 10**12)
     graspkit.synthesize(str(path), levels=2, fingertip=False, cache=False, log=said.append)
     assert not [line for line in said if "reading" in line or "building the hierarchy" in line]  # small: quiet
+
+
+def test_a_slow_metric_shows_progress_within_a_run(monkeypatch):
+    from graspkit import api
+    from graspkit.shapes import bean
+
+    monkeypatch.setattr(api, "LEVEL_PROGRESS_EVERY", 0.0)  # every level, for the test
+    said: list[str] = []
+    res = graspkit.synthesize(bean(2), levels=2, fingertip=False, objective="paper", quality=PlainL1(), log=said.append)
+    levels = [line for line in said if line.startswith("graspkit: search: level ")]
+    assert [int(line.split()[3]) for line in levels] == [2, 1, 0], said  # top down, one line per level
+    assert res.runs[0].levels[-1]["level"] == 0
+    said.clear()
+    graspkit.synthesize(bean(2), levels=2, fingertip=False, objective="paper", log=said.append)
+    assert not [line for line in said if line.startswith("graspkit: search: level ")]  # fast metrics: quiet
