@@ -189,7 +189,8 @@ class Settings:
     time_budget: float | None = setting(None, kind=float, low=0.0, low_open=True, optional=True,
                                         flags=("--time-budget",),
                                         help="Keep starting runs (seed, seed+1, ...) for this many seconds; "
-                                             "overrides --restarts.")  # fmt: skip
+                                             "overrides --restarts. A run still climbing a quarter of the budget "
+                                             "(at least 1 s) after it stops where it is.")  # fmt: skip
     workers: int = setting(0, kind=int, low=0, flags=("--workers",), panel="Execution", result=False,
                            help="Processes for the runs (0: one per core).")  # fmt: skip
     exhaustive: bool = setting(False, kind=bool, flags=("--exhaustive",), panel="Execution",
