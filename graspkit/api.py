@@ -382,6 +382,8 @@ def prepare(source: Any, settings: Settings, log: Log | None = None, name: str |
     try:
         path, model, hierarchy, loading = mesh_and_hierarchy(source, settings, name, on_mesh=early, log=log)
         check_work(path, hierarchy, settings.contacts, settings.neighborhood, log)
+        if log is not None and settings.fingertip and len(model.faces) >= LARGE_MESH and loading.get("cache") != "hit":
+            log(f"graspkit: {path}: checking the fingertip model at {len(model.faces)} faces (python-fcl; cached after)...")
         feas = fingertip_masks(path, model, hierarchy, settings, loading.get("key"), early)
     finally:
         if early is not None:

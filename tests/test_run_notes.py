@@ -49,12 +49,13 @@ def test_each_long_stage_of_a_large_mesh_is_announced_before_it_starts(tmp_path,
     monkeypatch.setattr(api, "LARGE_MESH", 1000)
     monkeypatch.setattr(api, "LARGE_FILE", 1000)
     said: list[str] = []
-    graspkit.synthesize(str(path), levels=2, fingertip=False, cache=False, log=said.append)
+    graspkit.synthesize(str(path), levels=2, fingertip=True, cache=False, log=said.append)
     reading = [i for i, line in enumerate(said) if "reading" in line and "MiB" in line]
     building = [i for i, line in enumerate(said) if "1280 faces read and cleaned" in line and "building the hierarchy" in line]
+    fingertip = [i for i, line in enumerate(said) if "checking the fingertip model at 1280 faces" in line]
     planned = [i for i, line in enumerate(said) if "faces per level" in line]
-    assert len(reading) == 1 and len(building) == 1 and len(planned) == 1, said
-    assert reading[0] < building[0] < planned[0]  # in the order the stages run
+    assert len(reading) == len(building) == len(fingertip) == len(planned) == 1, said
+    assert reading[0] < building[0] < fingertip[0] < planned[0]  # in the order the stages run
     said.clear()
     monkeypatch.setattr(api, "LARGE_MESH", 10**9)
     monkeypatch.setattr(api, "LARGE_FILE", 10**12)
