@@ -222,6 +222,18 @@ def run_all(
 BUDGET_GRACE = 1.0
 
 
+@contextlib.contextmanager
+def _capped(problem: Problem, deadline: float | None) -> Iterator[None]:
+    """`problem.deadline` set to `deadline` meanwhile (unchanged when None), then restored."""
+    before = problem.deadline
+    if deadline is not None:
+        problem.deadline = deadline
+    try:
+        yield
+    finally:
+        problem.deadline = before
+
+
 def run_budget(
     problem: Problem,
     task: Callable[[int], list[tuple[np.ndarray, int]]],
@@ -242,72 +254,55 @@ def run_budget(
     a chunk of random reachable grasps, `default_run.quick_run`), so that a feasible answer exists
     early; the others use the strategies' beam. Runs come back in the order they were started.
     """
-    before = problem.deadline
-    if clock is time.monotonic:  # on the real clock the budget also caps a run that would outlast it
-        problem.deadline = clock() + budget + max(BUDGET_GRACE, 0.25 * budget)
-    try:
-        return _run_budget(problem, task, budget, workers, progress, clock, quick_first)
-    finally:
-        problem.deadline = before
+    deadline = clock() + budget + max(BUDGET_GRACE, 0.25 * budget) if clock is time.monotonic else None
+    with _capped(problem, deadline):  # on the real clock the budget also caps a run that would outlast it
+        t0 = clock()
+        queue: list[tuple[np.ndarray, int]] = []
+        spent: list[float] = []
+        restart, taken = 0, 0
 
+        def take() -> tuple[Any, ...]:
+            nonlocal restart, taken
+            while not queue:
+                queue.extend(task(restart))
+                restart += 1
+            taken += 1
+            start, seed = queue.pop(0)
+            return (start, seed, 1, True) if quick_first and taken == 1 else (start, seed)
 
-def _run_budget(
-    problem: Problem,
-    task: Callable[[int], list[tuple[np.ndarray, int]]],
-    budget: float,
-    workers: int = 1,
-    progress: Callable[[Run], None] | None = None,
-    clock: Callable[[], float] = time.monotonic,
-    quick_first: bool = True,
-) -> list[Run]:
-    """`run_budget` without the deadline."""
-    t0 = clock()
-    queue: list[tuple[np.ndarray, int]] = []
-    spent: list[float] = []
-    restart, taken = 0, 0
+        def fits() -> bool:
+            return clock() - t0 + (float(np.mean(spent)) if spent else 0.0) <= budget
 
-    def take() -> tuple[Any, ...]:
-        nonlocal restart, taken
-        while not queue:
-            queue.extend(task(restart))
-            restart += 1
-        taken += 1
-        start, seed = queue.pop(0)
-        return (start, seed, 1, True) if quick_first and taken == 1 else (start, seed)
-
-    def fits() -> bool:
-        return clock() - t0 + (float(np.mean(spent)) if spent else 0.0) <= budget
-
-    runs: list[Run] = []
-    if workers <= 1:
-        while not runs or fits():
-            t = clock()
-            runs.append(run_one(problem, *take()))
-            spent.append(clock() - t)
-            if progress:
-                progress(runs[-1])
-        return runs
-    from concurrent.futures import FIRST_COMPLETED, wait
-
-    problem.warm()
-    done: list[tuple[int, Run]] = []
-    with worker_pool(workers, problem) as pool:
-        running: dict[Any, tuple[int, float]] = {}
-        started = 0
-        while True:
-            while len(running) < workers and (started == 0 or fits()):
-                running[pool.submit(_run_task, take())] = (started, clock())
-                started += 1
-            if not running:
-                break
-            finished, _ = wait(list(running), return_when=FIRST_COMPLETED)
-            for fut in finished:
-                idx, began = running.pop(fut)
-                spent.append(clock() - began)
-                done.append((idx, fut.result()))
+        runs: list[Run] = []
+        if workers <= 1:
+            while not runs or fits():
+                t = clock()
+                runs.append(run_one(problem, *take()))
+                spent.append(clock() - t)
                 if progress:
-                    progress(done[-1][1])
-    return [r for _, r in sorted(done, key=lambda x: x[0])]
+                    progress(runs[-1])
+            return runs
+        from concurrent.futures import FIRST_COMPLETED, wait
+
+        problem.warm()
+        done: list[tuple[int, Run]] = []
+        with worker_pool(workers, problem) as pool:
+            running: dict[Any, tuple[int, float]] = {}
+            started = 0
+            while True:
+                while len(running) < workers and (started == 0 or fits()):
+                    running[pool.submit(_run_task, take())] = (started, clock())
+                    started += 1
+                if not running:
+                    break
+                finished, _ = wait(list(running), return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    idx, began = running.pop(fut)
+                    spent.append(clock() - began)
+                    done.append((idx, fut.result()))
+                    if progress:
+                        progress(done[-1][1])
+        return [r for _, r in sorted(done, key=lambda x: x[0])]
 
 
 def default_workers(n_tasks: int) -> int:

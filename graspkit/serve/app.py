@@ -375,6 +375,19 @@ REQUEST_BODY = {
 }  # fmt: skip
 
 
+async def answered(service: Service, task: Task, request: "Request") -> "Response":
+    """Run `task` and answer it; a client that disconnects meanwhile cancels it (the worker is freed)."""
+    future = service.submit(task)
+    while not task.finished.is_set():
+        done, _ = await asyncio.wait({future}, timeout=0.25)
+        if not done and await request.is_disconnected():  # nobody waits for it: free the worker
+            task.cancel_requested = True
+            await future
+            break
+    await future
+    return answer(task)
+
+
 def create_app(config: Config, pool: Pool) -> "FastAPI":
     """The FastAPI application over a started `pool`, which its lifespan closes at shutdown."""
     extras.require("fastapi", "serve", "graspkit serve")
@@ -448,30 +461,14 @@ def create_app(config: Config, pool: Pool) -> "FastAPI":
     async def grasps(request: Request) -> Response:
         s = service()
         task = await parse_task(s, request)
-        future = s.submit(task)
-        while not task.finished.is_set():
-            done, _ = await asyncio.wait({future}, timeout=0.25)
-            if not done and await request.is_disconnected():  # nobody waits for it: free the worker
-                task.cancel_requested = True
-                await future
-                break
-        await future
-        return answer(task)
+        return await answered(s, task, request)
 
     @v1.post("/certify", summary="A proven upper bound on the best grasp (graspkit.certify)",
              openapi_extra={"requestBody": REQUEST_BODY})  # fmt: skip
     async def certify(request: Request) -> Response:
         s = service()
         task = await parse_task(s, request, kind="certify")
-        future = s.submit(task)
-        while not task.finished.is_set():
-            done, _ = await asyncio.wait({future}, timeout=0.25)
-            if not done and await request.is_disconnected():  # nobody waits for it: free the worker
-                task.cancel_requested = True
-                await future
-                break
-        await future
-        return answer(task)
+        return await answered(s, task, request)
 
     @v1.post("/jobs", status_code=202, summary="Start a search as a job; answers its id at once",
               openapi_extra={"requestBody": REQUEST_BODY})  # fmt: skip
