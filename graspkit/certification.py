@@ -17,7 +17,10 @@ equals min over unit directions v of the hull's support function h(v), and h_gra
 h_{W_i}(v) <= max_i max_{f in S_i} h_f(v) =: H(v). So for ANY finite set D of unit directions,
 min_{v in D} H(v) >= Q of every grasp drawn from the sets (and Q = 0 otherwise). D holds the
 signed axes, the 6D sign patterns, well-spread random unit vectors and the binding facet normals of
-the seed runs' grasps. R has a lower bound from the sets' bounding spheres (centre c_i, radius
+the seed runs' grasps. A tuple holding at most DESCENT_FACES faces is bounded tighter: every grasp's
+wrench hull lies inside the hull of the union of the sets' wrenches, so any support value of that
+union, in any direction, bounds each grasp's Q; a descent over the union's facets
+(`bounds.facet_descent`, from the direction-set minimiser) finds a low one. R has a lower bound from the sets' bounding spheres (centre c_i, radius
 rho_i): for any u_i with |u_i| <= 1 and sum u_i = 0, R >= (1/m) sum_i (u_i . c_i - rho_i |u_i|),
 used with u_i from the centres' centroid and with every pair of sets, and R >= R(c) - 2 mean rho. Relaxed in the bound (never
 in the leaves, which are evaluated exactly): the contacts' distinctness within one set, the grasp
@@ -61,6 +64,10 @@ MAX_DIRECTIONS = 1500
 CHUNK = 4096
 #: most open nodes kept; past this the search stops and says so (memory)
 MAX_OPEN = 3_000_000
+#: tuples holding at most this many faces get the union-hull descent on top of the direction-set bound
+DESCENT_FACES = 256
+#: pivots of one union-hull descent
+DESCENT_STEPS = 200
 
 OBJECTIVE_TEXT = {
     "feasible": "max Q_mu over force-closed (Q > 1e-7) grasps with R <= r",
@@ -71,8 +78,9 @@ GRASP_SPACE = (
     "with inward normals, k-edge linearised cones, wrenches about the centre of mass (graspkit's Q); R of Eq. (1)"
 )
 RELAXATIONS = (
-    "Q: min over a finite direction set of the max over the sets' faces of each face's support value "
-    "(distinct faces, grasp filter and the contacts' coupling relaxed; leaves exact)",
+    "Q: min over a finite direction set of the max over the sets' faces of each face's support value, and for "
+    "tuples of at most 256 faces a support value of the hull of the union of their wrenches found by a facet "
+    "descent (distinct faces, grasp filter and the contacts' coupling relaxed; leaves exact)",
     "R: the largest of three lower bounds from the sets' bounding spheres (two dual bounds, R(centres) - 2 mean radius)",
 )
 
@@ -152,6 +160,7 @@ class SetTree:
     center: np.ndarray  # (N, 3) bounding-sphere centres of the members' midpoints
     radius: np.ndarray  # (N,)
     root: int
+    members: list[np.ndarray] = field(default_factory=list)  # per node: its allowed level-0 faces
     support: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), dtype=np.float32))  # (N, D)
 
     def is_leaf(self, nodes: np.ndarray) -> np.ndarray:
@@ -201,7 +210,8 @@ def set_tree(hierarchy: Hierarchy, allowed: np.ndarray | None) -> SetTree:
         p = mid[members[i]]
         c = 0.5 * (p.min(axis=0) + p.max(axis=0))
         center[i], radius[i] = c, np.linalg.norm(p - c, axis=1).max() * (1 + 1e-12) + 1e-15
-    return SetTree(n, children, size, center, radius, root)
+    members[:n] = [np.array([f]) if ok[f] else np.zeros(0, dtype=np.int64) for f in range(n)]
+    return SetTree(n, children, size, center, radius, root, members)
 
 
 def tree_support(tree: SetTree, face_values: np.ndarray) -> np.ndarray:
@@ -213,16 +223,32 @@ def tree_support(tree: SetTree, face_values: np.ndarray) -> np.ndarray:
     return out
 
 
-def quality_bound(support: np.ndarray, tuples: np.ndarray, scale: float = 1.0) -> np.ndarray:
-    """Upper bounds on Q for tuples of nodes (B, m): min over directions of the max over the tuple."""
+def quality_bound(support: np.ndarray, tuples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Upper bounds on Q for tuples of nodes (B, m): min over the directions of the max over the
+    tuple's sets, and the direction attaining it (its index)."""
     out = np.empty(len(tuples))
+    arg = np.empty(len(tuples), dtype=np.int64)
     for lo in range(0, len(tuples), CHUNK):
         t = tuples[lo : lo + CHUNK]
         h = support[t[:, 0]].copy()
         for j in range(1, t.shape[1]):
             np.maximum(h, support[t[:, j]], out=h)
-        out[lo : lo + CHUNK] = h.min(axis=1)
-    return np.maximum(out.astype(np.float64) * scale + BOUND_SLACK, 0.0)
+        arg[lo : lo + CHUNK] = a = h.argmin(axis=1)
+        out[lo : lo + CHUNK] = h[np.arange(len(t)), a]
+    return out, arg
+
+
+def union_descent(wrenches: np.ndarray, faces: np.ndarray, start: np.ndarray, decide: float) -> float:
+    """An upper bound on Q of every grasp whose faces lie in `faces`: a local minimum of the facet
+    offsets of the hull of all their wrenches (`bounds.facet_descent` from `start`), stopped once
+    below `decide`. Every grasp's hull lies inside that union's hull, so each support value of the
+    union (which is what the descent returns) bounds each grasp's Q."""
+    from graspkit.bounds import facet_descent
+
+    pts = np.ascontiguousarray(wrenches[faces].reshape(-1, 6))
+    work = np.empty((len(pts) + 15, 6))
+    lines = np.empty((2, len(pts)))
+    return float(facet_descent(pts, np.ascontiguousarray(start, dtype=np.float64), decide, DESCENT_STEPS, work, lines))
 
 
 def reach_lower_bound(center: np.ndarray, radius: np.ndarray) -> np.ndarray:
@@ -253,19 +279,43 @@ class Bounder:
     """Bounds and exact values of the objective for tuples of `SetTree` nodes."""
 
     def __init__(self, tree: SetTree, wrenches: np.ndarray, objective: str, reach: float, alpha: float,
-                 scale: float = 1.0) -> None:  # fmt: skip
+                 scale: float = 1.0, directions: np.ndarray | None = None, descend: bool = True) -> None:  # fmt: skip
         self.tree, self.objective, self.reach, self.alpha = tree, objective, reach, alpha
         self.scale = scale  # 1.0; a test-only tightening (the mutant) below 1
         self.wrenches = wrenches
+        self.directions = directions  # the support table's directions (rows of tree.support's columns)
+        self.descend = descend
 
-    def bound(self, tuples: np.ndarray) -> np.ndarray:
-        """Upper bound on the objective over every grasp in each tuple of sets; -inf where none can count."""
-        tuples = np.ascontiguousarray(tuples, dtype=np.int64)
-        q = quality_bound(self.tree.support, tuples, self.scale)
-        r = reach_lower_bound(self.tree.center[tuples], self.tree.radius[tuples])
+    def _value(self, q: np.ndarray, r: np.ndarray) -> np.ndarray:
+        q = np.maximum(q * self.scale + BOUND_SLACK, 0.0)
         if self.objective == "paper":
             return q - penalty(r, self.reach, self.alpha)
         return np.where((r <= self.reach) & (q > FORCE_CLOSURE_TOL), q, -np.inf)
+
+    def bound(self, tuples: np.ndarray, above: float = -np.inf) -> np.ndarray:
+        """Upper bound on the objective over every grasp in each tuple of sets; -inf where none can count.
+
+        Tuples whose direction-set bound exceeds `above` and that hold at most DESCENT_FACES faces
+        get the tighter union-hull descent (`union_descent`), stopped once they are proven <= `above`.
+        """
+        tuples = np.ascontiguousarray(tuples, dtype=np.int64)
+        q, arg = quality_bound(self.tree.support, tuples)
+        r = reach_lower_bound(self.tree.center[tuples], self.tree.radius[tuples])
+        value = self._value(q, r)
+        if not self.descend or self.directions is None:
+            return value
+        faces = self.tree.size[tuples].sum(axis=1)
+        todo = np.flatnonzero((value > above) & (faces <= DESCENT_FACES))
+        if not len(todo):
+            return value
+        pen = penalty(r[todo], self.reach, self.alpha) if self.objective == "paper" else np.zeros(len(todo))
+        members = self.tree.members
+        for b, extra in zip(todo.tolist(), pen.tolist(), strict=True):
+            inside = np.concatenate([members[x] for x in tuples[b]])
+            decide = (above + extra - BOUND_SLACK) / self.scale if np.isfinite(above) else -np.inf
+            q[b] = min(q[b], union_descent(self.wrenches, inside, self.directions[arg[b]], decide))
+        value[todo] = self._value(q[todo], r[todo])
+        return value
 
 
 def _objective_values(q: np.ndarray, r: np.ndarray, objective: str, reach: float, alpha: float) -> np.ndarray:
@@ -294,10 +344,11 @@ class BranchAndBound:
     """Best-first branch and bound over multisets of `SetTree` nodes."""
 
     def __init__(self, space: Space, seeds: list[np.ndarray] | None = None, scale: float = 1.0,
-                 directions: np.ndarray | None = None, learn: bool = True) -> None:  # fmt: skip
+                 directions: np.ndarray | None = None, learn: bool = True, descend: bool = True) -> None:  # fmt: skip
         """`scale` < 1 tightens every bound (the tests' mutant); `directions` replaces the default set;
         `learn`: add the binding facet normals of each new best grasp and of the leaves evaluated to
-        the directions (until MAX_DIRECTIONS)."""
+        the directions (until MAX_DIRECTIONS); `descend`: tighten small tuples' bounds by the
+        union-hull descent."""
         p = space
         self.space = p
         level = p.hierarchy.levels[0]
@@ -314,7 +365,7 @@ class BranchAndBound:
         self.tree.support = tree_support(self.tree, face_support(self.wrenches, directions))
         self.learn = learn
         self._pending: list[np.ndarray] = []  # facet normals waiting to join the directions
-        self.bounder = Bounder(self.tree, self.wrenches, p.objective, p.reach, p.alpha, scale)
+        self.bounder = Bounder(self.tree, self.wrenches, p.objective, p.reach, p.alpha, scale, directions, descend)
         if seeds:
             self.evaluate(np.stack(seeds))
             self._pending = []  # the seeds' facets are in the directions already
@@ -367,6 +418,7 @@ class BranchAndBound:
         self.directions_used = np.concatenate([self.directions_used, extra])
         more = tree_support(self.tree, face_support(self.wrenches, extra))
         self.tree.support = np.ascontiguousarray(np.concatenate([self.tree.support, more], axis=1))
+        self.bounder.directions = self.directions_used
 
     def children(self, t: np.ndarray) -> np.ndarray:
         """The child tuples of one tuple (sorted node ids): its split set's c-multisets of children."""
@@ -451,7 +503,8 @@ class BranchAndBound:
             kids = np.concatenate(split)
             nodes += len(kids)
             # a child's grasps are its parent's: the parent's bound holds for it too
-            bounds = np.minimum(self.bounder.bound(kids), np.repeat(above, [len(k) for k in split]))
+            above = np.repeat(above, [len(k) for k in split])
+            bounds = np.minimum(self.bounder.bound(kids, self.best + BOUND_SLACK), above)
             keep = np.flatnonzero(bounds > self.best + BOUND_SLACK)
             for b, t in zip(bounds[keep].tolist(), kids[keep].tolist(), strict=True):
                 heapq.heappush(heap, (-b, next(counter), tuple(t)))

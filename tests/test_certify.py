@@ -182,6 +182,33 @@ def test_a_tightened_bound_fails_these_checks(feasible_case, monkeypatch):
     assert bad > 0
 
 
+def test_union_descent_tightens_and_a_dropped_set_is_caught(feasible_case, monkeypatch):
+    """The union-hull descent only ever lowers the direction-set bound, lowers it on most tuples, and
+    reaches the optimum with fewer tuples bounded. A descent over part of the union (one set's faces
+    left out: a claim that a contact cannot use faces it can) is caught by the node check."""
+    h, problem, enum = feasible_case
+    with_descent = certification.BranchAndBound(problem(), descend=True)
+    plain = certification.BranchAndBound(problem(), descend=False)
+    rng = np.random.default_rng(1)
+    inner = np.flatnonzero(~with_descent.tree.is_leaf(np.arange(len(with_descent.tree.children))))
+    tuples = np.sort(rng.choice(inner, size=(400, 3)), axis=1)
+    a, b = with_descent.bounder.bound(tuples), plain.bounder.bound(tuples)
+    both = np.isfinite(a) & np.isfinite(b)
+    assert np.all(a[both] <= b[both] + 1e-15) and np.mean(a[both] < b[both] - 1e-6) > 0.5
+    _, cert_d, _ = _certify(problem())
+    plain_bb = certification.BranchAndBound(problem(), descend=False)
+    cert_p = plain_bb.run(gap=0.0, batch=16)
+    assert cert_d.best == pytest.approx(cert_p.best, abs=TOL) and cert_d.nodes < cert_p.nodes
+    real = certification.union_descent
+
+    def partial(w, faces, start, decide):
+        return real(w, faces[: len(faces) * 2 // 3], start, decide)
+
+    monkeypatch.setattr(certification, "union_descent", partial)
+    bad, checked = _node_violations(certification.BranchAndBound(problem()), enum, enum.values())
+    assert checked > 50 and bad > 0
+
+
 def test_reach_lower_bound_is_below_every_reach():
     rng = np.random.default_rng(0)
     centers = rng.normal(size=(2000, 3, 3))
