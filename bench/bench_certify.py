@@ -6,7 +6,8 @@
 Per (mesh, r) cell, `graspkit.certify` with default options otherwise (one seed run, then the
 branch and bound for `--time-budget` seconds, gap target 1%). Printed: faces, the seed run's Q,
 the best Q met, the proven upper bound, the gap, nodes bounded, exact leaves and seconds of branch
-and bound. The same rows go to `--out` (JSON, or CSV if the name ends in .csv).
+and bound. The same rows go to `--out` (JSON, or CSV if the name ends in .csv); `--markdown FILE` renders an
+`--out` JSON file of earlier runs as docs/results.md's table and exits.
 """
 
 from __future__ import annotations
@@ -39,7 +40,26 @@ def cell(path: Path, reach: float, budget: float, gap: float, collision: bool) -
     }  # fmt: skip
 
 
+def markdown(rows: list[dict]) -> str:
+    """docs/results.md's certified-bound table: one row per (mesh, r)."""
+
+    def f(x: float | None) -> str:
+        return "none" if x is None else f"{x:.4f}"
+
+    out = ["| mesh | faces | r | default run Q | best met | proven bound | gap | default run / bound | nodes | s |",
+           "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for r in rows:
+        ratio = "-" if r["seed_q"] is None or not r["bound"] else f"{r['seed_q'] / r['bound']:.2f}"
+        gap = f"**{100 * r['gap']:.2f}%** (proven)" if r["proven"] else f"{100 * r['gap']:.1f}%"
+        out.append(f"| {Path(r['mesh']).stem} | {r['faces']:,} | {r['reach']} | {f(r['seed_q'])} | {f(r['best'])} | "
+                   f"{f(r['bound'])} | {gap} | {ratio} | {r['nodes']:,} | {r['bnb_s']:.0f} |")  # fmt: skip
+    return "\n".join(out)
+
+
 def main() -> None:
+    if len(sys.argv) == 3 and sys.argv[1] == "--markdown":
+        print(markdown(json.loads(Path(sys.argv[2]).read_text())))
+        return
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--meshes", nargs="+", default=ALL)
     ap.add_argument("--reach", nargs="+", type=float, default=[0.133, 0.33, 0.5])
