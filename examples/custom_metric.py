@@ -18,6 +18,7 @@ import numpy as np
 
 import graspkit
 from graspkit.quality import L1
+from graspkit.settings import DEFAULTS
 from graspkit.testing import check_plugin
 
 MESH = Path(__file__).resolve().parent.parent / "meshes" / "bean.off"
@@ -34,7 +35,8 @@ class EndL1:
 
     description = "L1 quality, preferring contacts near the +x end"
 
-    def __init__(self, mu: float = 1.0, edges: int = 8) -> None:
+    def __init__(self, mu: float = DEFAULTS.mu, edges: int = DEFAULTS.cone_edges) -> None:
+        """Defaults: graspkit's settings' (`Settings.mu`, `Settings.cone_edges`); an object given as a strategy is used as built."""
         self.l1 = L1(mu=mu, edges=edges)
 
     def __call__(self, points: np.ndarray, normals: np.ndarray, center: np.ndarray) -> np.ndarray:

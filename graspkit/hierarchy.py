@@ -14,6 +14,7 @@ import scipy.sparse as sp
 
 from graspkit._open3d import import_open3d
 from graspkit.mesh import Mesh, clean_arrays, face_normals
+from graspkit.settings import DEFAULTS
 
 
 @dataclass(frozen=True)
@@ -90,7 +91,9 @@ def decimate(vertices: np.ndarray, faces: np.ndarray, target: int) -> tuple[np.n
     return np.asarray(out.vertices, dtype=np.float64), np.asarray(out.triangles, dtype=np.int64)
 
 
-def build(mesh: Mesh, steps: int = 4, top_faces: int = 100, min_faces: int = 8) -> Hierarchy:
+def build(
+    mesh: Mesh, steps: int = DEFAULTS.levels, top_faces: int = DEFAULTS.top_faces, min_faces: int = 8
+) -> Hierarchy:
     """Coarsen `mesh` recursively; stop early, and say so, when a level would degenerate."""
     notes: list[str] = []
     levels = [make_level(mesh.vertices, mesh.faces)]

@@ -48,6 +48,7 @@ from typing import Any
 import numpy as np
 
 from graspkit.quality import FORCE_CLOSURE_TOL, primitive_wrenches
+from graspkit.settings import DEFAULTS
 
 #: Euclidean distance from the origin that a separating direction must keep every wrench (or
 #: force) at before it counts as a proof: ten times the force-closure tolerance
@@ -230,7 +231,11 @@ def _separable(vectors: Callable[[], np.ndarray], necessary: np.ndarray) -> tupl
 
 
 def prove_no_force_closure(
-    points: np.ndarray, normals: np.ndarray, center: np.ndarray, mu: float = 1.0, edges: int = 8
+    points: np.ndarray,
+    normals: np.ndarray,
+    center: np.ndarray,
+    mu: float = DEFAULTS.mu,
+    edges: int = DEFAULTS.cone_edges,
 ) -> Proof | None:
     """A proof that no grasp on these contacts (face midpoints and inward normals (F, 3), centre of
     mass (3,)) is force-closed under the L1 cone model (mu, k edges), or None if none is found.

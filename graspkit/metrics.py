@@ -25,6 +25,7 @@ from graspkit.quality import (
     primitive_wrenches,
     support_bound,
 )
+from graspkit.settings import DEFAULTS
 
 
 def signed_from_wrench_sets(sets: np.ndarray) -> np.ndarray:
@@ -46,7 +47,11 @@ def signed_from_wrench_sets(sets: np.ndarray) -> np.ndarray:
 
 
 def signed_l1_quality(
-    points: np.ndarray, normals: np.ndarray, center: np.ndarray, mu: float = 1.0, edges: int = 8
+    points: np.ndarray,
+    normals: np.ndarray,
+    center: np.ndarray,
+    mu: float = DEFAULTS.mu,
+    edges: int = DEFAULTS.cone_edges,
 ) -> np.ndarray:
     """l1-signed of a batch: points and inward normals (B, m, 3), centre (3,) -> (B,)."""
     p, n = contact_batch(points, normals)
@@ -58,11 +63,6 @@ class SignedL1(L1):
     """L1 quality, continued below force closure by minus the origin's depth outside the hull."""
 
     description = "L1 quality where force-closed, minus the origin's depth outside the wrench hull elsewhere"
-
-    def __init__(self, mu: float = 1.0, edges: int = 8) -> None:
-        if mu < 0 or edges < 3:
-            raise ValueError("mu must be >= 0 and edges >= 3")
-        super().__init__(mu, edges)
 
     def __call__(self, points: np.ndarray, normals: np.ndarray, center: np.ndarray) -> np.ndarray:
         return signed_l1_quality(points, normals, center, self.mu, self.edges)

@@ -30,6 +30,7 @@ from graspkit.matching import FaceMatcher, match_from_table
 from graspkit.plugin import contracts
 from graspkit.quality import FORCE_CLOSURE_TOL, L1
 from graspkit.search import Climb, LevelObjective, hill_climb, level_quality
+from graspkit.settings import DEFAULTS
 from graspkit.settings import OBJECTIVES as OBJECTIVES  # the objectives a run can optimise (declared once)
 
 #: faces within 2r a face needs (median) on the level where the default run's strands start
@@ -72,19 +73,23 @@ def starts_for(problem: Problem, contacts: int, seed: int) -> np.ndarray:
 
 @dataclass
 class Strategies:
-    """The pluggable parts of the search and the objective's constants."""
+    """The pluggable parts of the search and the objective's constants.
+
+    The constants are the settings of the same names (`graspkit.settings.Settings`, where their
+    defaults, ranges and meanings are declared).
+    """
 
     quality: Any
     reachability: Callable[[np.ndarray], np.ndarray]
     neighborhood: Callable[..., list[np.ndarray]]
     initializer: Any
-    reach: float = 0.5
-    alpha: float = 4.0
-    exhaustive: bool = False
-    objective: str = "feasible"  # or "paper": Alg. 1 and Eq. (2) as published (module docstring)
-    beam: int = 4  # grasps the "feasible" objective keeps on every level from its entry level down to level 0
-    beam_max: int = 6  # most strands a "feasible" run starts: more follow the beam until its best is confirmed
-    kicks: int = 6  # "feasible": level-0 perturb-and-climb rounds from the run's best grasp (`kicks.kick`)
+    reach: float = DEFAULTS.reach
+    alpha: float = DEFAULTS.alpha
+    exhaustive: bool = DEFAULTS.exhaustive
+    objective: str = DEFAULTS.objective  # or "paper": Alg. 1 and Eq. (2) as published (module docstring)
+    beam: int = DEFAULTS.beam
+    beam_max: int = DEFAULTS.beam_max
+    kicks: int = DEFAULTS.kicks
 
 
 @dataclass

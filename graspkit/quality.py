@@ -28,6 +28,7 @@ from graspkit.bounds import (
     transferred_facet_bounds,
 )
 from graspkit.plugin import Option
+from graspkit.settings import DEFAULTS, SPECS
 
 if TYPE_CHECKING:
     from scipy.spatial import ConvexHull
@@ -53,7 +54,11 @@ def tangents(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def primitive_wrenches(
-    points: np.ndarray, normals: np.ndarray, center: np.ndarray, mu: float = 1.0, edges: int = 8
+    points: np.ndarray,
+    normals: np.ndarray,
+    center: np.ndarray,
+    mu: float = DEFAULTS.mu,
+    edges: int = DEFAULTS.cone_edges,
 ) -> np.ndarray:
     """Cone-edge wrenches of contacts: (..., 3) points and normals -> (..., edges, 6).
 
@@ -209,8 +214,8 @@ def l1_quality(
     points: np.ndarray,
     normals: np.ndarray,
     center: np.ndarray,
-    mu: float = 1.0,
-    edges: int = 8,
+    mu: float = DEFAULTS.mu,
+    edges: int = DEFAULTS.cone_edges,
 ) -> np.ndarray:
     """Q_mu of a batch of grasps: points and inward normals (B, m, 3), centre of mass (3,) -> (B,).
 
@@ -234,30 +239,24 @@ def contact_batch(points: np.ndarray, normals: np.ndarray) -> tuple[np.ndarray, 
 FIXED_DIRECTIONS = fixed_directions()
 
 
-#: most friction-cone edges accepted: past this the linearisation error is below 0.1% while every
-#: hull's size (m k points in 6D) keeps growing
-MAX_CONE_EDGES = 64
-
-
 class L1:
-    """The paper's Q_mu as a strategy, with a per-level fast path for the search."""
+    """The paper's Q_mu as a strategy, with a per-level fast path for the search.
+
+    Its defaults and ranges are the settings' (`Settings.mu`, `Settings.cone_edges`), which the
+    search passes in (``--mu``, ``--cone-edges``).
+    """
 
     description = "L1 (Ferrari-Canny) epsilon quality of the linearised friction cones (Sec. III-B)"
     options = (
-        Option("mu", float, 1.0, "Coulomb friction coefficient (set from --mu)"),
-        Option("edges", int, 8, "edges k of the linearised friction cone (set from --cone-edges)"),
+        Option("mu", float, DEFAULTS.mu, "Coulomb friction coefficient (set from --mu)"),
+        Option("edges", int, DEFAULTS.cone_edges, "edges k of the linearised friction cone (set from --cone-edges)"),
     )
 
-    def __init__(self, mu: float = 1.0, edges: int = 8) -> None:
-        import math
-
-        if not (math.isfinite(float(mu)) and mu >= 0):
-            raise ValueError(f"mu must be a finite number >= 0, got {mu}")
-        if not 3 <= int(edges) <= MAX_CONE_EDGES:
-            raise ValueError(
-                f"edges must be 3..{MAX_CONE_EDGES}, got {edges} (beyond {MAX_CONE_EDGES} the linearised "
-                "cone differs from the true one by under 0.1% and every hull grows)"
-            )
+    def __init__(self, mu: float = DEFAULTS.mu, edges: int = DEFAULTS.cone_edges) -> None:
+        for name, value, setting in (("mu", mu, "mu"), ("edges", edges, "cone_edges")):
+            problem = SPECS[setting].problem(value)
+            if problem is not None:
+                raise ValueError(f"{name} {problem}")
         self.mu, self.edges = float(mu), int(edges)
 
     def __call__(self, points: np.ndarray, normals: np.ndarray, center: np.ndarray) -> np.ndarray:

@@ -146,6 +146,7 @@ class Settings:
                             help="Number of point contacts m.")  # fmt: skip
     mu: float = setting(1.0, kind=float, low=0.0, flags=("--mu",), viewer=(0.0, 10.0),
                         help="Coulomb friction coefficient.")  # fmt: skip
+    # at most 64 edges: beyond, the linearised cone differs from the true one by under 0.1% while every hull grows
     cone_edges: int = setting(8, kind=int, low=3, high=64, flags=("--cone-edges",),
                               help="Edges k of the linearised friction cone.")  # fmt: skip
     reach: float = setting(0.5, kind=float, low=0.0, flags=("--reach", "-r"), viewer=(0.0, 10.0),

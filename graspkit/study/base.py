@@ -31,9 +31,9 @@ class Config:
     """What the command line can change; the defaults are the paper's settings."""
 
     runs: int = 100
-    seed: int = 0
+    seed: int = DEFAULTS.seed
     levels: list[int] | None = None  # `levels`: the coarsening steps compared; others: [u]
-    top_faces: int = 100
+    top_faces: int = DEFAULTS.top_faces
     samples: int = 50_000
     contacts: list[int] | None = None  # `contacts`: the m compared (default 3, 4, 5)
     workers: int = 2
@@ -41,8 +41,8 @@ class Config:
 
     @property
     def steps(self) -> int:
-        """The coarsening steps u of experiments that use one (default 4)."""
-        return (self.levels or [4])[0]
+        """The coarsening steps u of experiments that use one (default: `Settings.levels`)."""
+        return (self.levels or [DEFAULTS.levels])[0]
 
 
 @dataclass(frozen=True)
@@ -152,7 +152,7 @@ def paper_problem(p: dict[str, Any], path: str) -> Any:
     return cached(key, make)
 
 
-def default_problem(path: str, reach: float, objective: str = "feasible", collision: bool = False, ring: int = 0,
+def default_problem(path: str, reach: float, objective: str = DEFAULTS.objective, collision: bool = False, ring: int = 0,
                     levels: int = DEFAULTS.levels, top_faces: int = DEFAULTS.top_faces) -> Any:  # fmt: skip
     """A problem with `graspkit run`'s defaults (cached hierarchy), optionally the fingertip model;
     cached per process."""
@@ -162,7 +162,8 @@ def default_problem(path: str, reach: float, objective: str = "feasible", collis
         from graspkit.settings import Settings
 
         settings = Settings(reach=reach, objective=objective, beam=DEFAULTS.beam if objective == "feasible" else 1, levels=levels,
-                            top_faces=top_faces, neighborhood=str(ring) if ring else "adaptive", fingertip=collision)  # fmt: skip
+                            top_faces=top_faces, neighborhood=str(ring) if ring else DEFAULTS.neighborhood,
+                            fingertip=collision)  # fmt: skip
         problem = api.prepare(path, settings).problem
         problem.warm()
         return problem

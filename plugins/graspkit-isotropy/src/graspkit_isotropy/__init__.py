@@ -21,12 +21,13 @@ import numpy as np
 
 from graspkit.plugin import Option
 from graspkit.quality import FORCE_CLOSURE_TOL, L1, contact_batch, l1_quality
+from graspkit.settings import DEFAULTS
 
 __version__ = "0.1.0"
 
 _OPTIONS = (
-    Option("mu", float, 1.0, "friction coefficient of the force-closure gate (set from --mu)"),
-    Option("edges", int, 8, "friction cone edges of the force-closure gate (set from --cone-edges)"),
+    Option("mu", float, DEFAULTS.mu, "friction coefficient of the force-closure gate (set from --mu)"),
+    Option("edges", int, DEFAULTS.cone_edges, "friction cone edges of the force-closure gate (set from --cone-edges)"),
     Option("gate", bool, True, "score 0 unless the grasp is force-closed (false: the raw grasp-matrix value)"),
     Option("lever", float, 1.0, "length that turns torques into forces (the mesh is normalised: 1 = object size)"),
 )
@@ -63,9 +64,12 @@ class _GraspMatrixMetric:
     kind = "min-singular"
     options = _OPTIONS
 
-    def __init__(self, mu: float = 1.0, edges: int = 8, gate: bool = True, lever: float = 1.0) -> None:
-        if mu < 0 or edges < 3 or not lever > 0:
-            raise ValueError("mu must be >= 0, edges >= 3 and lever > 0")
+    def __init__(
+        self, mu: float = DEFAULTS.mu, edges: int = DEFAULTS.cone_edges, gate: bool = True, lever: float = 1.0
+    ) -> None:
+        L1(mu, edges)  # mu and edges are checked as graspkit's own L1 checks them
+        if not lever > 0:
+            raise ValueError(f"lever must be > 0, got {lever}")
         self.mu, self.edges, self.gate, self.lever = float(mu), int(edges), bool(gate), float(lever)
 
     def __call__(self, points: np.ndarray, normals: np.ndarray, center: np.ndarray) -> np.ndarray:
