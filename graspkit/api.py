@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from graspkit.errors import GraspkitError
-from graspkit.settings import Settings, flag, strategy_name
+from graspkit.settings import Settings, strategy_name
 
 if TYPE_CHECKING:
     from graspkit.collision import Feasibility
@@ -158,14 +158,14 @@ def strategies(settings: Settings) -> tuple[Strategies, dict[str, dict[str, Any]
     unknown = sorted(set(settings.options) - set(names))
     for group in unknown:
         if settings.options[group]:
-            raise GraspkitError("--opt", f"options for {group!r}, which is not a registered strategy of this run")
+            raise GraspkitError("options", f"options for {group!r}, which is not a registered strategy of this run")
     built, used = registry.build(names, (), base, given)
     for group, obj in selected.items():
         if group in names:
             continue
         problem = registry.interface_problem(group, obj)
         if problem:
-            raise GraspkitError(flag("init" if group == "initializer" else group), f"{strategy_name(obj)}: {problem}")
+            raise GraspkitError(registry.keyword(group), f"{strategy_name(obj)}: {problem}")
         built[group], used[group] = obj, {}
     return (
         multilevel.Strategies(
@@ -193,7 +193,7 @@ def _finger(model: Mesh, settings: Settings) -> Any:
     r = collision.DEFAULT_RADIUS if radius is None else radius / model.scale
     if r > 1.0 or length / model.scale > 10.0:
         raise GraspkitError(
-            "--finger-radius" if r > 1.0 else "--finger-length",
+            "finger_radius" if r > 1.0 else "finger_length",
             f"a fingertip of radius {r * model.scale:.4g} and length {length:.4g} is larger than the object "
             f"(radius {model.scale:.4g}; limits: radius 1x, length 10x the object's radius)",
         )
@@ -592,7 +592,7 @@ def sample(
     from graspkit.study import baselines
 
     s = Settings.of(settings).replace(**changes).check()
-    for label, value in (("--samples", samples), ("--batches", batches)):
+    for label, value in (("samples", samples), ("batches", batches)):
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise GraspkitError(label, f"must be an integer >= 1, got {value!r}")
     path, model, hierarchy, loaded = mesh_and_hierarchy(default_mesh() if source is None else source,
@@ -645,7 +645,7 @@ def close(
     from graspkit.study import baselines
 
     if approach not in ("normal", "center"):
-        raise GraspkitError("--approach", f"must be 'normal' or 'center', got {approach!r}")
+        raise GraspkitError("approach", f"must be 'normal' or 'center', got {approach!r}")
     s = Settings.of(settings).replace(**changes).replace(fingertip=False).check()
     strat, used = strategies(s.replace(quality="l1", reachability="centroid", neighborhood="adaptive"))
     path, model, hierarchy, loading = mesh_and_hierarchy(default_mesh() if source is None else source, s, name)

@@ -46,6 +46,7 @@ import numpy as np
 from graspkit.hierarchy import Hierarchy
 from graspkit.quality import FORCE_CLOSURE_TOL, L1Level, fixed_directions, primitive_wrenches
 from graspkit.reachability import centroid_reach, penalty
+from graspkit.settings import DEFAULTS
 
 #: rounding allowance added to every bound (Qhull's joggle moves facet offsets by ~1e-10)
 BOUND_SLACK = 1e-9
@@ -63,7 +64,7 @@ CHUNK = 4096
 MAX_OPEN = 3_000_000
 
 OBJECTIVE_TEXT = {
-    "feasible": "max Q_mu over force-closed (Q > 1e-7) grasps with R <= r",
+    "feasible": f"max Q_mu over force-closed (Q > {FORCE_CLOSURE_TOL:g}) grasps with R <= r",
     "paper": "max theta = Q_mu - (exp(alpha (R - r)) - 1)_+ of Eq. (2)",
 }
 GRASP_SPACE = (
@@ -285,7 +286,7 @@ class Space:
     edges: int
     reach: float
     alpha: float
-    objective: str = "feasible"
+    objective: str = DEFAULTS.objective
     allowed: np.ndarray | None = None  # (F0,) bool
     grasp_filter: Callable[[np.ndarray], np.ndarray] | None = None  # level-0 rows (B, m) -> (B,) bool
 
@@ -522,17 +523,17 @@ def certify(
 
     s = (settings or Settings()).replace(**changes)
     if isinstance(gap, bool) or not isinstance(gap, int | float) or not (0.0 <= gap < 1.0):
-        raise GraspkitError("--gap", f"must be a number in [0, 1), got {gap!r}")
+        raise GraspkitError("gap", f"must be a number in [0, 1), got {gap!r}")
     if time_budget is not None and (
         isinstance(time_budget, bool) or not isinstance(time_budget, int | float) or not math.isfinite(time_budget)
         or time_budget <= 0
     ):  # fmt: skip
-        raise GraspkitError("--time-budget", f"must be a finite number of seconds > 0, got {time_budget!r}")
-    for flag, attr, want in (("--quality", "quality", "l1"), ("--reachability", "reachability", "centroid")):
+        raise GraspkitError("time_budget", f"must be a finite number of seconds > 0, got {time_budget!r}")
+    for attr, want in (("quality", "l1"), ("reachability", "centroid")):
         if strategy_name(getattr(s, attr)) != want:
-            raise GraspkitError(flag, f"certify bounds only the {want!r} {attr}, got {strategy_name(getattr(s, attr))!r}")
+            raise GraspkitError(attr, f"certify bounds only the {want!r} {attr}, got {strategy_name(getattr(s, attr))!r}")
     if s.time_budget is not None:
-        raise GraspkitError("--time-budget", "certify's time budget is its own keyword (the seed runs use --restarts)")
+        raise GraspkitError("time_budget", "certify's time budget is its own keyword (the seed runs use restarts)")
     prep = api.prepare(api.default_mesh() if source is None else source, s, log, name)
     t0 = time.perf_counter()
     tasks = [t for i in range(s.restarts) for t in prep.tasks(i)]

@@ -115,7 +115,7 @@ class KMeans:
         ids = allowed_faces(level, objective)
         if len(ids) < self.clusters:
             raise GraspkitError(
-                "--init kmeans", f"{len(ids)} allowed top-level faces, fewer than {self.clusters} clusters"
+                "init", f"kmeans: {len(ids)} allowed top-level faces, fewer than {self.clusters} clusters"
             )
         labels, _ = kmeans(level.features[ids], self.clusters, rng, self.restarts)
         return [ids[labels == c] for c in range(self.clusters)]
@@ -123,7 +123,7 @@ class KMeans:
     def __call__(self, level: Level, contacts: int, rng: np.random.Generator, objective: Any) -> np.ndarray:
         if contacts > self.clusters:
             raise GraspkitError(
-                "--init kmeans", f"{contacts} contacts need at least {contacts} clusters (clusters={self.clusters})"
+                "init", f"kmeans: {contacts} contacts need at least {contacts} clusters (clusters={self.clusters})"
             )
         sets = self.cluster(level, objective, rng)
         feasible = getattr(objective, "grasp_filter", None)

@@ -161,7 +161,7 @@ def write_json(doc: dict[str, Any], target: str, inputs: tuple[str | None, ...] 
     text = json.dumps(doc, indent=2)
     if target == "-":
         if sys.stdout is None or getattr(sys.stdout, "closed", False):
-            raise GraspkitError("--json", "standard output is closed; give a file name instead of '-'")
+            raise GraspkitError("path", "standard output is closed; give a file name instead of '-'")
         sys.stdout.write(text + "\n")
         return
     check_output(target, inputs)

@@ -32,6 +32,7 @@ from graspkit.hierarchy import Level
 from graspkit.plugin import contracts
 from graspkit.quality import FORCE_CLOSURE_TOL
 from graspkit.reachability import penalty
+from graspkit.settings import DEFAULTS
 
 #: rounding allowance between a computed bound and the exact value it bounds
 BOUND_SLACK = 1e-9
@@ -71,7 +72,7 @@ class LevelObjective:
     reachability: Callable[[np.ndarray], np.ndarray]  # the model: (B, m, 3) points -> R (B,)
     bound: float  # the reach bound r of Eq. (2)
     alpha: float
-    exhaustive: bool = False
+    exhaustive: bool = DEFAULTS.exhaustive
     allowed: np.ndarray | None = None  # (F,) bool: faces a contact may occupy (None: all)
     hard: bool = False  # feasible-only theta: non-force-closed = -inf, unreachable below every reachable
     grasp_filter: Callable[[np.ndarray], np.ndarray] | None = None  # rows (P, m) -> (P,) bool feasible

@@ -31,6 +31,7 @@ from graspkit.hierarchy import Level
 from graspkit.plugin import GROUPS, LevelQuality
 from graspkit.plugin.registry import declared_options, interface_problem
 from graspkit.quality import FORCE_CLOSURE_TOL, l1_quality
+from graspkit.settings import DEFAULTS
 from graspkit.shapes import box, icosphere
 
 #: tolerance for "the same value" between batched, single and permuted calls
@@ -95,7 +96,7 @@ def random_grasps(level: Level, batch: int, contacts: int, seed: int = 0) -> np.
     return np.stack([rng.choice(level.n_faces, size=contacts, replace=False) for _ in range(batch)])
 
 
-def equator_grasp(level: Level, contacts: int = 3) -> np.ndarray:
+def equator_grasp(level: Level, contacts: int = DEFAULTS.contacts) -> np.ndarray:
     """Faces nearest to `contacts` evenly spaced points of the equator: a force-closed sphere grasp."""
     t = 2 * np.pi * np.arange(contacts) / contacts
     targets = np.stack([np.cos(t), np.sin(t), np.zeros(contacts)], axis=1)
@@ -318,7 +319,7 @@ def _q_reference(q: Any, reference: Any = None) -> None:
     if reference is None:
         _skip("no reference given (reference='l1' or a callable compares values)")
     if reference == "l1":
-        mu, edges = float(getattr(q, "mu", 1.0)), int(getattr(q, "edges", 8))
+        mu, edges = float(getattr(q, "mu", DEFAULTS.mu)), int(getattr(q, "edges", DEFAULTS.cone_edges))
 
         def reference(p: np.ndarray, n: np.ndarray, c: np.ndarray) -> np.ndarray:
             return np.array([float(np.ravel(l1_quality(p[i], n[i], c, mu, edges))[0]) for i in range(len(p))])
@@ -361,14 +362,14 @@ def _q_level(q: Any) -> None:
                      f"{tier}(faces, anchor) <= FORCE_CLOSURE_TOL claims Q = 0, but the exact values are {want[bad][:3]}")  # fmt: skip
 
 
-def _force_closed_sample(mu: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+def _force_closed_sample(mu: float = DEFAULTS.mu) -> tuple[np.ndarray, np.ndarray]:
     """3-contact grasps on the unit sphere that are force-closed by l1_quality at `mu`: (points, normals)."""
     level = sphere_level()
     grasps = random_grasps(level, 64, 3, 7)
     pts, nrm = level.midpoints[grasps], level.normals[grasps]
     p3, n3, _ = analytic_grasps()
     pts, nrm = np.concatenate([p3, pts]), np.concatenate([n3, nrm])
-    ref = np.array([float(np.ravel(l1_quality(pts[i], nrm[i], np.zeros(3), mu, 8))[0]) for i in range(len(pts))])
+    ref = np.array([float(np.ravel(l1_quality(pts[i], nrm[i], np.zeros(3), mu, DEFAULTS.cone_edges))[0]) for i in range(len(pts))])
     keep = ref > 1e-6
     return pts[keep], nrm[keep]
 

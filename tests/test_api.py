@@ -175,7 +175,7 @@ def test_strategies_can_be_objects_or_registered_in_process(bean_file):
         graspkit.register("quality", "l1", Farthest)
     with pytest.raises(GraspkitError, match="interface"):
         graspkit.register("quality", "broken-test", lambda: 3)
-    with pytest.raises(GraspkitError, match="--quality"):
+    with pytest.raises(GraspkitError, match="^quality: "):  # the keyword; the CLI names --quality
         graspkit.synthesize(bean_file, quality=object(), **FAST)
 
 

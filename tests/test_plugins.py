@@ -198,7 +198,7 @@ def test_broken_plugins_are_reported_by_name_and_package_and_the_rest_works(fake
 
 
 def test_unknown_names_and_bad_options_list_what_is_valid():
-    with pytest.raises(GraspkitError, match=r"--init: unknown initializer 'nope'; available: kmeans, random"):
+    with pytest.raises(GraspkitError, match=r"^init: unknown initializer 'nope'; available: kmeans, random"):
         registry.create("initializer", "nope")
     with pytest.raises(GraspkitError, match=r"has no option 'eta'; valid: high, low"):
         registry.create("neighborhood", "adaptive", eta=2)

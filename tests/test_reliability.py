@@ -184,7 +184,7 @@ def test_contracts_accept_what_the_interfaces_allow():
         (["--cone-edges", "100000"], ["--cone-edges"]),
         (["--opt", "mu=-1"], ["mu must be a finite number"]),
         (["--opt", "mu=nan"], ["mu must be a finite number"]),
-        (["--opt", "edges=2"], ["edges must be 3..64"]),
+        (["--opt", "edges=2"], ["--quality: ", "edges must be an integer in [3, 64]"]),
         (["--finger-length", "1e9"], ["--finger-length", "larger than the object"]),
         (["-m", "6"], ["6 contacts", "grasps per step"]),
         (["--time-budget", "inf"], ["--time-budget"]),

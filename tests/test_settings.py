@@ -4,6 +4,8 @@ command line; numbers are numbers (numpy scalars too), the rest is refused namin
 
 from __future__ import annotations
 
+import ast
+import inspect
 import json
 import math
 from fractions import Fraction
@@ -249,6 +251,53 @@ def test_cli_errors_name_the_flag(sphere_file, tmp_path):
     assert not (tmp_path / "b").exists()
 
 
+
+def test_strategy_and_command_errors_name_the_keyword_in_python_and_the_flag_on_the_command_line(sphere_file, tmp_path):
+    """Registry, certify and close errors: ``quality: ...`` from Python, ``--quality: ...`` from the CLI."""
+    from graspkit.certification import certify
+    from graspkit.plugin import registry
+
+    fast = {**FAST, "restarts": 1}
+    python = [
+        (lambda: registry.create("quality", "nope"), "quality: unknown quality 'nope'; available: "),
+        (lambda: registry.get("initializer", "nope"), "init: unknown initializer 'nope'; available: "),
+        (lambda: registry.create("quality", "l1", edges=2), "quality: quality 'l1': edges must be an integer in [3, 64]"),
+        (lambda: registry.build({"quality": "l1"}, (), None, {"quality": {"nope": 1}}),
+         "options: quality 'l1' has no option 'nope'; valid: edges, mu"),
+        (lambda: registry.parse_opts(["mu"], {"quality": "l1"}), "options: expected key=value, got 'mu'"),
+        (lambda: graspkit.synthesize(sphere_file, quality="nope", **fast), "quality: unknown quality 'nope'"),
+        (lambda: graspkit.synthesize(sphere_file, init=object(), **fast), "init: object: does not satisfy"),
+        (lambda: graspkit.synthesize(sphere_file, options={"renderer": {"x": 1}}, **fast), "options: options for 'renderer'"),
+        (lambda: graspkit.synthesize(sphere_file, finger_radius=100.0, **{**FAST, "fingertip": True}), "finger_radius: a fingertip"),
+        (lambda: certify(sphere_file, gap=1.5, **fast), "gap: must be a number in [0, 1), got 1.5"),
+        (lambda: certify(sphere_file, time_budget=-1.0, **fast), "time_budget: must be a finite number of seconds"),
+        (lambda: certify(sphere_file, quality="l1-signed", **fast), "quality: certify bounds only the 'l1' quality"),
+        (lambda: graspkit.close(sphere_file, approach="sideways"), "approach: must be 'normal' or 'center'"),
+    ]  # fmt: skip
+    for call, message in python:
+        with pytest.raises(GraspkitError) as err:
+            call()
+        assert str(err.value).startswith(message), (message, str(err.value))
+    runner = CliRunner()
+    small = ["--levels", "1", "--top-faces", "40", "--restarts", "1"]
+    cli = [
+        (["run", "--quality", "nope"], "--quality: unknown quality 'nope'; available: "),
+        (["run", "--init", "nope"], "--init: unknown initializer 'nope'; available: "),
+        (["run", "--opt", "quality.edges=2"], "--quality: quality 'l1': edges must be an integer in [3, 64], got 2"),
+        (["run", "--opt", "nope=1"], "--opt: unknown option 'nope'; valid: "),
+        (["run", "--finger-radius", "100"], "--finger-radius: a fingertip of radius 100"),
+        (["certify", "--gap", "1.5"], "--gap: must be a number in [0, 1), got 1.5"),
+        (["certify", "--time-budget", "-1"], "--time-budget: must be a finite number of seconds > 0"),
+        (["certify", "--quality", "l1-signed"], "--quality: certify bounds only the 'l1' quality"),
+        (["close", "--approach", "sideways"], "--approach: must be 'normal' or 'center'"),
+    ]
+    for args, message in cli:
+        out = tmp_path / "r.json"
+        res = runner.invoke(app, [args[0], str(sphere_file), *args[1:], *small, "--json", str(out)])
+        assert res.exit_code == 2, (args, res.output)
+        assert res.output.startswith(f"graspkit: error: {message}"), (args, res.output)
+        assert len(res.output.strip().splitlines()) == 1 and not out.exists(), (args, res.output)
+
 def test_a_new_command_reuses_the_settings_options():
     """How a new command (`graspkit warm`, `certify`) takes every `run` option but the workers."""
     seen: list[Settings] = []
@@ -294,3 +343,111 @@ def test_committed_cli_docs_are_the_generated_ones():
         assert f"## graspkit {name}\n" in text
     for spec in SPECS.values():
         assert f"`{spec.flag}`" in text and spec.help in text
+
+
+# --------------------------------------------------------------------------- no default restated
+
+#: settings whose default a function or class elsewhere might write again, and the other names
+#: graspkit's functions give them (``edges`` for the cone edges k, ``steps`` for the levels u)
+RESTATABLE = ("contacts", "mu", "cone_edges", "reach", "alpha", "levels", "top_faces", "neighborhood", "objective",
+              "beam", "beam_max", "kicks", "exhaustive")  # fmt: skip
+ALIASES = {"edges": "cone_edges", "steps": "levels"}
+
+
+def _restated_defaults(tree: ast.AST) -> list[tuple[int, str]]:
+    """(line, what) of every literal equal to a setting's declared default given as the default of a
+    parameter, dataclass field or `Option` of that setting's name, and of every literal 1e-7 (the
+    force-closure tolerance) but `quality.FORCE_CLOSURE_TOL`'s own."""
+    setting = {n: n for n in RESTATABLE} | ALIASES
+    tol = 1e-7
+
+    def restated(name: str, value: ast.expr | None) -> bool:
+        return (name in setting and isinstance(value, ast.Constant) and value.value is not None
+                and type(value.value) is type(getattr(DEFAULTS, setting[name]))
+                and value.value == getattr(DEFAULTS, setting[name]))  # fmt: skip
+
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef | ast.Lambda):
+            a = node.args
+            positional = a.posonlyargs + a.args
+            pairs = [*zip(positional[len(positional) - len(a.defaults) :], a.defaults, strict=True),
+                     *zip(a.kwonlyargs, a.kw_defaults, strict=True)]  # fmt: skip
+            found += [(d.lineno, f"{p.arg}={d.value!r}") for p, d in pairs if restated(p.arg, d)]
+        elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and restated(node.target.id, node.value):
+            found.append((node.lineno, f"{node.target.id} = {node.value.value!r}"))  # type: ignore[union-attr]
+        elif isinstance(node, ast.Call) and getattr(node.func, "id", getattr(node.func, "attr", None)) == "Option":
+            args = [*node.args, *(k.value for k in node.keywords if k.arg in ("name", "default"))]
+            if len(args) >= 3 and isinstance(args[0], ast.Constant) and restated(str(args[0].value), args[2]):
+                found.append((node.lineno, f"Option({args[0].value!r}, ..., {args[2].value!r})"))  # type: ignore[union-attr]
+        elif isinstance(node, ast.Assign) and isinstance(node.value, ast.Constant) and node.value.value == tol:
+            if [getattr(t, "id", None) for t in node.targets] != ["FORCE_CLOSURE_TOL"]:
+                found.append((node.lineno, f"{ast.unparse(node)}"))
+        elif isinstance(node, ast.Compare):
+            if any(isinstance(x, ast.Constant) and x.value == tol for x in (node.left, *node.comparators)):
+                found.append((node.lineno, ast.unparse(node)))
+    return found
+
+
+def test_the_literal_check_finds_restated_defaults():
+    """The check below, on code written the way graspkit's was before the declarations."""
+    old = '''
+def l1_quality(points, normals, center, mu: float = 1.0, edges: int = 8): ...
+class Strategies:
+    reach: float = 0.5
+    alpha: float = 4.0
+    kicks: int = 6
+OPTIONS = (Option("mu", float, 1.0, "friction"),)
+feasible = q > 1e-7
+def build(mesh, steps: int = 4, top_faces: int = 100, min_faces: int = 8): ...
+'''
+    new = '''
+def l1_quality(points, normals, center, mu: float = DEFAULTS.mu, edges: int = DEFAULTS.cone_edges): ...
+class Part:
+    alpha: float = 1.0  # an opacity, not the penalty factor
+def ring(adjacency, faces, eta: int = 1, steps: int = 2): ...
+feasible = q > FORCE_CLOSURE_TOL
+'''
+    assert sorted(_restated_defaults(ast.parse(old))) == [
+        (2, "edges=8"), (2, "mu=1.0"), (4, "reach = 0.5"), (5, "alpha = 4.0"), (6, "kicks = 6"),
+        (7, "Option('mu', ..., 1.0)"), (8, "q > 1e-07"), (9, "steps=4"), (9, "top_faces=100"),
+    ]  # fmt: skip
+    assert _restated_defaults(ast.parse(new)) == []
+
+
+def test_no_default_of_a_setting_is_restated_as_a_literal():
+    """Settings' defaults (and the force-closure tolerance) are declared once: graspkit, its plugins
+    and examples take them from `graspkit.settings.DEFAULTS` (or `quality.FORCE_CLOSURE_TOL`)."""
+    files = [p for root in ("graspkit", "plugins", "examples") for p in sorted((REPO / root).rglob("*.py"))]
+    assert len(files) > 50
+    restated = [f"{path.relative_to(REPO)}:{line}: {what}"
+                for path in files if path != REPO / "graspkit" / "settings.py"
+                for line, what in _restated_defaults(ast.parse(path.read_text(), str(path)))]  # fmt: skip
+    assert not restated, "take these from graspkit.settings.DEFAULTS:\n" + "\n".join(restated)
+
+
+def test_public_defaults_are_the_declared_ones():
+    """What a Python user gets from the functions and classes that take a setting is the setting's default."""
+    from graspkit import hierarchy, infeasibility, metrics, multilevel, quality
+    from graspkit.study import baselines
+
+    def defaults(obj: Any) -> dict[str, Any]:
+        return {n: p.default for n, p in inspect.signature(obj).parameters.items() if p.default is not p.empty}
+
+    for obj in (quality.primitive_wrenches, quality.l1_quality, quality.L1, metrics.signed_l1_quality, metrics.SignedL1,
+                infeasibility.prove_no_force_closure, multilevel.Strategies, hierarchy.build, baselines.sample_batch):  # fmt: skip
+        got = {n: v for n, v in defaults(obj).items() if n in RESTATABLE or n in ALIASES}
+        assert got, obj
+        assert got == {n: getattr(DEFAULTS, ALIASES.get(n, n)) for n in got}, obj
+    assert {o.name: o.default for o in quality.L1.options} == {"mu": DEFAULTS.mu, "edges": DEFAULTS.cone_edges}
+    l1 = quality.L1()
+    assert (l1.mu, l1.edges) == (DEFAULTS.mu, DEFAULTS.cone_edges)
+
+
+def test_l1_takes_its_ranges_from_the_declaration():
+    from graspkit.quality import L1
+
+    for mu, edges in ((-0.1, 8), (math.nan, 8), (1.0, SPECS["cone_edges"].low - 1), (1.0, SPECS["cone_edges"].high + 1)):
+        with pytest.raises(ValueError, match="^mu must be a finite number in|^edges must be an integer in"):
+            L1(mu, int(edges))
+    assert L1(0.0, int(SPECS["cone_edges"].high)).edges == SPECS["cone_edges"].high

@@ -183,7 +183,7 @@ def _bytes(limit: str | int | None) -> int | None:
     try:
         return int(parse_bytes(limit))
     except (ValueError, TypeError):
-        raise GraspkitError("--memory-limit", f"cannot read {limit!r} (e.g. 2GB, 800MiB or auto)") from None
+        raise GraspkitError("memory_limit", f"cannot read {limit!r} (e.g. 2GB, 800MiB or auto)") from None
 
 
 def table(rows: list[dict[str, Any]], slowest: int = 5) -> str:

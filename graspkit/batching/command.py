@@ -7,7 +7,7 @@ from typing import Annotated, Any
 
 import typer
 
-from graspkit.cli.options import Quiet, fail, settings_from, settings_options
+from graspkit.cli.options import Quiet, fail, flagged, settings_from, settings_options
 from graspkit.errors import GraspkitError
 
 Inputs = Annotated[
@@ -65,7 +65,7 @@ def batch_command(
                      memory_limit=memory_limit, timeout=timeout, retries=retries, cache_dir=cache_dir,
                      retry_failed=retry_failed, progress=not quiet)  # fmt: skip
     except GraspkitError as exc:
-        fail(str(exc))
+        fail(str(flagged(exc, memory_limit="--memory-limit", scheduler="--scheduler")))
         return
     statuses = {r["status"] for r in rows}
     if statuses - {OK, NO_GRASP}:

@@ -60,7 +60,7 @@ def connect(client: Any = None, scheduler: str | None = None, workers: int = 0, 
             c = Client(scheduler, timeout=CONNECT_TIMEOUT)
         except (OSError, TimeoutError, ValueError, TypeError) as exc:  # refused, unreachable, not an address
             why = " ".join(str(exc).split()) or type(exc).__name__
-            raise GraspkitError("--scheduler", f"cannot connect to the Dask scheduler {scheduler}: {why}") from None
+            raise GraspkitError("scheduler", f"cannot connect to the Dask scheduler {scheduler}: {why}") from None
         with c:
             _announce(c, log)
             yield c

@@ -8,7 +8,7 @@ from typing import Annotated, Any
 import typer
 
 from graspkit.cli.app import app, interrupted
-from graspkit.cli.options import JsonOut, MeshArg, Quiet, echo_err, fail, settings_from, settings_options
+from graspkit.cli.options import JsonOut, MeshArg, Quiet, echo_err, fail, flagged, settings_from, settings_options
 from graspkit.errors import GraspkitError
 
 Gap = Annotated[float, typer.Option("--gap", help="Stop once (bound - best) / bound is at most this (0 <= G < 1).")]
@@ -43,7 +43,7 @@ def certify_command(
     except GraspkitError as exc:
         if interrupted(exc):
             raise KeyboardInterrupt from None
-        fail(str(exc))
+        fail(str(flagged(exc, gap="--gap")))
         return
     if json_out is not None:
         write_result(res, json_out)

@@ -20,6 +20,7 @@ from graspkit.cli.options import (
     Width,
     echo_err,
     fail,
+    flagged,
     overrides_from,
     settings_from,
     settings_options,
@@ -87,7 +88,7 @@ def run(
         if interrupted(exc):  # Ctrl-C inside a C extension's import surfaces as another error
             stop_interrupted()
         closed_stdout_is_a_sink()
-        fail(str(exc))
+        fail(str(flagged(exc)))
         return
     except Exception as exc:  # e.g. Open3D's ImportError when Ctrl-C cut its import short
         if interrupted(exc):
@@ -138,7 +139,7 @@ def write_result(res: Any, target: str) -> None:
     except KeyboardInterrupt:
         stop_interrupted()
     except GraspkitError as exc:
-        fail(str(exc))
+        fail(str(flagged(exc, path="--json")))
     except OSError as exc:
         fail(f"{target}: cannot write: {exc.strerror or exc}")
 
@@ -245,7 +246,7 @@ def sample(
         res = api.sample(path, settings, samples=samples, batches=batches, log=None if quiet else echo_err)
     except GraspkitError as exc:
         closed_stdout_is_a_sink()
-        fail(str(exc))
+        fail(str(flagged(exc, samples="--samples", batches="--batches")))
         return
     if json_out is not None:
         write_result(res, json_out)
@@ -287,7 +288,7 @@ def close(
         res = api.close(path, settings, approach=approach)
     except GraspkitError as exc:
         closed_stdout_is_a_sink()
-        fail(str(exc))
+        fail(str(flagged(exc, approach="--approach")))
         return
     if json_out is not None:
         write_result(res, json_out)
@@ -394,7 +395,7 @@ def view(
             height=height,
         )
     except GraspkitError as exc:
-        fail(str(exc))
+        fail(str(flagged(exc)))
 
 
 @app.command()

@@ -189,10 +189,13 @@ def settings_from(given: Mapping[str, Any], **fixed: Any) -> Settings:
     return s
 
 
-def flagged(exc: GraspkitError) -> GraspkitError:
-    """`exc` with a setting's keyword (``mu: ...``) replaced by its flag (``--mu: ...``)."""
+def flagged(exc: GraspkitError, **flags: str) -> GraspkitError:
+    """`exc` with the Python keyword it names replaced by the command's flag: a setting's
+    (``mu: ...`` as ``--mu: ...``) or one of the command's own, given as ``keyword="--flag"``
+    (``gap="--gap"``). Errors naming a file or anything else are left as they are."""
     spec = SPECS.get(exc.source)
-    return exc if spec is None else GraspkitError(spec.flag, exc.problem)
+    name = flags.get(exc.source) or (spec.flag if spec is not None else None)
+    return exc if name is None else GraspkitError(name, exc.problem)
 
 
 def fail(message: str, code: int = 2) -> None:

@@ -22,6 +22,8 @@ from graspkit.plugin import ARITY, GROUPS, PROTOCOLS, Option
 SEARCH_GROUPS = GROUPS[:4]
 #: the distribution name of in-process registrations
 IN_PROCESS = "in-process"
+#: the `Settings` keyword of strategy options (``--opt`` on the command line), which errors name
+OPTIONS = "options"
 
 
 def declared_options(factory: Any) -> tuple[Option, ...]:
@@ -88,14 +90,14 @@ class Entry:
         """The factory; raises GraspkitError naming the plugin and package if it is broken."""
         if self.clash:
             raise GraspkitError(
-                f"--{flag(self.group)}",
+                keyword(self.group),
                 f"{self.group} {self.name!r} is registered by {self.source} and by {', '.join(self.shadows)}; "
                 "uninstall one of them",
             )
         self._check()
         if self._problem:
             raise GraspkitError(
-                f"--{flag(self.group)}", f"{self.group} {self.name!r} from {self.source}: {self._problem}"
+                keyword(self.group), f"{self.group} {self.name!r} from {self.source}: {self._problem}"
             )
         return self._factory
 
@@ -215,8 +217,9 @@ def _renderer_problem(obj: Any) -> str | None:
     return None
 
 
-def flag(group: str) -> str:
-    """The `graspkit run` option selecting a group's strategy."""
+def keyword(group: str) -> str:
+    """The `Settings` keyword selecting a group's strategy (``init`` for the initializer), which
+    errors name; the command line shows its flag (``--init``)."""
     return "init" if group == "initializer" else group
 
 
@@ -304,13 +307,13 @@ def check_options(entry: Entry, options: Mapping[str, Any]) -> dict[str, Any]:
     for key, value in options.items():
         if key not in known:
             valid = ", ".join(sorted(known)) or "none"
-            raise GraspkitError("--opt", f"{entry.group} {entry.name!r} has no option {key!r}; valid: {valid}")
+            raise GraspkitError(OPTIONS, f"{entry.group} {entry.name!r} has no option {key!r}; valid: {valid}")
         opt = known[key]
         if isinstance(value, str) and opt.type is not str:
             try:
                 value = opt.parse(value)
             except ValueError as exc:
-                raise GraspkitError("--opt", f"{entry.group}.{key}: {exc}") from None
+                raise GraspkitError(OPTIONS, f"{entry.group}.{key}: {exc}") from None
         out[key] = value
     return out
 
@@ -320,7 +323,7 @@ def get(group: str, name: str) -> Entry:
     known = entries(group)
     if name not in known:
         raise GraspkitError(
-            f"--{flag(group)}", f"unknown {group} {name!r}; available: {', '.join(sorted(known)) or 'none'}"
+            keyword(group), f"unknown {group} {name!r}; available: {', '.join(sorted(known)) or 'none'}"
         )
     return known[name]
 
@@ -333,14 +336,14 @@ def create(group: str, name: str, **options: Any) -> Any:
     try:
         obj = factory(**values)
     except (ValueError, TypeError) as exc:
-        raise GraspkitError(f"--{flag(group)}", f"{group} {name!r}: {exc}") from None
+        raise GraspkitError(keyword(group), f"{group} {name!r}: {exc}") from None
     except Exception as exc:
         raise GraspkitError(
-            f"--{flag(group)}", f"{group} {name!r} from {entry.source} raised {type(exc).__name__}: {exc}"
+            keyword(group), f"{group} {name!r} from {entry.source} raised {type(exc).__name__}: {exc}"
         ) from None
     problem = interface_problem(group, obj)
     if problem:
-        raise GraspkitError(f"--{flag(group)}", f"{group} {name!r} from {entry.source}: {problem}")
+        raise GraspkitError(keyword(group), f"{group} {name!r} from {entry.source}: {problem}")
     return obj
 
 
@@ -363,19 +366,19 @@ def parse_opts(pairs: Iterable[str], selected: Mapping[str, str]) -> dict[str, d
         key, sep, value = pair.partition("=")
         key = key.strip()
         if not sep or not key:
-            raise GraspkitError("--opt", f"expected key=value, got {pair!r}")
+            raise GraspkitError(OPTIONS, f"expected key=value, got {pair!r}")
         if "." in key:
             group, _, opt = key.partition(".")
             group = "initializer" if group == "init" else group
             if group not in selected or group not in owners.get(opt, []):
-                raise GraspkitError("--opt", f"unknown option {key!r}; valid: {', '.join(valid) or 'none'}")
+                raise GraspkitError(OPTIONS, f"unknown option {key!r}; valid: {', '.join(valid) or 'none'}")
         else:
             groups = owners.get(key, [])
             if not groups:
-                raise GraspkitError("--opt", f"unknown option {key!r}; valid: {', '.join(valid) or 'none'}")
+                raise GraspkitError(OPTIONS, f"unknown option {key!r}; valid: {', '.join(valid) or 'none'}")
             if len(groups) > 1:
                 raise GraspkitError(
-                    "--opt", f"option {key!r} is ambiguous; use one of {', '.join(f'{g}.{key}' for g in groups)}"
+                    OPTIONS, f"option {key!r} is ambiguous; use one of {', '.join(f'{g}.{key}' for g in groups)}"
                 )
             group, opt = groups[0], key
         out[group][opt] = value.strip()

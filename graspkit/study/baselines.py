@@ -165,7 +165,7 @@ def sample_batch(
     mu: float = DEFAULTS.mu,
     edges: int = DEFAULTS.cone_edges,
     evaluator: L1Level | None = None,
-    exhaustive: bool = False,
+    exhaustive: bool = DEFAULTS.exhaustive,
 ) -> Batch:
     """Sec. V-E: draw `size` reachable grasps from `level` (the original mesh) and keep the best."""
     t0 = time.perf_counter()
