@@ -65,7 +65,29 @@ def rebuild(doc: dict[str, Any], result_path: str | None = None) -> tuple[Any, H
     return model, hierarchy
 
 
-def final_faces(run: dict[str, Any]) -> np.ndarray:
-    """The run's level-0 grasp as level-0 face indices (the result's `grasp.faces` are input indices)."""
-    last = min(run["levels"], key=lambda lv: lv["level"])
-    return np.asarray(last["end_faces"], dtype=np.int64)
+def final_faces(run: dict[str, Any], hierarchy: Hierarchy | None = None) -> np.ndarray:
+    """The run's level-0 grasp as level-0 face indices (the result's `grasp.faces` are input indices).
+
+    A run without level records (the best grasp a certify's branch and bound met, not a search's)
+    is found by its contacts: each `grasp.points` and `grasp.normals` pair is a level-0 face's
+    midpoint and normal, exactly (this needs `hierarchy`)."""
+    if run["levels"]:
+        last = min(run["levels"], key=lambda lv: lv["level"])
+        return np.asarray(last["end_faces"], dtype=np.int64)
+    if hierarchy is None:
+        raise GraspkitError("result", "a run without level records needs the hierarchy to find its faces")
+    level = hierarchy.levels[0]
+    g = run["grasp"]
+    want = np.hstack([np.asarray(g["points"], float), np.asarray(g["normals"], float)])
+    have = np.hstack([level.midpoints, level.normals])
+    dist = np.abs(want[:, None, :] - have[None, :, :]).max(axis=2)
+    faces = dist.argmin(axis=1)
+    if dist[np.arange(len(faces)), faces].max() > 1e-9:
+        raise GraspkitError("result", "a run's grasp (no level records) is not on the mesh's level-0 faces")
+    return faces.astype(np.int64)
+
+
+def searched_run(doc: dict[str, Any]) -> dict[str, Any] | None:
+    """The best run with a search path (level records): the first, unless a certify's branch and
+    bound met a better grasp than the search (that run has no path); None if no run has one."""
+    return next((r for r in doc["runs"] if r["levels"]), None)

@@ -11,7 +11,8 @@ from graspkit import render as rd
 from graspkit.hierarchy import Hierarchy, Level
 from graspkit.plugin import registry
 from graspkit.reachability import penalty
-from graspkit.report.document import Report, final_faces
+from graspkit.report.certificate import certificate_of, summary
+from graspkit.report.document import Report, final_faces, searched_run
 from graspkit.report.views import FOV, camera_for, choose_views, visible_in
 
 #: contact colours: saturated, distinct hues that survive shading (RGB 0..1)
@@ -148,7 +149,7 @@ def landscape(doc: dict[str, Any], hierarchy: Hierarchy, contact: int = 0) -> np
         "reachability", params.get("reachability", "centroid"), **params.get("options", {}).get("reachability", {})
     )
     level = hierarchy.levels[0]
-    grasp = final_faces(doc["runs"][0])
+    grasp = final_faces(doc["runs"][0], hierarchy)
     n = level.n_faces
     theta = np.empty(n)
     for start in range(0, n, LANDSCAPE_CHUNK):
@@ -167,8 +168,11 @@ def tracks(doc: dict[str, Any], hierarchy: Hierarchy) -> list[tuple[np.ndarray, 
 
     Each level's grasps are face midpoints of that level; they are laid onto level 0 by projecting
     onto the plane of the nearest level-0 face and lifting slightly, so tracks sit on the surface.
+    The run is `searched_run`'s (the best with a search path); no tracks when no run has one.
     """
-    run = doc["runs"][0]
+    run = searched_run(doc)
+    if run is None:
+        return []
     m = len(run["levels"][0]["path"][0])
     out = []
     for j in range(m):
@@ -217,13 +221,17 @@ def build_jobs(doc: dict[str, Any], hierarchy: Hierarchy, width: int, height: in
     opts = quality_options(params)
     mu, edges = float(opts.get("mu", 1.0)), int(opts.get("edges", 8))
     level0 = hierarchy.levels[0]
-    run = doc["runs"][0]
-    faces = final_faces(run)
+    faces = final_faces(doc["runs"][0], hierarchy)
+    run = searched_run(doc) or {"levels": [], "seed": doc["runs"][0].get("seed")}
+    # a certify's branch and bound met a better grasp than the search: the path is the search's best
+    not_best = "" if run is doc["runs"][0] else " (of the best searched run; the best grasp is the branch and bound's)"
     pts, inward = level0.midpoints[faces], level0.normals[faces]
     outward = -inward
     m = len(faces)
     g = doc["grasp"]
-    summary = f"Q {g['quality']:.4f}  R {g['reachability']:.3f} (bound {params['reach']})  theta {g['objective']:.4f}"
+    scores = f"Q {g['quality']:.4f}  R {g['reachability']:.3f} (bound {params['reach']})  theta {g['objective']:.4f}"
+    cert = certificate_of(doc)
+    caption = [scores] if cert is None else [scores, summary(cert)]
     jobs: dict[str, Job] = {}
 
     # 1. the grasp from three viewpoints
@@ -235,44 +243,46 @@ def build_jobs(doc: dict[str, Any], hierarchy: Hierarchy, width: int, height: in
         vis = visible_in(cam, pts, outward, level0)
         labels = contact_labels(cam, pts, vis)
         name = f"grasp_{k}.png"
-        jobs[name] = (base, cam, [f"grasp, view {k}/3", summary], labels, None)
+        jobs[name] = (base, cam, [f"grasp, view {k}/3", *caption], labels, None)
         report.contacts[name], report.visible[name] = pts, vis
 
     # 2. the search path of each contact through the levels (Fig. 12)
     tr = tracks(doc, hierarchy)
-    top = len(hierarchy.levels) - 1
-    scene = rd.Scene([object_geometry(level0)])
-    for j, (p, _, lv, jumped) in enumerate(tr):
-        color = contact_color(j)
-        for lvl in sorted(set(lv.tolist()), reverse=True):
-            seg_idx = np.flatnonzero(lv == lvl)
-            lo = max(0, seg_idx[0] - 1)  # join to the previous level's last waypoint
-            tone = shade(color, 0.6 * lvl / max(1, top))
-            cuts = [lo] + [int(i) for i in seg_idx if jumped[i]] + [seg_idx[-1] + 1]
-            for a, b in zip(cuts[:-1], cuts[1:], strict=True):  # no tube across a jump
-                if b - a > 1:
-                    scene.add(rd.tube(densify(p[a:b], level0), 0.010, tone))
-            for q in p[seg_idx]:
-                scene.add(rd.sphere(q, 0.018, tone))
-            scene.add(rd.sphere(p[seg_idx[0]], 0.028, tone))
-        scene.add(rd.sphere(p[-1], MARKER, color))
-    all_p = np.vstack([t[0] for t in tr])
-    all_n = np.vstack([t[1] for t in tr])
-    ends = np.array([t[0][-1] for t in tr])
-    steps = sum(lv["steps"] for lv in run["levels"])
-    for k, d in enumerate(choose_views(all_p, all_n, level0, 2, width, height), start=1):
-        cam = camera_for(d, width, height)
-        vis = visible_in(cam, ends, -level0.normals[faces], level0)
-        jobs[f"path_{k}.png"] = (
-            scene,
-            cam,
-            [
-                f"search path, view {k}/2: {steps} hill-climbing steps over {top + 1} levels",
-                f"pale: coarse level {top} ... full colour: level 0 (big marker: final contact)",
-            ],
-            contact_labels(cam, ends, vis),
-            None,
-        )
+    if tr:  # no run with a search path: no path images
+        top = len(hierarchy.levels) - 1
+        scene = rd.Scene([object_geometry(level0)])
+        for j, (p, _, lv, jumped) in enumerate(tr):
+            color = contact_color(j)
+            for lvl in sorted(set(lv.tolist()), reverse=True):
+                seg_idx = np.flatnonzero(lv == lvl)
+                lo = max(0, seg_idx[0] - 1)  # join to the previous level's last waypoint
+                tone = shade(color, 0.6 * lvl / max(1, top))
+                cuts = [lo] + [int(i) for i in seg_idx if jumped[i]] + [seg_idx[-1] + 1]
+                for a, b in zip(cuts[:-1], cuts[1:], strict=True):  # no tube across a jump
+                    if b - a > 1:
+                        scene.add(rd.tube(densify(p[a:b], level0), 0.010, tone))
+                for q in p[seg_idx]:
+                    scene.add(rd.sphere(q, 0.018, tone))
+                scene.add(rd.sphere(p[seg_idx[0]], 0.028, tone))
+            scene.add(rd.sphere(p[-1], MARKER, color))
+        all_p = np.vstack([t[0] for t in tr])
+        all_n = np.vstack([t[1] for t in tr])
+        ends = np.array([t[0][-1] for t in tr])
+        steps = sum(lv["steps"] for lv in run["levels"])
+        for k, d in enumerate(choose_views(all_p, all_n, level0, 2, width, height), start=1):
+            cam = camera_for(d, width, height)
+            end_out = np.array([t[1][-1] for t in tr]) if not_best else -level0.normals[faces]
+            vis = visible_in(cam, ends, end_out, level0)
+            jobs[f"path_{k}.png"] = (
+                scene,
+                cam,
+                [
+                    f"search path, view {k}/2: {steps} hill-climbing steps over {top + 1} levels{not_best}",
+                    f"pale: coarse level {top} ... full colour: level 0 (big marker: final contact)",
+                ],
+                contact_labels(cam, ends, vis),
+                None,
+            )
 
     # 3. the hierarchy side by side (Fig. 1)
     n_lv = len(hierarchy.levels)
@@ -282,11 +292,12 @@ def build_jobs(doc: dict[str, Any], hierarchy: Hierarchy, width: int, height: in
     spacing = 2.25
     scene = rd.Scene()
     offsets = [right * spacing * (lv - (n_lv - 1) / 2) for lv in range(n_lv)]
-    by_level = {lv["level"]: lv for lv in run["levels"]}
+    by_level = {lv["level"]: lv["end_faces"] for lv in run["levels"]}
+    by_level[0] = faces.tolist()  # the best grasp (the branch and bound's when it beat the search)
     for lv, level in enumerate(hierarchy.levels):
         scene.add(object_geometry(level, offsets[lv]))
         if lv in by_level:
-            for j, f in enumerate(by_level[lv]["end_faces"]):
+            for j, f in enumerate(by_level[lv]):
                 scene.add(rd.sphere(level.midpoints[f] + offsets[lv], MARKER * 1.3, contact_color(j)))
     half_w = spacing * n_lv / 2
     aspect = width / height

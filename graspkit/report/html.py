@@ -6,6 +6,7 @@ import html
 import json
 from typing import Any
 
+from graspkit.report.certificate import certificate_of, rows
 from graspkit.report.document import Report
 
 CAPTIONS = {
@@ -19,8 +20,28 @@ CAPTIONS = {
 }
 
 
+def certificate_section(doc: dict[str, Any]) -> str:
+    """The "Certificate" section of a certified result (`graspkit certify`); "" for any other.
+
+    Each number's cell carries the exact value in ``data-value`` (the text shows 4 decimals)."""
+    cert = certificate_of(doc)
+    if cert is None:
+        return ""
+    e = html.escape
+    cells = []
+    for row in rows(cert):
+        data = "" if row.number is None else f' data-value="{row.number!r}"'
+        key = row.label.replace(" ", "-").replace("/", "over").replace("(", "").replace(")", "")
+        cells.append(f'<tr id="cert-{e(key)}"><th>{e(row.label)}</th><td{data}>{e(row.text)}</td></tr>')
+    return (
+        '<h2 id="certificate">Certificate</h2>\n<p>A proven upper bound on the best grasp the mesh admits '
+        "(<code>graspkit certify</code>, a branch and bound seeded by the default run).</p>\n"
+        f'<table class="certificate">{"".join(cells)}</table>\n'
+    )
+
+
 def index_html(doc: dict[str, Any], report: Report) -> str:
-    """A self-contained page with the figures, the grasp and the run's parameters."""
+    """A self-contained page with the figures, the grasp, its certificate if any and the run's parameters."""
     e = html.escape
     g = doc["grasp"]
     rows = "".join(f"<tr><th>{e(str(k))}</th><td>{e(json.dumps(v))}</td></tr>" for k, v in doc["params"].items())
@@ -52,7 +73,7 @@ th,td{{border:1px solid #ccc;padding:.2em .6em;text-align:left}} .warn{{color:#a
 {len(doc["runs"])} run(s), {e(str(doc.get("evaluations", "?")))} evaluations.</p>
 {note}
 <h2>Best grasp</h2><table>{grasp_rows}</table>
-<h2>Figures</h2>
+{certificate_section(doc)}<h2>Figures</h2>
 {"".join(figs)}
 <h2>Parameters</h2><table>{rows}</table>
 </body></html>

@@ -17,6 +17,7 @@ from graspkit import files
 from graspkit import render as rd
 from graspkit.errors import GraspkitError
 from graspkit.hierarchy import Hierarchy
+from graspkit.report.certificate import certificate_of
 from graspkit.report.document import Report
 from graspkit.report.figures import annotate, build_jobs, render_jobs
 from graspkit.report.html import index_html
@@ -34,6 +35,7 @@ def write(
 ) -> Report:
     """Write the report into `out_dir` (created if needed) atomically: all files or none."""
     real = check_out_dir(out_dir)
+    certificate_of(doc)  # a malformed certificate is an error before any work
     if renderer != "auto" and renderer not in rd.available():
         raise GraspkitError(
             "--renderer", f"unknown renderer {renderer!r}; available: auto, {', '.join(rd.available())}"
