@@ -8,7 +8,19 @@ from typing import Annotated, Any
 import typer
 
 from graspkit.cli.app import app, interrupted
-from graspkit.cli.options import JsonOut, MeshArg, Quiet, echo_err, fail, settings_from, settings_options
+from graspkit.cli.options import (
+    Height,
+    JsonOut,
+    MeshArg,
+    Quiet,
+    Renderer,
+    ReportDir,
+    Width,
+    echo_err,
+    fail,
+    settings_from,
+    settings_options,
+)
 from graspkit.errors import GraspkitError
 
 Gap = Annotated[float, typer.Option("--gap", help="Stop once (bound - best) / bound is at most this (0 <= G < 1).")]
@@ -25,12 +37,19 @@ def certify_command(
     time_budget: CertifyBudget = None,
     json_out: JsonOut = None,
     quiet: Quiet = False,
+    report_dir: ReportDir = None,
+    renderer: Renderer = "auto",
+    width: Width = 800,
+    height: Height = 600,
     **given: Any,
 ) -> None:
-    """Prove an upper bound on the best grasp MESH admits (branch and bound seeded by a default run)."""
+    """Prove an upper bound on the best grasp MESH admits (branch and bound seeded by a default run).
+
+    With --report, the report (as `graspkit run --report`) has a Certificate section.
+    """
     from graspkit import api
     from graspkit.certification import certify
-    from graspkit.cli.commands import write_result
+    from graspkit.cli.commands import check_report, closed_stdout_is_a_sink, write_report, write_result
     from graspkit.files import check_output
 
     path = str(mesh) if mesh is not None else api.default_mesh()
@@ -38,6 +57,8 @@ def certify_command(
     try:
         settings = settings_from(given)
         check_output(json_out, (path,))
+        closed_stdout_is_a_sink()
+        check_report(report_dir, renderer, json_out)
         res = certify(path, settings, gap=gap, time_budget=time_budget, progress=None if quiet else _progress(log),
                       log=log)  # fmt: skip
     except GraspkitError as exc:
@@ -47,6 +68,8 @@ def certify_command(
         return
     if json_out is not None:
         write_result(res, json_out)
+    if report_dir is not None:
+        write_report(res, report_dir, renderer, width, height, quiet)
     if not quiet:
         c, g = res.doc["certificate"], res.doc["grasp"]
         out = sys.stderr if json_out == "-" else sys.stdout

@@ -72,13 +72,7 @@ def run(
         settings = settings_from(given)
         check_output(json_out, (path,))
         closed_stdout_is_a_sink()
-        check_report(report_dir, renderer)
-        if (
-            json_out not in (None, "-")
-            and report_dir is not None
-            and os.path.abspath(json_out) == os.path.abspath(report_dir)
-        ):
-            raise GraspkitError(json_out, "--json and --report name the same path")
+        check_report(report_dir, renderer, json_out)
         res = api.synthesize(path, settings, progress=_progress_printer(log, settings), log=log)
     except KeyboardInterrupt:
         stop_interrupted()
@@ -143,10 +137,13 @@ def write_result(res: Any, target: str) -> None:
         fail(f"{target}: cannot write: {exc.strerror or exc}")
 
 
-def check_report(report_dir: str | None, renderer: str) -> None:
-    """Fail before any work on a report directory or renderer name that cannot be used."""
+def check_report(report_dir: str | None, renderer: str, json_out: str | None = None) -> None:
+    """Fail before any work on a report directory or renderer name that cannot be used, or a
+    report directory that is also the `--json` file."""
     if report_dir is None:
         return
+    if json_out not in (None, "-") and os.path.abspath(json_out) == os.path.abspath(report_dir):
+        raise GraspkitError(json_out, "--json and --report name the same path")
     from graspkit import render, report
 
     report.check_out_dir(report_dir)
@@ -177,7 +174,9 @@ def write_report(res: Any, out: str, renderer: str, width: int, height: int, qui
 
 @app.command("report")
 def report_cmd(
-    result_json: Annotated[Path, typer.Argument(help="A result written by `graspkit run --json`.")],
+    result_json: Annotated[
+        Path, typer.Argument(help="A result written by `graspkit run --json` (or `certify`: with its certificate).")
+    ],
     out: Annotated[
         str, typer.Option("--out", "-o", help="Directory for the PNGs and index.html (created if missing).")
     ],
@@ -193,6 +192,7 @@ def report_cmd(
     try:
         check_report(out, renderer)
         res = Result.from_json(str(result_json))
+        report.certificate_of(res.doc, str(result_json))  # a certified result's certificate, checked
         res.mesh, res.hierarchy = report.rebuild(res.doc, str(result_json))
     except GraspkitError as exc:
         fail(str(exc))

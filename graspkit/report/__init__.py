@@ -9,17 +9,20 @@ Figures (paper figure in brackets):
 - landscape_1..2.png: level-0 faces coloured by theta while contact 1 visits every face and the
   others stay put (Fig. 2), with a colour legend;
 - objective.png, evaluations.png, steps.png: matplotlib plots per level;
-- index.html showing all of them with the run's parameters.
+- index.html showing all of them with the run's parameters, and for a certified result
+  (`graspkit certify`) its certificate: the proven bound, the gap and what is bounded.
 
 Every 3D image is exactly width x height pixels and its `Camera` is kept in `Report.cameras`, so
 a test (or a person) can check where a 3D point lands in the picture.
 
-The package: `document` (the checked result, its rebuilt hierarchy, `Report`), `views`
+The package: `document` (the checked result, its rebuilt hierarchy, `Report`), `certificate`
+(a certified result's certificate in words), `views`
 (cameras that show every contact), `figures` (the 3D scenes and their labels), `plots`
 (matplotlib), `html` (index.html) and `publish` (written whole or not at all).
 """
 
-from graspkit.report.document import Report, final_faces, load_result, rebuild
+from graspkit.report.certificate import certificate_of
+from graspkit.report.document import Report, final_faces, load_result, rebuild, searched_run
 from graspkit.report.figures import (
     MARKER,
     OBJECT_GREY,
@@ -42,6 +45,7 @@ __all__ = [
     "Report",
     "build_jobs",
     "camera_for",
+    "certificate_of",
     "check_out_dir",
     "contact_color",
     "contact_glyphs",
@@ -55,6 +59,7 @@ __all__ = [
     "publish",
     "rebuild",
     "remove_stale",
+    "searched_run",
     "shade",
     "write",
 ]

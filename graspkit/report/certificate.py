@@ -117,14 +117,17 @@ class Row(NamedTuple):
 def rows(cert: dict[str, Any]) -> list[Row]:
     """The certificate's lines, in the order the report's section lists them."""
     gap = f"{percent(cert['gap'])} (requested at most {100 * cert['requested_gap']:g}%)"
+    ub = value(cert["upper_bound"]) if cert["upper_bound"] is not None else "none (no grasp of the space can count)"
+    search = (
+        f"{cert['nodes']} nodes bounded, {cert['open_nodes']} open, {cert['leaves']} exact leaves, "
+        f"{cert['seconds']:.1f} s"
+    )
     return [
         Row("best grasp met", value(cert["best"]), cert["best"]),
-        Row("proven upper bound", value(cert["upper_bound"]) if cert["upper_bound"] is not None
-            else "none (no grasp of the space can count)", cert["upper_bound"]),  # fmt: skip
+        Row("proven upper bound", ub, cert["upper_bound"]),
         Row("gap", gap, cert["gap"]),
         Row("verdict", verdict(cert)),
-        Row("search", f"{cert['nodes']} nodes bounded, {cert['open_nodes']} open, {cert['leaves']} exact leaves, "
-            f"{cert['seconds']:.1f} s"),  # fmt: skip
+        Row("search", search),
         Row("seed (default) run", value(cert["seed_best"]), cert["seed_best"]),
         Row("default run / bound", ratio_text(cert), default_over_bound(cert)),
         Row("objective bounded", f"{cert['objective']}: {cert['bounded']}"),
