@@ -99,7 +99,9 @@ def check_rows(rows: dict[str, list], cert: dict) -> None:
     ratio = cert["seed_best"] / cert["upper_bound"]  # the proven fraction of the optimum
     assert float(rows["default-run-over-bound"][2]) == pytest.approx(ratio, rel=1e-12)
     assert rows["default-run-over-bound"][0] == "default run / bound"
-    assert rows["default-run-over-bound"][1].startswith(f"{ratio:.4f} (the default run reaches at least {100 * ratio:.1f}%")
+    assert rows["default-run-over-bound"][1].startswith(
+        f"{ratio:.4f} (the default run reaches at least {100 * ratio:.1f}%"
+    )
     search = rows["search"][1]
     for n in (cert["nodes"], cert["open_nodes"], cert["leaves"]):
         assert str(n) in search
