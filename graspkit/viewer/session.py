@@ -98,6 +98,7 @@ class Session:
 
         t0 = time.perf_counter()
         doc = read_document(path)
+        report.certificate_of(doc, path)  # a certified result's certificate, checked before the window opens
         model, hierarchy = report.rebuild(doc, path)
         settings = replace(Settings.from_result(doc), **(overrides or {}))
         mesh_path = doc["mesh"]["path"]

@@ -1,6 +1,7 @@
 """What `graspkit view` shows, without any GUI code: a `Viewer` is the state on screen (which run,
 best first, which level, which step of the search path, the grasp the user edited by moving a
-contact or climbing, the selected contact) over a `session.Session`, plus the panel's text.
+contact or climbing, the selected contact) over a `session.Session`, plus the panel's text
+(with a certified result's certificate: `graspkit certify`'s proven bound, best and gap).
 
 Everything here runs without a window, so the tests drive it directly; `window.py` only maps a
 `Viewer` to widgets, and `scene.py` maps it to geometry.
@@ -14,8 +15,14 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from graspkit.errors import GraspkitError
-from graspkit.settings import SPECS
+from graspkit.report import certificate as rc
+from graspkit.settings import SPECS, Settings
 from graspkit.viewer.session import Session, Status
+
+#: the settings a certificate's bound depends on (the grasp space and the objective); seed and
+#: restarts only change the seed run
+BOUND_BY = ("contacts", "mu", "cone_edges", "reach", "alpha", "objective", "quality", "reachability", "options",
+            "fingertip", "finger_radius", "finger_length")  # fmt: skip
 
 
 class Step(NamedTuple):
@@ -66,7 +73,15 @@ class Viewer:
         self.selected = 0
         self.message = ""
         self._status: dict[tuple[Any, ...], Status] = {}
+        self._found: dict[int, np.ndarray] = {}  # run index -> level-0 faces of a run without a search path
+        self.certificate, self.certified = self._certificate_of(session.doc)
         self.set_run(0)
+
+    @staticmethod
+    def _certificate_of(doc: dict[str, Any] | None) -> tuple[dict[str, Any] | None, Settings | None]:
+        """A result's certificate and the settings it was proven for (None, None: not certified)."""
+        cert = rc.certificate_of(doc) if doc else None
+        return (cert, Settings.from_result(doc)) if cert is not None else (None, None)
 
     # ---- selection
 
@@ -82,6 +97,8 @@ class Viewer:
         """Show a search's result: its runs (best first), the best run's final grasp."""
         self.session.doc = doc
         self.runs = list(doc["runs"])
+        self._found = {}
+        self.certificate, self.certified = self._certificate_of(doc)
         self.run_index = 0
         self.set_level(0)
 
@@ -133,7 +150,14 @@ class Viewer:
 
     @property
     def path_faces(self) -> np.ndarray | None:
-        """The grasp of the current path step (before any edit)."""
+        """The grasp of the current path step (before any edit); for a run without a search path
+        (the better grasp a certify's branch and bound met), its grasp on level 0."""
+        if self.run and not self.run["levels"] and self.level == 0:
+            if self.run_index not in self._found:
+                from graspkit.report import final_faces
+
+                self._found[self.run_index] = final_faces(self.run, self.session.hierarchy)
+            return self._found[self.run_index]
         if self.step is None or not self.run:
             return None
         s = self.steps[self.step]
@@ -396,7 +420,37 @@ def panel_text(viewer: Viewer) -> dict[str, str]:
         on_level = sum(1 for x in steps if x.level == cur.level)
         out["step"] = f"step {viewer.step + 1}/{len(steps)}: level {cur.level}, {cur.index + 1}/{on_level}"
     out["message"] = viewer.message
+    out.update(certificate_text(viewer))
     return out
+
+
+def certificate_text(viewer: Viewer) -> dict[str, str]:
+    """The Certificate section's lines (all "" when the shown result has no certificate): the
+    proven bound and the best grasp met, the gap and whether it is proven, the search's size, and
+    a warning when the panel's settings are no longer the ones the bound was proven for."""
+    cert = viewer.certificate
+    if cert is None or viewer.certified is None:
+        return {"cert_bound": "", "cert_gap": "", "cert_search": "", "cert_note": ""}
+    ub = "none (no grasp can count)" if cert["upper_bound"] is None else rc.value(cert["upper_bound"])
+    if cert["upper_bound"] is None:
+        proven = "proven"
+    elif cert["proven_optimal"]:
+        proven = "proven optimal" if cert["exhausted"] else f"proven within {100 * cert['requested_gap']:g}%"
+    else:
+        proven = f"NOT proven ({cert['stopped']})"
+    ratio = rc.default_over_bound(cert)
+    changed = [n for n in BOUND_BY if getattr(viewer.session.settings, n) != getattr(viewer.certified, n)]
+    note = ""
+    if changed:
+        was = ", ".join(f"{n} {getattr(viewer.certified, n)}" for n in changed)
+        note = f"settings changed: the bound holds for {was}"
+    return {
+        "cert_bound": f"bound {ub}  best {rc.value(cert['best'])}",
+        "cert_gap": f"gap {rc.percent(cert['gap'])}  {proven}",
+        "cert_search": f"{cert['nodes']} nodes, {cert['open_nodes']} open, {cert['seconds']:.1f} s; default/bound "
+        + ("-" if ratio is None else f"{ratio:.3f}"),
+        "cert_note": note,
+    }
 
 
 def run_items(viewer: Viewer) -> list[str]:

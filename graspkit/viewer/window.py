@@ -153,6 +153,12 @@ class ViewerWindow:
         label("faces", grasp)
         label("message", grasp)
 
+        # a certified result's certificate (graspkit certify); hidden for any other
+        self.cert_section = section("Certificate (proven upper bound)")
+        for key in ("cert_bound", "cert_gap", "cert_search", "cert_note"):
+            label(key, self.cert_section)
+        self.cert_section.visible = self.viewer.certificate is not None
+
         runs = section("Runs (best first)")
         self.run_list = gui.ListView()
         self.run_list.set_max_visible_items(4)
@@ -236,6 +242,10 @@ class ViewerWindow:
             if key in self.labels and self.labels[key].text != value:
                 self.labels[key].text = value
                 relayout = True
+        certified = self.viewer.certificate is not None
+        if self.cert_section.visible != certified:
+            self.cert_section.visible = certified
+            relayout = True
         items = run_items(self.viewer)
         if items != self._run_items:
             self.run_list.set_items(items)
