@@ -21,7 +21,7 @@ from graspkit.viewer.session import Session
 from graspkit.viewer.state import Viewer, certificate_text, panel_text
 
 XVFB = shutil.which("xvfb-run")
-CERT_KEYS = ("cert_bound", "cert_gap", "cert_search", "cert_note")
+CERT_KEYS = ("cert_bound", "cert_gap", "cert_search", "cert_seed", "cert_note")
 
 
 @pytest.fixture(scope="module")
@@ -38,11 +38,12 @@ def files(tmp_path_factory):
 
 def expected(cert: dict) -> dict[str, str]:
     """The section's lines, written out from the certificate's fields."""
+    ratio = cert["seed_best"] / cert["upper_bound"]
     return {
         "cert_bound": f"bound {cert['upper_bound']:.4f}  best {cert['best']:.4f}",
         "cert_gap": f"gap {100 * cert['gap']:.2f}%  proven optimal",
-        "cert_search": f"{cert['nodes']} nodes, {cert['open_nodes']} open, {cert['seconds']:.1f} s; default/bound "
-        f"{cert['seed_best'] / cert['upper_bound']:.3f}",
+        "cert_search": f"{cert['nodes']} nodes, {cert['open_nodes']} open, {cert['seconds']:.1f} s",
+        "cert_seed": f"default run {cert['seed_best']:.4f}  (default / bound {ratio:.3f})",
         "cert_note": "",
     }
 
@@ -158,11 +159,11 @@ def test_window_shows_the_certificate(files, tmp_path):
     loaded = obs["loaded"]
     assert loaded["visible"] is True
     assert {k: loaded["texts"][k] for k in CERT_KEYS} == expected(cert)
-    for key in ("cert_bound", "cert_gap", "cert_search"):  # laid out: on screen, one under the other
+    for key in ("cert_bound", "cert_gap", "cert_search", "cert_seed"):  # laid out: on screen, one under the other
         x, y, w, h = loaded["frames"][key]
         assert w > 0 and h > 0, (key, loaded["frames"][key])
-    ys = [loaded["frames"][k][1] for k in ("cert_bound", "cert_gap", "cert_search")]
-    assert ys == sorted(ys) and len(set(ys)) == 3
+    ys = [loaded["frames"][k][1] for k in ("cert_bound", "cert_gap", "cert_search", "cert_seed")]
+    assert ys == sorted(ys) and len(set(ys)) == 4
     assert loaded["frames"]["faces"][1] < ys[0]  # below the grasp's lines
     assert obs["changed"]["texts"]["cert_note"] == "settings changed: the bound holds for mu 1.0"
     searched = obs["searched"]

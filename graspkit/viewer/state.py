@@ -426,11 +426,11 @@ def panel_text(viewer: Viewer) -> dict[str, str]:
 
 def certificate_text(viewer: Viewer) -> dict[str, str]:
     """The Certificate section's lines (all "" when the shown result has no certificate): the
-    proven bound and the best grasp met, the gap and whether it is proven, the search's size, and
-    a warning when the panel's settings are no longer the ones the bound was proven for."""
+    proven bound and the best grasp met, the gap and whether it is proven, the search's size, the
+    default (seed) run and its fraction of the bound, and a warning when the panel's settings are no longer the ones the bound was proven for."""
     cert = viewer.certificate
     if cert is None or viewer.certified is None:
-        return {"cert_bound": "", "cert_gap": "", "cert_search": "", "cert_note": ""}
+        return dict.fromkeys(("cert_bound", "cert_gap", "cert_search", "cert_seed", "cert_note"), "")
     ub = "none (no grasp can count)" if cert["upper_bound"] is None else rc.value(cert["upper_bound"])
     if cert["upper_bound"] is None:
         proven = "proven"
@@ -439,6 +439,7 @@ def certificate_text(viewer: Viewer) -> dict[str, str]:
     else:
         proven = f"NOT proven ({cert['stopped']})"
     ratio = rc.default_over_bound(cert)
+    shown_ratio = "-" if ratio is None else f"{ratio:.3f}"
     changed = [n for n in BOUND_BY if getattr(viewer.session.settings, n) != getattr(viewer.certified, n)]
     note = ""
     if changed:
@@ -447,8 +448,8 @@ def certificate_text(viewer: Viewer) -> dict[str, str]:
     return {
         "cert_bound": f"bound {ub}  best {rc.value(cert['best'])}",
         "cert_gap": f"gap {rc.percent(cert['gap'])}  {proven}",
-        "cert_search": f"{cert['nodes']} nodes, {cert['open_nodes']} open, {cert['seconds']:.1f} s; default/bound "
-        + ("-" if ratio is None else f"{ratio:.3f}"),
+        "cert_search": f"{cert['nodes']} nodes, {cert['open_nodes']} open, {cert['seconds']:.1f} s",
+        "cert_seed": f"default run {rc.value(cert['seed_best'])}  (default / bound {shown_ratio})",
         "cert_note": note,
     }
 

@@ -155,7 +155,7 @@ class ViewerWindow:
 
         # a certified result's certificate (graspkit certify); hidden for any other
         self.cert_section = section("Certificate (proven upper bound)")
-        for key in ("cert_bound", "cert_gap", "cert_search", "cert_note"):
+        for key in ("cert_bound", "cert_gap", "cert_search", "cert_seed", "cert_note"):
             label(key, self.cert_section)
         self.cert_section.visible = self.viewer.certificate is not None
 
