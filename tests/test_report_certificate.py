@@ -247,23 +247,38 @@ def test_cli_certify_report_bad_input_is_one_line(bean_file, tmp_path):
     ("change", "needle"),
     [
         ({"best": "high"}, "certificate.best: expected a finite number or null"),
+        ({"upper_bound": float("nan")}, "certificate.upper_bound: expected a finite number or null"),
         ({"nodes": -1}, "certificate.nodes: expected an integer >= 0"),
+        ({"leaves": 2.5}, "certificate.leaves: expected an integer >= 0"),
         ({"proven_optimal": "yes"}, "certificate.proven_optimal: expected true or false"),
         ({"relaxations": "none"}, "certificate.relaxations: expected a list of strings"),
+        ({"stopped": 3}, "certificate.stopped: expected a string"),
         (None, "certificate.gap: missing"),
     ],
 )
-def test_a_malformed_certificate_is_a_one_line_error(proven, tmp_path, change, needle):
+def test_a_malformed_certificate_is_refused(proven, tmp_path, change, needle):
     doc = copy.deepcopy(proven.doc)
     if change is None:
         del doc["certificate"]["gap"]
     else:
         doc["certificate"].update(change)
+    with pytest.raises(GraspkitError, match=needle) as err:
+        rc.certificate_of(doc, "r.json")
+    assert str(err.value).startswith("r.json: ")
+    with pytest.raises(GraspkitError, match=needle):  # before any work: nothing written
+        report.write(doc, proven.hierarchy, str(tmp_path / "rep"), "osmesa", W, H)
+    assert os.listdir(tmp_path) == []
+    assert rc.certificate_of({k: v for k, v in doc.items() if k != "certificate"}) is None
+
+
+def test_cli_report_of_a_malformed_certificate_is_one_line(proven, tmp_path):
+    doc = copy.deepcopy(proven.doc)
+    doc["certificate"]["best"] = "high"
     path = tmp_path / "bad.json"
     path.write_text(json.dumps(doc))
     out = tmp_path / "rep"
     proc = cli("report", str(path), "--out", str(out), timeout=120)
     lines = proc.stderr.strip().splitlines()
     assert proc.returncode == 2 and len(lines) == 1, proc.stderr
-    assert lines[0].startswith(f"graspkit: error: {path}") and needle in lines[0], lines[0]
+    assert lines[0] == f"graspkit: error: {path}: certificate.best: expected a finite number or null, got 'high'"
     assert not out.exists()
