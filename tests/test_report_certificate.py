@@ -190,8 +190,9 @@ def test_a_branch_and_bound_grasp_without_search_path(proven, tmp_path):
     assert "path_1.png" in rep.files and "grasp_1.png" in rep.files
     assert np.allclose(rep.contacts["grasp_1.png"], h.levels[0].midpoints[want])
     jobs = report.build_jobs(doc, h, W, H, Report(str(tmp_path)))
-    assert "of the best searched run" in jobs["path_1.png"][2][0]
+    assert jobs["path_1.png"][2][-1].startswith("of the best searched run")
     assert "Certificate" in parsed(tmp_path / "rep" / "index.html").headings
+    assert "objective.png" in rep.files and "steps.png" in rep.files  # the plots show the searched runs
 
 
 def test_no_grasp_can_count(tmp_path):

@@ -224,7 +224,7 @@ def build_jobs(doc: dict[str, Any], hierarchy: Hierarchy, width: int, height: in
     faces = final_faces(doc["runs"][0], hierarchy)
     run = searched_run(doc) or {"levels": [], "seed": doc["runs"][0].get("seed")}
     # a certify's branch and bound met a better grasp than the search: the path is the search's best
-    not_best = "" if run is doc["runs"][0] else " (of the best searched run; the best grasp is the branch and bound's)"
+    not_best = [] if run is doc["runs"][0] else ["of the best searched run (the best grasp: the branch and bound's)"]
     pts, inward = level0.midpoints[faces], level0.normals[faces]
     outward = -inward
     m = len(faces)
@@ -277,8 +277,9 @@ def build_jobs(doc: dict[str, Any], hierarchy: Hierarchy, width: int, height: in
                 scene,
                 cam,
                 [
-                    f"search path, view {k}/2: {steps} hill-climbing steps over {top + 1} levels{not_best}",
+                    f"search path, view {k}/2: {steps} hill-climbing steps over {top + 1} levels",
                     f"pale: coarse level {top} ... full colour: level 0 (big marker: final contact)",
+                    *not_best,
                 ],
                 contact_labels(cam, ends, vis),
                 None,

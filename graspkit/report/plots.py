@@ -15,7 +15,8 @@ def plots(doc: dict[str, Any], directory: str, width: int, height: int) -> list[
     matplotlib.use("Agg", force=True)
     import matplotlib.pyplot as plt
 
-    runs = doc["runs"]
+    # the runs with a search path: a certify's branch and bound grasp (no level records) has no levels to plot
+    runs = [r for r in doc["runs"] if r["levels"]] or doc["runs"]
     written = []
     dpi = 100
     figsize = (width / dpi, height / dpi)
