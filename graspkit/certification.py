@@ -571,7 +571,7 @@ def certify(
 
     from graspkit import api, restarts
     from graspkit.errors import GraspkitError
-    from graspkit.multilevel import Run
+    from graspkit.multilevel import LevelRecord, Run
     from graspkit.settings import Settings, strategy_name
 
     s = (settings or Settings()).replace(**changes)
@@ -616,7 +616,10 @@ def certify(
         q = float(bb.exact_q.evaluate(f[None])[0])
         r = float(centroid_reach(bb.midpoints[f][None])[0])
         theta = float(_objective_values(np.array([q]), np.array([r]), "paper", s.reach, s.alpha)[0])
-        run = Run(s.seed, f.tolist(), f, theta if s.objective == "paper" else q, q, r)
+        objective = theta if s.objective == "paper" else q
+        met = LevelRecord(0, len(bb.midpoints), f.tolist(), f.tolist(), 0, 1, 1, objective, q, r, [f.tolist()],
+                          cert.seconds)  # fmt: skip
+        run = Run(s.seed, f.tolist(), f, objective, q, r, levels=[met])  # the branch and bound's leaf, on level 0
         run.feasible = prep.problem.feasible(q, r)
         runs = [run, *runs]
     timings = {**api._timings(prep), "search_s": t1 - t0, "certify_s": cert.seconds}

@@ -261,6 +261,22 @@ def test_cli_writes_the_certificate(tmp_path):
     assert "certificate: best" in proc.stdout and "nodes" in proc.stderr
 
 
+def test_cli_no_grasp_exits_3_and_an_exhausted_search_says_optimal(tmp_path):
+    """As `graspkit run`: a certified result without a usable grasp exits 3 (r = 0.2 on the 80-face bean:
+    no reachable grasp is force-closed); an exhausted search says "proven optimal", not "within 0%"."""
+    mesh = tmp_path / "bean1.off"
+    shapes.write_off(str(mesh), *shapes.bean(1))
+    base = [sys.executable, "-m", "graspkit", "certify", str(mesh), "--levels", "2", "--top-faces", "20",
+            "--no-collision", "--gap", "0", "--time-budget", "60"]  # fmt: skip
+    env = {**os.environ, "PYTHONPATH": os.getcwd()}
+    proc = subprocess.run([*base, "--reach", "0.2"], capture_output=True, text=True, env=env, timeout=300)
+    assert proc.returncode == 3, proc.stderr
+    assert "upper bound none" in proc.stdout and "no grasp:" in proc.stdout
+    proc = subprocess.run([*base, "--reach", "0.3"], capture_output=True, text=True, env=env, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "proven optimal (exhausted" in proc.stdout and "within 0%" not in proc.stdout
+
+
 SHARED = ["teapot.off", "bunny.off", "cow.off", "dinopet.off", "genustwo.off", "holyplate.off", "octopus.off",
           "torus30x30.off", "stanford-bunny.obj"]  # fmt: skip
 

@@ -76,13 +76,22 @@ def certify_command(
         out = sys.stderr if json_out == "-" else sys.stdout
         ub = "none (no grasp can count)" if c["upper_bound"] is None else f"{c['upper_bound']:.4f}"
         best = "none" if c["best"] is None else f"{c['best']:.4f}"
+        if c["exhausted"]:
+            verdict = "proven optimal"
+        elif c["proven_optimal"]:
+            verdict = f"proven within {100 * gap:g}%"
+        else:
+            verdict = "NOT proven"
         print(
-            f"certificate: best {best}  upper bound {ub}  gap {100 * c['gap']:.2f}%  "
-            f"{'proven within ' + format(100 * gap, 'g') + '%' if c['proven_optimal'] else 'NOT proven'} "
+            f"certificate: best {best}  upper bound {ub}  gap {100 * c['gap']:.2f}%  {verdict} "
             f"({c['stopped']}; {c['nodes']} nodes, {c['open_nodes']} open, {c['leaves']} exact, {c['seconds']:.1f}s)\n"
             f"best grasp: Q {g['quality']:.4f}  R {g['reachability']:.3f} (bound {settings.reach})  faces {g['faces']}",
             file=out,
         )
+        if res.no_grasp:
+            print(f"no grasp: {res.no_grasp}", file=out)
+    if res.no_grasp:  # as `graspkit run`: a result, but no grasp a hand can use
+        raise typer.Exit(3)
 
 
 def _progress(log: Any) -> Any:
