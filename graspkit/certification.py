@@ -69,6 +69,8 @@ MAX_OPEN = 3_000_000
 DESCENT_FACES = 256
 #: pivots of one union-hull descent
 DESCENT_STEPS = 200
+#: a batch's children are descended when bounded if there are at most this many (else when they reach the top)
+EAGER_DESCENTS = 20_000
 
 OBJECTIVE_TEXT = {
     "feasible": f"max Q_mu over force-closed (Q > {FORCE_CLOSURE_TOL:g}) grasps with R <= r",
@@ -293,22 +295,20 @@ class Bounder:
             return q - penalty(r, self.reach, self.alpha)
         return np.where((r <= self.reach) & (q > FORCE_CLOSURE_TOL), q, -np.inf)
 
-    def bound(self, tuples: np.ndarray, above: float = -np.inf) -> np.ndarray:
+    def bound(self, tuples: np.ndarray, above: float = -np.inf, descend: bool = True) -> np.ndarray:
         """Upper bound on the objective over every grasp in each tuple of sets; -inf where none can count.
 
-        Tuples whose direction-set bound exceeds `above` and that hold at most DESCENT_FACES faces
-        get the tighter union-hull descent (`union_descent`), stopped once they are proven <= `above`.
+        With `descend`, tuples whose direction-set bound exceeds `above` and that hold at most
+        DESCENT_FACES faces get the tighter union-hull descent (`union_descent`), stopped once they
+        are proven <= `above`.
         """
         tuples = np.ascontiguousarray(tuples, dtype=np.int64)
         q, arg = quality_bound(self.tree.support, tuples)
         r = reach_lower_bound(self.tree.center[tuples], self.tree.radius[tuples])
         value = self._value(q, r)
-        if not self.descend or self.directions is None:
+        if not (descend and self.descend) or self.directions is None:
             return value
-        faces = self.tree.size[tuples].sum(axis=1)
-        todo = np.flatnonzero((value > above) & (faces <= DESCENT_FACES))
-        if not len(todo):
-            return value
+        todo = np.flatnonzero((value > above) & self.descendable(tuples))
         pen = penalty(r[todo], self.reach, self.alpha) if self.objective == "paper" else np.zeros(len(todo))
         members = self.tree.members
         for b, extra in zip(todo.tolist(), pen.tolist(), strict=True):
@@ -317,6 +317,13 @@ class Bounder:
             q[b] = min(q[b], union_descent(self.wrenches, inside, self.directions[arg[b]], decide))
         value[todo] = self._value(q[todo], r[todo])
         return value
+
+    def descendable(self, tuples: np.ndarray) -> np.ndarray:
+        """Tuples the union-hull descent is for: at most DESCENT_FACES faces, not a single grasp (a
+        leaf is evaluated exactly instead)."""
+        tuples = np.asarray(tuples)
+        small = self.tree.size[tuples].sum(axis=1) <= DESCENT_FACES
+        return small & ~self.tree.is_leaf(tuples).all(axis=1) if self.descend else np.zeros(len(tuples), dtype=bool)
 
 
 def _objective_values(q: np.ndarray, r: np.ndarray, objective: str, reach: float, alpha: float) -> np.ndarray:
@@ -449,8 +456,8 @@ class BranchAndBound:
         """Search until the gap is at most `gap` (or every node is closed) or `time_budget` seconds pass."""
         t0 = time.perf_counter()
         m = self.space.contacts
-        heap: list[tuple[float, int, tuple[int, ...]]] = []
-        self.open = heap  # (-bound, order, tuple) of the open nodes, a heap: what is left to prove
+        heap: list[tuple[float, int, tuple[int, ...], bool]] = []
+        self.open = heap  # (-bound, order, tuple, tightened) of the open nodes, a heap: what is left to prove
         counter = itertools.count()
         root = np.full((1, m), self.tree.root, dtype=np.int64)
         nodes = 1
@@ -458,7 +465,7 @@ class BranchAndBound:
         if self.tree.size[self.tree.root] >= m:
             b = float(self.bounder.bound(root)[0])
             if b > self.best + BOUND_SLACK:
-                heapq.heappush(heap, (-b, next(counter), tuple(root[0].tolist())))
+                heapq.heappush(heap, (-b, next(counter), tuple(root[0].tolist()), True))
         last = t0
 
         def state() -> tuple[float, float]:
@@ -481,12 +488,23 @@ class BranchAndBound:
             if progress is not None and now - last >= every:
                 last = now
                 progress(Step(nodes, len(heap), upper, _none(self.best), g, now - t0))
-            popped, parent_bounds = [], []
-            while heap and len(popped) < batch:
-                nb, _, t = heapq.heappop(heap)
-                if -nb > self.best + BOUND_SLACK:
+            popped, parent_bounds, fresh, fresh_bounds = [], [], [], []
+            while heap and len(popped) + len(fresh) < batch:
+                nb, _, t, tightened = heapq.heappop(heap)
+                if -nb <= self.best + BOUND_SLACK:
+                    continue
+                if tightened:
                     popped.append(t)
                     parent_bounds.append(-nb)
+                else:
+                    fresh.append(t)
+                    fresh_bounds.append(-nb)
+            if fresh:  # the union-hull descent, for the tuples that reached the top only (lazily)
+                arr = np.array(fresh, dtype=np.int64)
+                bounds = np.minimum(self.bounder.bound(arr, self.best + BOUND_SLACK), fresh_bounds)
+                for b, t in zip(bounds.tolist(), fresh, strict=True):
+                    if b > self.best + BOUND_SLACK:
+                        heapq.heappush(heap, (-b, next(counter), t, True))
             if not popped:
                 continue
             arr = np.array(popped, dtype=np.int64)
@@ -505,10 +523,14 @@ class BranchAndBound:
             nodes += len(kids)
             # a child's grasps are its parent's: the parent's bound holds for it too
             above = np.repeat(above, [len(k) for k in split])
-            bounds = np.minimum(self.bounder.bound(kids, self.best + BOUND_SLACK), above)
+            # children are descended now, unless a split made very many (a coarse set's multisets): those
+            # wait until they reach the top of the heap
+            eager = len(kids) <= EAGER_DESCENTS
+            bounds = np.minimum(self.bounder.bound(kids, self.best + BOUND_SLACK, descend=eager), above)
             keep = np.flatnonzero(bounds > self.best + BOUND_SLACK)
-            for b, t in zip(bounds[keep].tolist(), kids[keep].tolist(), strict=True):
-                heapq.heappush(heap, (-b, next(counter), tuple(t)))
+            done = np.ones(len(keep), dtype=bool) if eager else ~self.bounder.descendable(kids[keep])
+            for b, t, d in zip(bounds[keep].tolist(), kids[keep].tolist(), done.tolist(), strict=True):
+                heapq.heappush(heap, (-b, next(counter), tuple(t), d))
         upper, g = state()
         exhausted = not heap or -heap[0][0] <= self.best + BOUND_SLACK  # nothing open can beat the best
         if exhausted:
