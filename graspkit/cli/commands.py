@@ -163,7 +163,7 @@ def write_report(res: Any, out: str, renderer: str, width: int, height: int, qui
         stop_interrupted()
         return
     except GraspkitError as exc:
-        fail(str(exc))
+        fail(str(flagged(exc, renderer="--renderer")))
         return
     except OSError as exc:  # disk full, directory removed meanwhile: nothing was published
         fail(f"{out}: cannot write the report: {exc.strerror or exc}")
@@ -196,7 +196,7 @@ def report_cmd(
         report.certificate_of(res.doc, str(result_json))  # a certified result's certificate, checked
         res.mesh, res.hierarchy = report.rebuild(res.doc, str(result_json))
     except GraspkitError as exc:
-        fail(str(exc))
+        fail(str(flagged(exc, renderer="--renderer")))
         return
     write_report(res, out, renderer, width, height, quiet)
 

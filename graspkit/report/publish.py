@@ -37,9 +37,7 @@ def write(
     real = check_out_dir(out_dir)
     certificate_of(doc)  # a malformed certificate is an error before any work
     if renderer != "auto" and renderer not in rd.available():
-        raise GraspkitError(
-            "--renderer", f"unknown renderer {renderer!r}; available: auto, {', '.join(rd.available())}"
-        )
+        raise GraspkitError("renderer", f"unknown renderer {renderer!r}; available: auto, {', '.join(rd.available())}")
     parent = os.path.dirname(os.path.abspath(real))
     remove_stale(parent)
     tmp = ""
