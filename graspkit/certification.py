@@ -27,7 +27,7 @@ in the leaves, which are evaluated exactly): the contacts' distinctness within o
 filter, and the coupling between the contacts' choices (each set maximises each direction alone).
 
 The sets are the hierarchy's own: each level-l face belongs to the level-(l+1) face nearest to it
-in Eq. (5)'s 6D features (the matching the search extends grasps with, inverted), so every level-0
+in Eq. (5)'s 6D features with the midpoint weighted 4x (compact sets, for the reach bound), so every level-0
 face lies in one set per level; sets with one child are merged into it. Tuples are multisets of
 sets (canonical: sorted node ids), so no grasp is met twice; splitting a set that a tuple holds c
 times gives its children's c-multisets. Every leaf reached is a real grasp, evaluated with
@@ -69,6 +69,11 @@ MAX_OPEN = 3_000_000
 DESCENT_FACES = 256
 #: pivots of one union-hull descent
 DESCENT_STEPS = 200
+#: weight of the midpoint against the normal when a face joins the nearest coarser face's set: with Eq. (5)'s
+#: equal weights, composed over the levels, a set could span most of the object (radius 0.87 on cow), which
+#: leaves the reach bound nothing to prune; 4x keeps sets compact (cow r = 0.133: open bound 0.32 against
+#: 0.44 after 30 s) and still apart across a thin wall
+SET_POSITION_WEIGHT = 4.0
 #: a batch's children are descended when bounded if there are at most this many (else when they reach the top)
 EAGER_DESCENTS = 20_000
 
@@ -170,9 +175,16 @@ class SetTree:
         return np.asarray(nodes) < self.n_faces
 
 
+def _set_features(level: Any) -> np.ndarray:
+    """Eq. (5)'s 6D features with the midpoint weighted SET_POSITION_WEIGHT times: what a face's set is
+    chosen by."""
+    return np.hstack([level.midpoints * SET_POSITION_WEIGHT, level.normals])
+
+
 def set_tree(hierarchy: Hierarchy, allowed: np.ndarray | None) -> SetTree:
     """Compose the levels into a tree: each level-l face's parent is the level-(l+1) face nearest in
-    Eq. (5)'s 6D features; empty sets are dropped, single-child sets merged into the child."""
+    Eq. (5)'s 6D features, the midpoint weighted SET_POSITION_WEIGHT times; empty sets are dropped,
+    single-child sets merged into the child."""
     from scipy.spatial import cKDTree
 
     levels = hierarchy.levels
@@ -183,7 +195,7 @@ def set_tree(hierarchy: Hierarchy, allowed: np.ndarray | None) -> SetTree:
     members: list[np.ndarray] = [np.array([f]) for f in range(n)]
     node_of = np.where(ok, np.arange(n), -1)  # the node standing for each face of the current level
     for lv in range(len(levels) - 1):
-        parent = cKDTree(levels[lv + 1].features).query(levels[lv].features)[1]
+        parent = cKDTree(_set_features(levels[lv + 1])).query(_set_features(levels[lv]))[1]
         present = np.flatnonzero(node_of >= 0)
         nxt = np.full(levels[lv + 1].n_faces, -1, dtype=np.int64)
         order = present[np.argsort(parent[present], kind="stable")]
