@@ -305,7 +305,8 @@ def transferred_facet_bounds(
     work = np.empty((n + 15, 6))
     lines = np.empty((2, n))
     n_first = first.shape[0]
-    order = np.arange(n_first + then.shape[0])
+    n_order = n_first + then.shape[0]
+    order = np.arange(n_order)
     for p in range(n_rows):
         for s in range(m):
             f = rows[p, s]
@@ -313,15 +314,16 @@ def transferred_facet_bounds(
                 for c in range(6):
                     pts[s * k + e, c] = wrenches[f, e, c]
         best = np.inf
-        decided = False
         descended = descend_after < 0
-        for pos in range(order.shape[0]):
-            if pos == descend_after and best < np.inf:
+        for pos in range(n_order + 1):
+            # the one descent: after `descend_after` facets, or at the walk's end if it had no bound then
+            if not descended and best < np.inf and (pos == descend_after or pos == n_order):
                 descended = True
                 best = min(best, facet_descent(pts, toward, decide[p], 32, work, lines))
                 if best < decide[p]:
-                    decided = True
                     break
+            if pos == n_order:
+                break
             t = order[pos]
             for i in range(6):
                 j = first[t, i] if t < n_first else then[t - n_first, i]
@@ -350,7 +352,6 @@ def transferred_facet_bounds(
                 for c in range(6):
                     toward[c] = sign * x[c]
                 if best < decide[p]:
-                    decided = True
                     if not move_to_front:
                         break
                     # move to front: the facet that decided this candidate is likely to decide
@@ -360,8 +361,6 @@ def transferred_facet_bounds(
                         order[q] = order[q - 1]
                     order[0] = t
                     break
-        if not (decided or descended) and best < np.inf:
-            best = min(best, facet_descent(pts, toward, decide[p], 32, work, lines))
         out[p] = best
     return out
 
