@@ -29,9 +29,11 @@ _FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
 @kernel("boolean(float64[:, ::1], float64[::1])", fastmath=_FAST, no_cpython_wrapper=True)
 def _solve6(a: np.ndarray, x: np.ndarray) -> bool:
-    """Solve a x = 1 in place by Gaussian elimination with partial pivoting; False if singular."""
+    """Solve a x = 1 in place by Gaussian elimination with partial pivoting; False if singular.
+    x holds the right-hand side as it is eliminated, then the solution (back-substituted in place)."""
     n = 6
-    b = np.ones(n)
+    for c in range(n):
+        x[c] = 1.0
     for col in range(n):
         piv = col
         big = abs(a[col, col])
@@ -46,17 +48,17 @@ def _solve6(a: np.ndarray, x: np.ndarray) -> bool:
                 tmp = a[col, c]
                 a[col, c] = a[piv, c]
                 a[piv, c] = tmp
-            tmp = b[col]
-            b[col] = b[piv]
-            b[piv] = tmp
+            tmp = x[col]
+            x[col] = x[piv]
+            x[piv] = tmp
         for r in range(col + 1, n):
             f = a[r, col] / a[col, col]
             if f != 0.0:
                 for c in range(col, n):
                     a[r, c] -= f * a[col, c]
-                b[r] -= f * b[col]
+                x[r] -= f * x[col]
     for r in range(n - 1, -1, -1):
-        s = b[r]
+        s = x[r]
         for c in range(r + 1, n):
             s -= a[r, c] * x[c]
         x[r] = s / a[r, r]
@@ -306,7 +308,9 @@ def transferred_facet_bounds(
     lines = np.empty((2, n))
     n_first = first.shape[0]
     n_order = n_first + then.shape[0]
-    order = np.arange(n_order)
+    order = np.empty(n_order, dtype=np.int64)
+    for t in range(n_order):
+        order[t] = t
     for p in range(n_rows):
         for s in range(m):
             f = rows[p, s]
@@ -399,9 +403,10 @@ def separated(wrench_sets: np.ndarray, tol: float, iterations: int = 64) -> np.n
     is inside or close are left undecided (False) for the exact hull.
     """
     n_sets, n, _ = wrench_sets.shape
-    out = np.zeros(n_sets, dtype=np.bool_)
+    out = np.empty(n_sets, dtype=np.bool_)
     x = np.empty(6)
     for b in range(n_sets):
+        out[b] = False
         w = wrench_sets[b]
         best, first = np.inf, 0
         for i in range(n):
@@ -483,8 +488,8 @@ def _part_rows(base: np.ndarray, a: np.ndarray, b: np.ndarray, k: int, out: np.n
     """Every constraint row on x = (n, d) (row . x = 0) one contact can add to a facet, into out (4, k, 3, 7):
     [1, j] a vertex j (n . w_j = d), [2, j] an edge j, j + 1 (n . (w_j+1 - w_j) = 0, n . midpoint
     = d), [3, 0] the whole polygon (n . a = n . b = 0, n . base = d); w_j = base + cos t_j a + sin t_j b.
-    Written in place (an array assignment of the result would cost a third of `cone_facets`' compile time)."""
-    out.fill(0.0)
+    Written in place (an array assignment of the result would cost a third of `cone_facets`' compile time),
+    only the rows named (`cone_facets` reads no other)."""
     for j in range(k):
         t0, t1 = 2.0 * np.pi * j / k, 2.0 * np.pi * (j + 1) / k
         for c in range(6):
@@ -494,11 +499,14 @@ def _part_rows(base: np.ndarray, a: np.ndarray, b: np.ndarray, k: int, out: np.n
             out[2, j, 0, c] = (np.cos(t1) - np.cos(t0)) * a[c] + (np.sin(t1) - np.sin(t0)) * b[c]  # w1 - w0
             out[2, j, 1, c] = 0.5 * (w0 + w1)
         out[1, j, 0, 6] = -1.0
+        out[2, j, 0, 6] = 0.0
         out[2, j, 1, 6] = -1.0
     for c in range(6):
         out[3, 0, 0, c] = a[c]
         out[3, 0, 1, c] = b[c]
         out[3, 0, 2, c] = base[c]
+    out[3, 0, 0, 6] = 0.0
+    out[3, 0, 1, 6] = 0.0
     out[3, 0, 2, 6] = -1.0
 
 
@@ -582,15 +590,17 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
     capacity = k**3 + 6 * k**2 + 3
     if eq.shape[0] < capacity or eq.shape[1] != 7 or simplices.shape[0] < capacity or simplices.shape[1] != 6:
         return -1
-    base = np.zeros((m, 6))
-    a = np.zeros((m, 6))
-    b = np.zeros((m, 6))
+    base = np.empty((m, 6))
+    a = np.empty((m, 6))
+    b = np.empty((m, 6))
     cos_t = np.empty(k)
     sin_t = np.empty(k)
     for j in range(k):
         cos_t[j] = np.cos(2.0 * np.pi * j / k)
         sin_t[j] = np.sin(2.0 * np.pi * j / k)
     for i in range(m):
+        for c in range(6):
+            base[i, c], a[i, c], b[i, c] = 0.0, 0.0, 0.0
         for j in range(k):
             for c in range(6):
                 w = points[i * k + j, c]
