@@ -510,61 +510,39 @@ def _part_rows(base: np.ndarray, a: np.ndarray, b: np.ndarray, k: int, out: np.n
     out[3, 0, 2, 6] = -1.0
 
 
-@kernel("float64(float64[:, ::1], int64)", fastmath=_FAST, no_cpython_wrapper=True)
-def _residual(basis: np.ndarray, r: int) -> float:
-    """Project basis[r] (7D) off the orthonormal rows basis[:r], in place; the squared norm left."""
-    for s in range(r):
-        dot = 0.0
-        for c in range(7):
-            dot += basis[r, c] * basis[s, c]
-        for c in range(7):
-            basis[r, c] -= dot * basis[s, c]
-    norm = 0.0
-    for c in range(7):
-        norm += basis[r, c] * basis[r, c]
-    return norm
+@kernel(
+    "int64(float64[:, ::1], int64, int64, float64[:, ::1], int64, float64)", fastmath=_FAST, no_cpython_wrapper=True
+)
+def _gram_schmidt(rows: np.ndarray, first: int, count: int, basis: np.ndarray, have: int, keep: float) -> int:
+    """Modified Gram-Schmidt of rows[first:count] (7D) into basis (7, 7) after its orthonormal rows
+    basis[:have], until it has 7: a row is kept (normalised into basis[have]) when more than `keep`
+    of its squared length is left off them (and more than 1e-30). Returns how many rows basis has then.
 
-
-@kernel("void(float64[:, ::1], int64, float64)", fastmath=_FAST, no_cpython_wrapper=True)
-def _normalise(basis: np.ndarray, r: int, norm: float) -> None:
-    root = np.sqrt(norm)
-    for c in range(7):
-        basis[r, c] /= root
-
-
-@kernel("boolean(float64[:, ::1], int64, int64, float64[:, ::1])", fastmath=_FAST, no_cpython_wrapper=True)
-def _orthonormalise(rows: np.ndarray, first: int, count: int, basis: np.ndarray) -> bool:
-    """Modified Gram-Schmidt of rows[first:count] (7D) into basis[first:count], against the
-    orthonormal basis[:first]; False if they are (numerically) dependent."""
+    One helper for both of `cone_facets`' uses: its constraint rows (keep 1e-18: a row not kept is a
+    dependent one), and completing the basis with the coordinate axes (keep 0.01; the axes'
+    left-overs sum to 7 - have, so the 7 are always reached, barring NaNs)."""
     for r in range(first, count):
-        scale = 0.0
-        for c in range(7):
-            basis[r, c] = rows[r, c]
-            scale += rows[r, c] * rows[r, c]
-        norm = _residual(basis, r)
-        if norm <= 1e-18 * scale or norm <= 1e-30:
-            return False
-        _normalise(basis, r, norm)
-    return True
-
-
-@kernel("boolean(float64[:, ::1], int64)", fastmath=_FAST, no_cpython_wrapper=True)
-def _complete(basis: np.ndarray, count: int) -> bool:
-    """Extend the orthonormal rows basis[:count] to all 7 with coordinate axes (the null space of
-    the first `count` in basis[count:]). An axis is kept when more than 0.01 of it is left; the
-    axes' left-overs sum to 7 - count, so this succeeds (the False is a guard for NaNs)."""
-    have = count
-    for axis in range(7):
         if have == 7:
             break
+        scale = 0.0
         for c in range(7):
-            basis[have, c] = 0.0
-        basis[have, axis] = 1.0
-        norm = _residual(basis, have)
-        if norm > 0.01:
-            _normalise(basis, have, norm)
+            basis[have, c] = rows[r, c]
+            scale += rows[r, c] * rows[r, c]
+        for s in range(have):
+            dot = 0.0
+            for c in range(7):
+                dot += basis[have, c] * basis[s, c]
+            for c in range(7):
+                basis[have, c] -= dot * basis[s, c]
+        norm = 0.0
+        for c in range(7):
+            norm += basis[have, c] * basis[have, c]
+        if norm > keep * scale and norm > 1e-30:
+            root = np.sqrt(norm)
+            for c in range(7):
+                basis[have, c] /= root
             have += 1
-    return have == 7
+    return have
 
 
 @kernel("int64(float64[:, ::1], int64, float64, float64[:, ::1], int64[:, ::1])", fastmath=_FAST)
@@ -623,6 +601,10 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
         _part_rows(base[i], a[i], b[i], k, parts[i])
     rows = np.empty((6, 7))
     basis = np.empty((7, 7))
+    axes = np.empty((7, 7))  # the coordinate axes of x, which complete a basis
+    for r in range(7):
+        for c in range(7):
+            axes[r, c] = 1.0 if r == c else 0.0
     proj = np.empty((3, 4))
     y = np.empty(4)
     x = np.empty(7)
@@ -637,13 +619,14 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
             for r in range(t1):
                 for c in range(7):
                     rows[r, c] = parts[0, t1, c1, r, c]
-            if not _orthonormalise(rows, 0, t1, basis):
+            if _gram_schmidt(rows, 0, t1, basis, 0, 1e-18) != t1:  # dependent rows
                 return -1
             for c2 in range(n2):
                 for r in range(t2):
                     for c in range(7):
                         rows[t1 + r, c] = parts[1, t2, c2, r, c]
-                if not _orthonormalise(rows, t1, t1 + t2, basis) or not _complete(basis, t1 + t2):
+                if (_gram_schmidt(rows, t1, t1 + t2, basis, t1, 1e-18) != t1 + t2
+                        or _gram_schmidt(axes, 0, 7, basis, t1 + t2, 0.01) != 7):  # fmt: skip
                     return -1
                 for c3 in range(n3):
                     for r in range(t3):  # the third contact's rows in the free basis
