@@ -240,7 +240,9 @@ def _orientation_flips(indptr: np.ndarray, neighbours: np.ndarray, opposed: np.n
     conflict (a non-orientable surface such as a Moebius strip). A numba kernel (`graspkit.kernels`).
     """
     n = len(indptr) - 1
-    flip = np.full(n, -1, dtype=np.int8)
+    flip = np.empty(n, dtype=np.int8)  # np.full would compile numba's implementation of it apart
+    for f in range(n):
+        flip[f] = -1
     queue = np.empty(n, dtype=np.int64)
     ok = True
     for seed in range(n):
