@@ -627,36 +627,34 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
                         or _gram_schmidt(axes, 0, 7, basis, t1 + t2, 0.01) != 7):  # fmt: skip
                     return -1
                 for c3 in range(n3):
-                    for r in range(t3):  # the third contact's rows in the free basis
-                        for f in range(free):
-                            dot = 0.0
-                            for c in range(7):
-                                dot += parts[2, t3, c3, r, c] * basis[t1 + t2 + f, c]
-                            proj[r, f] = dot
-                    # y: the null vector of proj (t3 x free), a generalised cross product
+                    # the third contact's rows in the free basis, padded to 3 x 4 by the unit rows
+                    # e_(t3 + 1) .. e_3: the generalised cross product of the 3 rows is then the null
+                    # vector y of the t3 x free block (zero beyond it), for every t3 alike
+                    for r in range(3):
+                        for f in range(4):
+                            if r >= t3:
+                                proj[r, f] = 1.0 if f == r + 1 else 0.0
+                            elif f >= free:
+                                proj[r, f] = 0.0
+                            else:
+                                dot = 0.0
+                                for c in range(7):
+                                    dot += parts[2, t3, c3, r, c] * basis[t1 + t2 + f, c]
+                                proj[r, f] = dot
                     scale = 1.0
                     for r in range(t3):
                         nr = 0.0
                         for f in range(free):
                             nr += proj[r, f] * proj[r, f]
                         scale *= np.sqrt(nr)
-                    if t3 == 0:
-                        y[0] = 1.0
-                    elif t3 == 1:
-                        y[0], y[1] = proj[0, 1], -proj[0, 0]
-                    elif t3 == 2:
-                        y[0] = proj[0, 1] * proj[1, 2] - proj[0, 2] * proj[1, 1]
-                        y[1] = proj[0, 2] * proj[1, 0] - proj[0, 0] * proj[1, 2]
-                        y[2] = proj[0, 0] * proj[1, 1] - proj[0, 1] * proj[1, 0]
-                    else:
-                        for f in range(4):
-                            p, q, r = _OTHERS[f, 0], _OTHERS[f, 1], _OTHERS[f, 2]
-                            det = (
-                                proj[0, p] * (proj[1, q] * proj[2, r] - proj[1, r] * proj[2, q])
-                                - proj[0, q] * (proj[1, p] * proj[2, r] - proj[1, r] * proj[2, p])
-                                + proj[0, r] * (proj[1, p] * proj[2, q] - proj[1, q] * proj[2, p])
-                            )
-                            y[f] = det if f % 2 == 0 else -det
+                    for f in range(4):  # y_f: (-1)^f times the minor of the columns other than f
+                        p, q, r = _OTHERS[f, 0], _OTHERS[f, 1], _OTHERS[f, 2]
+                        det = (
+                            proj[0, p] * (proj[1, q] * proj[2, r] - proj[1, r] * proj[2, q])
+                            - proj[0, q] * (proj[1, p] * proj[2, r] - proj[1, r] * proj[2, p])
+                            + proj[0, r] * (proj[1, p] * proj[2, q] - proj[1, q] * proj[2, p])
+                        )
+                        y[f] = det if f % 2 == 0 else -det
                     ny = 0.0
                     for f in range(free):
                         ny += y[f] * y[f]
