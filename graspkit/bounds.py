@@ -606,20 +606,24 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
     proj = np.empty((3, 4))
     y = np.empty(4)
     x = np.empty(7)
+    chosen = np.empty(3, dtype=np.int64)  # each contact's vertex or edge on the facet (c1, c2, c3)
     count = 0
     for comp in range(_COMPOSITIONS.shape[0]):
-        t1, t2, t3 = _COMPOSITIONS[comp, 0], _COMPOSITIONS[comp, 1], _COMPOSITIONS[comp, 2]
+        kinds = _COMPOSITIONS[comp]
+        t1, t2, t3 = kinds[0], kinds[1], kinds[2]
         n1 = k if t1 == 1 or t1 == 2 else 1
         n2 = k if t2 == 1 or t2 == 2 else 1
         n3 = k if t3 == 1 or t3 == 2 else 1
         free = t3 + 1  # dimension of the null space of the first two contacts' rows
         for c1 in range(n1):
+            chosen[0] = c1
             for r in range(t1):
                 for c in range(7):
                     rows[r, c] = parts[0, t1, c1, r, c]
             if _gram_schmidt(rows, 0, t1, basis, 0, 1e-18) != t1:  # dependent rows
                 return -1
             for c2 in range(n2):
+                chosen[1] = c2
                 for r in range(t2):
                     for c in range(7):
                         rows[t1 + r, c] = parts[1, t2, c2, r, c]
@@ -627,6 +631,7 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
                         or _gram_schmidt(axes, 0, 7, basis, t1 + t2, 0.01) != 7):  # fmt: skip
                     return -1
                 for c3 in range(n3):
+                    chosen[2] = c3
                     # the third contact's rows in the free basis, padded to 3 x 4 by the unit rows
                     # e_(t3 + 1) .. e_3: the generalised cross product of the 3 rows is then the null
                     # vector y of the t3 x free block (zero beyond it), for every t3 alike
@@ -676,10 +681,10 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
                     # every wrench off the spanning part strictly on one side
                     above, below, touch = False, False, False
                     for i in range(m):
-                        kind = t1 if i == 0 else (t2 if i == 1 else t3)
+                        kind = kinds[i]
                         if kind == 3:
                             continue
-                        on = c1 if i == 0 else (c2 if i == 1 else c3)
+                        on = chosen[i]
                         hb, ha, hbb = 0.0, 0.0, 0.0
                         for c in range(6):
                             hb += x[c] * base[i, c]
@@ -707,8 +712,7 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
                     eq[count, 6] = -sign * x[6]
                     s = 0
                     for i in range(m):
-                        kind = t1 if i == 0 else (t2 if i == 1 else t3)
-                        on = c1 if i == 0 else (c2 if i == 1 else c3)
+                        kind, on = kinds[i], chosen[i]
                         if kind == 1:
                             simplices[count, s] = i * k + on
                             s += 1
