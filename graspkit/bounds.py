@@ -105,10 +105,8 @@ def facet_descent(
     whatever the pivots' rounding. `work` (n + 15, 6) and `lines` (2, n) are scratch space.
     """
     n = pts.shape[0]
-    basis, y, g, toward_g = work[0:6], work[6], work[7], work[8]
-    # the simplex tableau, tab (n, 6) over inv (6, 6): a pivot's column operations update both at once
-    table = work[9 : 15 + n]
-    tab, inv = table[:n], table[n:]
+    basis, inv, y, g, tab = work[0:6], work[6:12], work[12], work[13], work[15 : 15 + n]
+    toward_g = work[14]
     py, pg = lines[0], lines[1]
     tight = np.empty(6, dtype=np.int64)
     h = -np.inf
@@ -257,12 +255,16 @@ def facet_descent(
         for c in range(6):
             g[c] = tab[enter, c]
         f = 1.0 / g[leave]
-        for j in range(n + 6):
-            table[j, leave] *= f
+        for r in range(6):
+            inv[r, leave] *= f
+        for j in range(n):
+            tab[j, leave] *= f
         for c in range(6):
             if c != leave and g[c] != 0.0:
-                for j in range(n + 6):
-                    table[j, c] -= table[j, leave] * g[c]
+                for r in range(6):
+                    inv[r, c] -= inv[r, leave] * g[c]
+                for j in range(n):
+                    tab[j, c] -= tab[j, leave] * g[c]
         yy = 0.0
         for c in range(6):
             yy += y[c] * y[c]
