@@ -19,6 +19,8 @@ structure of their cone polygons instead of asked of Qhull (the search's hulls, 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from graspkit.kernels import kernel
@@ -119,7 +121,7 @@ def facet_descent(
     ss = 0.0
     for c in range(6):
         ss += start[c] * start[c]
-    best = h / np.sqrt(ss)
+    best = h / math.sqrt(ss)
     if not h > 0.0 or best < decide:
         return best
     for c in range(6):
@@ -137,7 +139,7 @@ def facet_descent(
                 gn = 0.0
                 for c in range(6):
                     gn += g[c] * g[c]
-                gn = np.sqrt(gn)
+                gn = math.sqrt(gn)
                 if gn > 1e-9:
                     for c in range(6):
                         basis[rank, c] = g[c] / gn
@@ -157,8 +159,8 @@ def facet_descent(
             gg = 0.0
             for c in range(6):
                 gg += g[c] * g[c]
-            if axis < 0 or np.sqrt(gg) > gn:
-                gn = np.sqrt(gg)
+            if axis < 0 or math.sqrt(gg) > gn:
+                gn = math.sqrt(gg)
                 for c in range(6):
                     toward_g[c] = g[c]
         for c in range(6):
@@ -221,7 +223,7 @@ def facet_descent(
         yy += y[c] * y[c]
     # pivots: edge i of the vertex is e = -inv[:, i] (tight row i leaves); pts[j] . e = -tab[j, i]
     for _ in range(steps):
-        if 1.0 < decide * np.sqrt(yy):  # offset 1 / |y| below decide (checked below from the points)
+        if 1.0 < decide * math.sqrt(yy):  # offset 1 / |y| below decide (checked below from the points)
             break
         grown, leave, enter, step = yy * (1.0 + 1e-9), -1, -1, 0.0
         for i in range(6):
@@ -229,7 +231,7 @@ def facet_descent(
             for c in range(6):
                 ye -= y[c] * inv[c, i]
                 ee += inv[c, i] * inv[c, i]
-            eps = 1e-10 * np.sqrt(ee)
+            eps = 1e-10 * math.sqrt(ee)
             t_min, j_min = np.inf, -1
             for j in range(n):
                 pe = -tab[j, i]
@@ -240,7 +242,7 @@ def facet_descent(
             if j_min < 0:  # an unbounded edge: every point on the far side of e
                 for c in range(6):
                     g[c] = -inv[c, i]
-                return min(best, _support(pts, g) / np.sqrt(ee))
+                return min(best, _support(pts, g) / math.sqrt(ee))
             ny = yy + t_min * (2.0 * ye + t_min * ee)
             if ny > grown:
                 grown, leave, enter, step = ny, i, j_min, t_min
@@ -268,7 +270,7 @@ def facet_descent(
         yy = 0.0
         for c in range(6):
             yy += y[c] * y[c]
-    return min(best, _support(pts, y) / np.sqrt(yy))
+    return min(best, _support(pts, y) / math.sqrt(yy))
 
 
 @kernel(
@@ -338,7 +340,7 @@ def transferred_facet_bounds(
             norm = 0.0
             for c in range(6):
                 norm += x[c] * x[c]
-            norm = np.sqrt(norm)
+            norm = math.sqrt(norm)
             hi = -np.inf
             lo = np.inf
             for j in range(n):
@@ -421,7 +423,7 @@ def separated(wrench_sets: np.ndarray, tol: float, iterations: int = 64) -> np.n
             xx = 0.0
             for c in range(6):
                 xx += x[c] * x[c]
-            norm = np.sqrt(xx)
+            norm = math.sqrt(xx)
             if norm <= tol:
                 break
             lo, arg = np.inf, 0
@@ -493,10 +495,10 @@ def _part_rows(base: np.ndarray, a: np.ndarray, b: np.ndarray, k: int, out: np.n
     for j in range(k):
         t0, t1 = 2.0 * np.pi * j / k, 2.0 * np.pi * (j + 1) / k
         for c in range(6):
-            w0 = base[c] + np.cos(t0) * a[c] + np.sin(t0) * b[c]
-            w1 = base[c] + np.cos(t1) * a[c] + np.sin(t1) * b[c]
+            w0 = base[c] + math.cos(t0) * a[c] + math.sin(t0) * b[c]
+            w1 = base[c] + math.cos(t1) * a[c] + math.sin(t1) * b[c]
             out[1, j, 0, c] = w0
-            out[2, j, 0, c] = (np.cos(t1) - np.cos(t0)) * a[c] + (np.sin(t1) - np.sin(t0)) * b[c]  # w1 - w0
+            out[2, j, 0, c] = (math.cos(t1) - math.cos(t0)) * a[c] + (math.sin(t1) - math.sin(t0)) * b[c]  # w1 - w0
             out[2, j, 1, c] = 0.5 * (w0 + w1)
         out[1, j, 0, 6] = -1.0
         out[2, j, 0, 6] = 0.0
@@ -538,7 +540,7 @@ def _gram_schmidt(rows: np.ndarray, first: int, count: int, basis: np.ndarray, h
         for c in range(7):
             norm += basis[have, c] * basis[have, c]
         if norm > keep * scale and norm > 1e-30:
-            root = np.sqrt(norm)
+            root = math.sqrt(norm)
             for c in range(7):
                 basis[have, c] /= root
             have += 1
@@ -574,8 +576,8 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
     cos_t = np.empty(k)
     sin_t = np.empty(k)
     for j in range(k):
-        cos_t[j] = np.cos(2.0 * np.pi * j / k)
-        sin_t[j] = np.sin(2.0 * np.pi * j / k)
+        cos_t[j] = math.cos(2.0 * np.pi * j / k)
+        sin_t[j] = math.sin(2.0 * np.pi * j / k)
     for i in range(m):
         for c in range(6):
             base[i, c], a[i, c], b[i, c] = 0.0, 0.0, 0.0
@@ -653,7 +655,7 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
                         nr = 0.0
                         for f in range(free):
                             nr += proj[r, f] * proj[r, f]
-                        scale *= np.sqrt(nr)
+                        scale *= math.sqrt(nr)
                     for f in range(4):  # y_f: (-1)^f times the minor of the columns other than f
                         p, q, r = _OTHERS[f, 0], _OTHERS[f, 1], _OTHERS[f, 2]
                         det = (
@@ -677,7 +679,7 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
                         nn += x[c] * x[c]
                     if nn <= 1e-18 * ny:  # x = V y, |x| = |y|: a normal part this small is no hyperplane
                         return -1
-                    nn = np.sqrt(nn)
+                    nn = math.sqrt(nn)
                     for c in range(7):
                         x[c] /= nn
                     # every wrench off the spanning part strictly on one side
