@@ -494,11 +494,12 @@ def _part_rows(base: np.ndarray, a: np.ndarray, b: np.ndarray, k: int, out: np.n
     only the rows named (`cone_facets` reads no other)."""
     for j in range(k):
         t0, t1 = 2.0 * np.pi * j / k, 2.0 * np.pi * (j + 1) / k
+        cos0, sin0, cos1, sin1 = math.cos(t0), math.sin(t0), math.cos(t1), math.sin(t1)
         for c in range(6):
-            w0 = base[c] + math.cos(t0) * a[c] + math.sin(t0) * b[c]
-            w1 = base[c] + math.cos(t1) * a[c] + math.sin(t1) * b[c]
+            w0 = base[c] + cos0 * a[c] + sin0 * b[c]
+            w1 = base[c] + cos1 * a[c] + sin1 * b[c]
             out[1, j, 0, c] = w0
-            out[2, j, 0, c] = (math.cos(t1) - math.cos(t0)) * a[c] + (math.sin(t1) - math.sin(t0)) * b[c]  # w1 - w0
+            out[2, j, 0, c] = (cos1 - cos0) * a[c] + (sin1 - sin0) * b[c]  # w1 - w0
             out[2, j, 1, c] = 0.5 * (w0 + w1)
         out[1, j, 0, 6] = -1.0
         out[2, j, 0, 6] = 0.0
