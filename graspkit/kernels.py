@@ -28,7 +28,7 @@ from typing import Any
 LOG = logging.getLogger("graspkit")
 
 #: seconds a cold compile of every kernel takes, its CPU time in `bench/bench_compile.py` (docs/performance-startup.md)
-COMPILE_ALL_S = 10
+COMPILE_ALL_S = 6
 
 NOTICE = "graspkit: compiling numba kernels once (about {seconds:.0f} s; `graspkit warm` does this ahead)"
 
