@@ -19,6 +19,8 @@ structure of their cone polygons instead of asked of Qhull (the search's hulls, 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from graspkit.kernels import kernel
@@ -29,9 +31,11 @@ _FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
 @kernel("boolean(float64[:, ::1], float64[::1])", fastmath=_FAST, no_cpython_wrapper=True)
 def _solve6(a: np.ndarray, x: np.ndarray) -> bool:
-    """Solve a x = 1 in place by Gaussian elimination with partial pivoting; False if singular."""
+    """Solve a x = 1 in place by Gaussian elimination with partial pivoting; False if singular.
+    x holds the right-hand side as it is eliminated, then the solution (back-substituted in place)."""
     n = 6
-    b = np.ones(n)
+    for c in range(n):
+        x[c] = 1.0
     for col in range(n):
         piv = col
         big = abs(a[col, col])
@@ -46,17 +50,17 @@ def _solve6(a: np.ndarray, x: np.ndarray) -> bool:
                 tmp = a[col, c]
                 a[col, c] = a[piv, c]
                 a[piv, c] = tmp
-            tmp = b[col]
-            b[col] = b[piv]
-            b[piv] = tmp
+            tmp = x[col]
+            x[col] = x[piv]
+            x[piv] = tmp
         for r in range(col + 1, n):
             f = a[r, col] / a[col, col]
             if f != 0.0:
                 for c in range(col, n):
                     a[r, c] -= f * a[col, c]
-                b[r] -= f * b[col]
+                x[r] -= f * x[col]
     for r in range(n - 1, -1, -1):
-        s = b[r]
+        s = x[r]
         for c in range(r + 1, n):
             s -= a[r, c] * x[c]
         x[r] = s / a[r, r]
@@ -87,7 +91,11 @@ def _project_off(g: np.ndarray, basis: np.ndarray, rank: int) -> None:
             g[c] -= dot * basis[i, c]
 
 
-@kernel("float64(float64[:, ::1], float64[::1], float64, int64, float64[:, ::1], float64[:, ::1])", fastmath=_FAST)
+@kernel(
+    "float64(float64[:, ::1], float64[::1], float64, int64, float64[:, ::1], float64[:, ::1])",
+    fastmath=_FAST,
+    no_cpython_wrapper=True,  # only `transferred_facet_bounds` calls it (tests through a numba function of their own)
+)
 def facet_descent(
     pts: np.ndarray, start: np.ndarray, decide: float, steps: int, work: np.ndarray, lines: np.ndarray
 ) -> float:
@@ -117,7 +125,7 @@ def facet_descent(
     ss = 0.0
     for c in range(6):
         ss += start[c] * start[c]
-    best = h / np.sqrt(ss)
+    best = h / math.sqrt(ss)
     if not h > 0.0 or best < decide:
         return best
     for c in range(6):
@@ -135,7 +143,7 @@ def facet_descent(
                 gn = 0.0
                 for c in range(6):
                     gn += g[c] * g[c]
-                gn = np.sqrt(gn)
+                gn = math.sqrt(gn)
                 if gn > 1e-9:
                     for c in range(6):
                         basis[rank, c] = g[c] / gn
@@ -155,8 +163,8 @@ def facet_descent(
             gg = 0.0
             for c in range(6):
                 gg += g[c] * g[c]
-            if axis < 0 or np.sqrt(gg) > gn:
-                gn = np.sqrt(gg)
+            if axis < 0 or math.sqrt(gg) > gn:
+                gn = math.sqrt(gg)
                 for c in range(6):
                     toward_g[c] = g[c]
         for c in range(6):
@@ -219,7 +227,7 @@ def facet_descent(
         yy += y[c] * y[c]
     # pivots: edge i of the vertex is e = -inv[:, i] (tight row i leaves); pts[j] . e = -tab[j, i]
     for _ in range(steps):
-        if 1.0 < decide * np.sqrt(yy):  # offset 1 / |y| below decide (checked below from the points)
+        if 1.0 < decide * math.sqrt(yy):  # offset 1 / |y| below decide (checked below from the points)
             break
         grown, leave, enter, step = yy * (1.0 + 1e-9), -1, -1, 0.0
         for i in range(6):
@@ -227,7 +235,7 @@ def facet_descent(
             for c in range(6):
                 ye -= y[c] * inv[c, i]
                 ee += inv[c, i] * inv[c, i]
-            eps = 1e-10 * np.sqrt(ee)
+            eps = 1e-10 * math.sqrt(ee)
             t_min, j_min = np.inf, -1
             for j in range(n):
                 pe = -tab[j, i]
@@ -238,7 +246,7 @@ def facet_descent(
             if j_min < 0:  # an unbounded edge: every point on the far side of e
                 for c in range(6):
                     g[c] = -inv[c, i]
-                return min(best, _support(pts, g) / np.sqrt(ee))
+                return min(best, _support(pts, g) / math.sqrt(ee))
             ny = yy + t_min * (2.0 * ye + t_min * ee)
             if ny > grown:
                 grown, leave, enter, step = ny, i, j_min, t_min
@@ -266,7 +274,7 @@ def facet_descent(
         yy = 0.0
         for c in range(6):
             yy += y[c] * y[c]
-    return min(best, _support(pts, y) / np.sqrt(yy))
+    return min(best, _support(pts, y) / math.sqrt(yy))
 
 
 @kernel(
@@ -305,7 +313,10 @@ def transferred_facet_bounds(
     work = np.empty((n + 15, 6))
     lines = np.empty((2, n))
     n_first = first.shape[0]
-    order = np.arange(n_first + then.shape[0])
+    n_order = n_first + then.shape[0]
+    order = np.empty(n_order, dtype=np.int64)
+    for t in range(n_order):
+        order[t] = t
     for p in range(n_rows):
         for s in range(m):
             f = rows[p, s]
@@ -313,15 +324,16 @@ def transferred_facet_bounds(
                 for c in range(6):
                     pts[s * k + e, c] = wrenches[f, e, c]
         best = np.inf
-        decided = False
         descended = descend_after < 0
-        for pos in range(order.shape[0]):
-            if pos == descend_after and best < np.inf:
+        for pos in range(n_order + 1):
+            # the one descent: after `descend_after` facets, or at the walk's end if it had no bound then
+            if not descended and best < np.inf and (pos == descend_after or pos == n_order):
                 descended = True
                 best = min(best, facet_descent(pts, toward, decide[p], 32, work, lines))
                 if best < decide[p]:
-                    decided = True
                     break
+            if pos == n_order:
+                break
             t = order[pos]
             for i in range(6):
                 j = first[t, i] if t < n_first else then[t - n_first, i]
@@ -332,7 +344,7 @@ def transferred_facet_bounds(
             norm = 0.0
             for c in range(6):
                 norm += x[c] * x[c]
-            norm = np.sqrt(norm)
+            norm = math.sqrt(norm)
             hi = -np.inf
             lo = np.inf
             for j in range(n):
@@ -350,7 +362,6 @@ def transferred_facet_bounds(
                 for c in range(6):
                     toward[c] = sign * x[c]
                 if best < decide[p]:
-                    decided = True
                     if not move_to_front:
                         break
                     # move to front: the facet that decided this candidate is likely to decide
@@ -360,8 +371,6 @@ def transferred_facet_bounds(
                         order[q] = order[q - 1]
                     order[0] = t
                     break
-        if not (decided or descended) and best < np.inf:
-            best = min(best, facet_descent(pts, toward, decide[p], 32, work, lines))
         out[p] = best
     return out
 
@@ -400,9 +409,10 @@ def separated(wrench_sets: np.ndarray, tol: float, iterations: int = 64) -> np.n
     is inside or close are left undecided (False) for the exact hull.
     """
     n_sets, n, _ = wrench_sets.shape
-    out = np.zeros(n_sets, dtype=np.bool_)
+    out = np.empty(n_sets, dtype=np.bool_)
     x = np.empty(6)
     for b in range(n_sets):
+        out[b] = False
         w = wrench_sets[b]
         best, first = np.inf, 0
         for i in range(n):
@@ -417,7 +427,7 @@ def separated(wrench_sets: np.ndarray, tol: float, iterations: int = 64) -> np.n
             xx = 0.0
             for c in range(6):
                 xx += x[c] * x[c]
-            norm = np.sqrt(xx)
+            norm = math.sqrt(xx)
             if norm <= tol:
                 break
             lo, arg = np.inf, 0
@@ -484,80 +494,62 @@ def _part_rows(base: np.ndarray, a: np.ndarray, b: np.ndarray, k: int, out: np.n
     """Every constraint row on x = (n, d) (row . x = 0) one contact can add to a facet, into out (4, k, 3, 7):
     [1, j] a vertex j (n . w_j = d), [2, j] an edge j, j + 1 (n . (w_j+1 - w_j) = 0, n . midpoint
     = d), [3, 0] the whole polygon (n . a = n . b = 0, n . base = d); w_j = base + cos t_j a + sin t_j b.
-    Written in place (an array assignment of the result would cost a third of `cone_facets`' compile time)."""
-    out.fill(0.0)
+    Written in place (an array assignment of the result would cost a third of `cone_facets`' compile time),
+    only the rows named (`cone_facets` reads no other)."""
     for j in range(k):
         t0, t1 = 2.0 * np.pi * j / k, 2.0 * np.pi * (j + 1) / k
+        cos0, sin0, cos1, sin1 = math.cos(t0), math.sin(t0), math.cos(t1), math.sin(t1)
         for c in range(6):
-            w0 = base[c] + np.cos(t0) * a[c] + np.sin(t0) * b[c]
-            w1 = base[c] + np.cos(t1) * a[c] + np.sin(t1) * b[c]
+            w0 = base[c] + cos0 * a[c] + sin0 * b[c]
+            w1 = base[c] + cos1 * a[c] + sin1 * b[c]
             out[1, j, 0, c] = w0
-            out[2, j, 0, c] = (np.cos(t1) - np.cos(t0)) * a[c] + (np.sin(t1) - np.sin(t0)) * b[c]  # w1 - w0
+            out[2, j, 0, c] = (cos1 - cos0) * a[c] + (sin1 - sin0) * b[c]  # w1 - w0
             out[2, j, 1, c] = 0.5 * (w0 + w1)
         out[1, j, 0, 6] = -1.0
+        out[2, j, 0, 6] = 0.0
         out[2, j, 1, 6] = -1.0
     for c in range(6):
         out[3, 0, 0, c] = a[c]
         out[3, 0, 1, c] = b[c]
         out[3, 0, 2, c] = base[c]
+    out[3, 0, 0, 6] = 0.0
+    out[3, 0, 1, 6] = 0.0
     out[3, 0, 2, 6] = -1.0
 
 
-@kernel("float64(float64[:, ::1], int64)", fastmath=_FAST, no_cpython_wrapper=True)
-def _residual(basis: np.ndarray, r: int) -> float:
-    """Project basis[r] (7D) off the orthonormal rows basis[:r], in place; the squared norm left."""
-    for s in range(r):
-        dot = 0.0
-        for c in range(7):
-            dot += basis[r, c] * basis[s, c]
-        for c in range(7):
-            basis[r, c] -= dot * basis[s, c]
-    norm = 0.0
-    for c in range(7):
-        norm += basis[r, c] * basis[r, c]
-    return norm
+@kernel(
+    "int64(float64[:, ::1], int64, int64, float64[:, ::1], int64, float64)", fastmath=_FAST, no_cpython_wrapper=True
+)
+def _gram_schmidt(rows: np.ndarray, first: int, count: int, basis: np.ndarray, have: int, keep: float) -> int:
+    """Modified Gram-Schmidt of rows[first:count] (7D) into basis (7, 7) after its orthonormal rows
+    basis[:have], until it has 7: a row is kept (normalised into basis[have]) when more than `keep`
+    of its squared length is left off them (and more than 1e-30). Returns how many rows basis has then.
 
-
-@kernel("void(float64[:, ::1], int64, float64)", fastmath=_FAST, no_cpython_wrapper=True)
-def _normalise(basis: np.ndarray, r: int, norm: float) -> None:
-    root = np.sqrt(norm)
-    for c in range(7):
-        basis[r, c] /= root
-
-
-@kernel("boolean(float64[:, ::1], int64, int64, float64[:, ::1])", fastmath=_FAST, no_cpython_wrapper=True)
-def _orthonormalise(rows: np.ndarray, first: int, count: int, basis: np.ndarray) -> bool:
-    """Modified Gram-Schmidt of rows[first:count] (7D) into basis[first:count], against the
-    orthonormal basis[:first]; False if they are (numerically) dependent."""
+    One helper for both of `cone_facets`' uses: its constraint rows (keep 1e-18: a row not kept is a
+    dependent one), and completing the basis with the coordinate axes (keep 0.01; the axes'
+    left-overs sum to 7 - have, so the 7 are always reached, barring NaNs)."""
     for r in range(first, count):
-        scale = 0.0
-        for c in range(7):
-            basis[r, c] = rows[r, c]
-            scale += rows[r, c] * rows[r, c]
-        norm = _residual(basis, r)
-        if norm <= 1e-18 * scale or norm <= 1e-30:
-            return False
-        _normalise(basis, r, norm)
-    return True
-
-
-@kernel("boolean(float64[:, ::1], int64)", fastmath=_FAST, no_cpython_wrapper=True)
-def _complete(basis: np.ndarray, count: int) -> bool:
-    """Extend the orthonormal rows basis[:count] to all 7 with coordinate axes (the null space of
-    the first `count` in basis[count:]). An axis is kept when more than 0.01 of it is left; the
-    axes' left-overs sum to 7 - count, so this succeeds (the False is a guard for NaNs)."""
-    have = count
-    for axis in range(7):
         if have == 7:
             break
+        scale = 0.0
         for c in range(7):
-            basis[have, c] = 0.0
-        basis[have, axis] = 1.0
-        norm = _residual(basis, have)
-        if norm > 0.01:
-            _normalise(basis, have, norm)
+            basis[have, c] = rows[r, c]
+            scale += rows[r, c] * rows[r, c]
+        for s in range(have):
+            dot = 0.0
+            for c in range(7):
+                dot += basis[have, c] * basis[s, c]
+            for c in range(7):
+                basis[have, c] -= dot * basis[s, c]
+        norm = 0.0
+        for c in range(7):
+            norm += basis[have, c] * basis[have, c]
+        if norm > keep * scale and norm > 1e-30:
+            root = math.sqrt(norm)
+            for c in range(7):
+                basis[have, c] /= root
             have += 1
-    return have == 7
+    return have
 
 
 @kernel("int64(float64[:, ::1], int64, float64, float64[:, ::1], int64[:, ::1])", fastmath=_FAST)
@@ -583,15 +575,17 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
     capacity = k**3 + 6 * k**2 + 3
     if eq.shape[0] < capacity or eq.shape[1] != 7 or simplices.shape[0] < capacity or simplices.shape[1] != 6:
         return -1
-    base = np.zeros((m, 6))
-    a = np.zeros((m, 6))
-    b = np.zeros((m, 6))
+    base = np.empty((m, 6))
+    a = np.empty((m, 6))
+    b = np.empty((m, 6))
     cos_t = np.empty(k)
     sin_t = np.empty(k)
     for j in range(k):
-        cos_t[j] = np.cos(2.0 * np.pi * j / k)
-        sin_t[j] = np.sin(2.0 * np.pi * j / k)
+        cos_t[j] = math.cos(2.0 * np.pi * j / k)
+        sin_t[j] = math.sin(2.0 * np.pi * j / k)
     for i in range(m):
+        for c in range(6):
+            base[i, c], a[i, c], b[i, c] = 0.0, 0.0, 0.0
         for j in range(k):
             for c in range(6):
                 w = points[i * k + j, c]
@@ -614,59 +608,67 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
         _part_rows(base[i], a[i], b[i], k, parts[i])
     rows = np.empty((6, 7))
     basis = np.empty((7, 7))
+    axes = np.empty((7, 7))  # the coordinate axes of x, which complete a basis
+    for r in range(7):
+        for c in range(7):
+            axes[r, c] = 1.0 if r == c else 0.0
     proj = np.empty((3, 4))
     y = np.empty(4)
     x = np.empty(7)
+    chosen = np.empty(3, dtype=np.int64)  # each contact's vertex or edge on the facet (c1, c2, c3)
     count = 0
     for comp in range(_COMPOSITIONS.shape[0]):
-        t1, t2, t3 = _COMPOSITIONS[comp, 0], _COMPOSITIONS[comp, 1], _COMPOSITIONS[comp, 2]
+        kinds = _COMPOSITIONS[comp]
+        t1, t2, t3 = kinds[0], kinds[1], kinds[2]
         n1 = k if t1 == 1 or t1 == 2 else 1
         n2 = k if t2 == 1 or t2 == 2 else 1
         n3 = k if t3 == 1 or t3 == 2 else 1
         free = t3 + 1  # dimension of the null space of the first two contacts' rows
         for c1 in range(n1):
+            chosen[0] = c1
             for r in range(t1):
                 for c in range(7):
                     rows[r, c] = parts[0, t1, c1, r, c]
-            if not _orthonormalise(rows, 0, t1, basis):
+            if _gram_schmidt(rows, 0, t1, basis, 0, 1e-18) != t1:  # dependent rows
                 return -1
             for c2 in range(n2):
+                chosen[1] = c2
                 for r in range(t2):
                     for c in range(7):
                         rows[t1 + r, c] = parts[1, t2, c2, r, c]
-                if not _orthonormalise(rows, t1, t1 + t2, basis) or not _complete(basis, t1 + t2):
+                if (_gram_schmidt(rows, t1, t1 + t2, basis, t1, 1e-18) != t1 + t2
+                        or _gram_schmidt(axes, 0, 7, basis, t1 + t2, 0.01) != 7):  # fmt: skip
                     return -1
                 for c3 in range(n3):
-                    for r in range(t3):  # the third contact's rows in the free basis
-                        for f in range(free):
-                            dot = 0.0
-                            for c in range(7):
-                                dot += parts[2, t3, c3, r, c] * basis[t1 + t2 + f, c]
-                            proj[r, f] = dot
-                    # y: the null vector of proj (t3 x free), a generalised cross product
+                    chosen[2] = c3
+                    # the third contact's rows in the free basis, padded to 3 x 4 by the unit rows
+                    # e_(t3 + 1) .. e_3: the generalised cross product of the 3 rows is then the null
+                    # vector y of the t3 x free block (zero beyond it), for every t3 alike
+                    for r in range(3):
+                        for f in range(4):
+                            if r >= t3:
+                                proj[r, f] = 1.0 if f == r + 1 else 0.0
+                            elif f >= free:
+                                proj[r, f] = 0.0
+                            else:
+                                dot = 0.0
+                                for c in range(7):
+                                    dot += parts[2, t3, c3, r, c] * basis[t1 + t2 + f, c]
+                                proj[r, f] = dot
                     scale = 1.0
                     for r in range(t3):
                         nr = 0.0
                         for f in range(free):
                             nr += proj[r, f] * proj[r, f]
-                        scale *= np.sqrt(nr)
-                    if t3 == 0:
-                        y[0] = 1.0
-                    elif t3 == 1:
-                        y[0], y[1] = proj[0, 1], -proj[0, 0]
-                    elif t3 == 2:
-                        y[0] = proj[0, 1] * proj[1, 2] - proj[0, 2] * proj[1, 1]
-                        y[1] = proj[0, 2] * proj[1, 0] - proj[0, 0] * proj[1, 2]
-                        y[2] = proj[0, 0] * proj[1, 1] - proj[0, 1] * proj[1, 0]
-                    else:
-                        for f in range(4):
-                            p, q, r = _OTHERS[f, 0], _OTHERS[f, 1], _OTHERS[f, 2]
-                            det = (
-                                proj[0, p] * (proj[1, q] * proj[2, r] - proj[1, r] * proj[2, q])
-                                - proj[0, q] * (proj[1, p] * proj[2, r] - proj[1, r] * proj[2, p])
-                                + proj[0, r] * (proj[1, p] * proj[2, q] - proj[1, q] * proj[2, p])
-                            )
-                            y[f] = det if f % 2 == 0 else -det
+                        scale *= math.sqrt(nr)
+                    for f in range(4):  # y_f: (-1)^f times the minor of the columns other than f
+                        p, q, r = _OTHERS[f, 0], _OTHERS[f, 1], _OTHERS[f, 2]
+                        det = (
+                            proj[0, p] * (proj[1, q] * proj[2, r] - proj[1, r] * proj[2, q])
+                            - proj[0, q] * (proj[1, p] * proj[2, r] - proj[1, r] * proj[2, p])
+                            + proj[0, r] * (proj[1, p] * proj[2, q] - proj[1, q] * proj[2, p])
+                        )
+                        y[f] = det if f % 2 == 0 else -det
                     ny = 0.0
                     for f in range(free):
                         ny += y[f] * y[f]
@@ -682,16 +684,16 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
                         nn += x[c] * x[c]
                     if nn <= 1e-18 * ny:  # x = V y, |x| = |y|: a normal part this small is no hyperplane
                         return -1
-                    nn = np.sqrt(nn)
+                    nn = math.sqrt(nn)
                     for c in range(7):
                         x[c] /= nn
                     # every wrench off the spanning part strictly on one side
                     above, below, touch = False, False, False
                     for i in range(m):
-                        kind = t1 if i == 0 else (t2 if i == 1 else t3)
+                        kind = kinds[i]
                         if kind == 3:
                             continue
-                        on = c1 if i == 0 else (c2 if i == 1 else c3)
+                        on = chosen[i]
                         hb, ha, hbb = 0.0, 0.0, 0.0
                         for c in range(6):
                             hb += x[c] * base[i, c]
@@ -719,8 +721,7 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
                     eq[count, 6] = -sign * x[6]
                     s = 0
                     for i in range(m):
-                        kind = t1 if i == 0 else (t2 if i == 1 else t3)
-                        on = c1 if i == 0 else (c2 if i == 1 else c3)
+                        kind, on = kinds[i], chosen[i]
                         if kind == 1:
                             simplices[count, s] = i * k + on
                             s += 1
