@@ -94,7 +94,6 @@ def _project_off(g: np.ndarray, basis: np.ndarray, rank: int) -> None:
 @kernel(
     "float64(float64[:, ::1], float64[::1], float64, int64, float64[:, ::1], float64[:, ::1])",
     fastmath=_FAST,
-    no_cpython_wrapper=True,  # only `transferred_facet_bounds` calls it (tests through a numba function of their own)
 )
 def facet_descent(
     pts: np.ndarray, start: np.ndarray, decide: float, steps: int, work: np.ndarray, lines: np.ndarray

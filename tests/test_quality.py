@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import functools
-from collections.abc import Callable
-
 import numpy as np
 import pytest
 from conftest import brute_force_facets, brute_force_quality
@@ -212,29 +209,10 @@ def test_every_transferred_facet_part_is_a_valid_bound():
     assert hits["d"] > 0.3 and hits["d"] > 2 * hits["w"], hits
 
 
-@functools.cache
-def _descent_kernel() -> Callable[..., float]:
-    """`facet_descent` called from Python: it has no CPython wrapper (only a kernel calls it in graspkit),
-    so the tests call it from a numba function of their own."""
-    from numba import njit
-
-    from graspkit import kernels
-
-    descent = kernels.dispatch(facet_descent.kernel)
-
-    @njit
-    def call(
-        pts: np.ndarray, start: np.ndarray, decide: float, steps: int, work: np.ndarray, lines: np.ndarray
-    ) -> float:
-        return descent(pts, start, decide, steps, work, lines)
-
-    return call
-
-
 def _descent(points: np.ndarray, start: np.ndarray, decide: float = -np.inf, steps: int = 32) -> float:
     pts = np.ascontiguousarray(points, dtype=np.float64)
     work, lines = np.empty((len(pts) + 15, 6)), np.empty((2, len(pts)))
-    return _descent_kernel()(pts, np.asarray(start, dtype=np.float64), float(decide), steps, work, lines)
+    return facet_descent(pts, np.asarray(start, dtype=np.float64), float(decide), steps, work, lines)
 
 
 def test_facet_descent_reaches_the_nearest_facet_of_polytopes_known_by_hand():
