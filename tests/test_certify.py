@@ -261,6 +261,7 @@ def test_cli_writes_the_certificate(tmp_path):
     assert "certificate: best" in proc.stdout and "nodes" in proc.stderr
 
 
+@pytest.mark.slow
 def test_cli_no_grasp_exits_3_and_an_exhausted_search_says_optimal(tmp_path):
     """As `graspkit run`: a certified result without a usable grasp exits 3 (r = 0.2 on the 80-face bean:
     no reachable grasp is force-closed); an exhausted search says "proven optimal", not "within 0%"."""
