@@ -331,6 +331,19 @@ SPECS: dict[str, Spec] = {f.name: f.metadata["spec"] for f in fields(Settings)}
 DEFAULTS = Settings()
 
 
+@dataclass(frozen=True)
+class StudyDefaults:
+    """The sizes of the Sec. V study's experiments (`graspkit experiment`, `study.Config`): the paper's."""
+
+    runs: int = 100  #: runs per mesh and setting
+    samples: int = 50_000  #: `sampling`: reachable grasps per batch
+    restarts: int = 64  #: `best-known`: restarts of its many-restart method
+
+
+#: declared once here, read by `study.Config` and the `experiment` command's options
+STUDY_DEFAULTS = StudyDefaults()
+
+
 def strategy_name(strategy: Any) -> str:
     """A strategy's name in results: the registered name, or an object's ``name``/class name."""
     if isinstance(strategy, str):

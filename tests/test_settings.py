@@ -451,3 +451,21 @@ def test_l1_takes_its_ranges_from_the_declaration():
         with pytest.raises(ValueError, match="^mu must be a finite number in|^edges must be an integer in"):
             L1(mu, int(edges))
     assert L1(0.0, int(SPECS["cone_edges"].high)).edges == SPECS["cone_edges"].high
+
+
+def test_the_study_sizes_are_declared_once():
+    """`graspkit experiment`'s --runs/--samples/--restarts and `study.Config` take their defaults from
+    `settings.STUDY_DEFAULTS` (changing the declaration changes both)."""
+    import dataclasses
+
+    import typer
+
+    from graspkit.cli.app import app
+    from graspkit.settings import STUDY_DEFAULTS
+    from graspkit.study import Config
+
+    command = typer.main.get_command(app).commands["experiment"]
+    options = {p.name: p.default for p in command.params}
+    for name in ("runs", "samples", "restarts"):
+        assert options[name] == getattr(STUDY_DEFAULTS, name) == getattr(Config(), name)
+    assert dataclasses.asdict(STUDY_DEFAULTS) == {"runs": 100, "samples": 50_000, "restarts": 64}  # the paper's

@@ -26,7 +26,7 @@ from graspkit.cli.options import (
     settings_options,
 )
 from graspkit.errors import GraspkitError
-from graspkit.settings import DEFAULTS, SPECS, Settings
+from graspkit.settings import DEFAULTS, SPECS, STUDY_DEFAULTS, Settings
 
 # --------------------------------------------------------------------------- run
 
@@ -305,7 +305,7 @@ def experiment(
     ),
     meshes: list[Path] = typer.Argument(..., help="One or more meshes."),
     runs: int = typer.Option(
-        100, "--runs", min=1, help="Runs per mesh and setting (heuristic: kmeans start sets of 20)."
+        STUDY_DEFAULTS.runs, "--runs", min=1, help="Runs per mesh and setting (heuristic: kmeans start sets of 20)."
     ),
     out: str = typer.Option("experiments", "--out", "-o", help="Directory for NAME.csv, NAME.json and the PNGs."),
     seed: int = typer.Option(
@@ -319,9 +319,9 @@ def experiment(
     top_faces: int = typer.Option(
         DEFAULTS.top_faces, "--top-faces", min=SPECS["top_faces"].low, help="Faces o wanted at the top level."
     ),
-    samples: int = typer.Option(50_000, "--samples", min=1, help="`sampling`: reachable grasps per batch."),
+    samples: int = typer.Option(STUDY_DEFAULTS.samples, "--samples", min=1, help="`sampling`: reachable grasps per batch."),
     contacts: str | None = typer.Option(None, "--contacts", help="`contacts`: comma list of m (default 3,4,5)."),
-    restarts: int = typer.Option(64, "--restarts", min=1, help="`best-known`: restarts of its many-restart method."),
+    restarts: int = typer.Option(STUDY_DEFAULTS.restarts, "--restarts", min=1, help="`best-known`: restarts of its many-restart method."),
     workers: int = typer.Option(0, "--workers", min=0, help="Processes (0: one per core)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
 ) -> None:

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from graspkit.quality import FORCE_CLOSURE_TOL
-from graspkit.settings import DEFAULTS
+from graspkit.settings import DEFAULTS, STUDY_DEFAULTS
 from graspkit.study.store import _group, _num, _stats
 
 #: one compared setting: (name in the CSV, task kind, parameters)
@@ -30,14 +30,14 @@ Save = Callable[[Any, str], None]
 class Config:
     """What the command line can change; the defaults are the paper's settings."""
 
-    runs: int = 100
+    runs: int = STUDY_DEFAULTS.runs
     seed: int = DEFAULTS.seed
     levels: list[int] | None = None  # `levels`: the coarsening steps compared; others: [u]
     top_faces: int = DEFAULTS.top_faces
-    samples: int = 50_000
+    samples: int = STUDY_DEFAULTS.samples
     contacts: list[int] | None = None  # `contacts`: the m compared (default 3, 4, 5)
     workers: int = 2
-    restarts: int = 64  # `best-known`: the large restart count
+    restarts: int = STUDY_DEFAULTS.restarts  # `best-known`: the large restart count
 
     @property
     def steps(self) -> int:
