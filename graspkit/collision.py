@@ -56,9 +56,10 @@ import numpy as np
 
 from graspkit.hierarchy import Hierarchy, Level
 from graspkit.mesh import face_areas, face_normals
+from graspkit.settings import FINGER_RADIUS
 
-#: default fingertip radius in normalised units (the farthest vertex is at distance 1)
-DEFAULT_RADIUS = 0.05
+#: default fingertip radius in normalised units (the farthest vertex is at distance 1), declared with the settings
+DEFAULT_RADIUS = FINGER_RADIUS
 #: default shrink of the fingertip for the object check, as a fraction of its radius
 DEFAULT_TOLERANCE = 0.05
 #: a coarse face is feasible when at least this fraction of its level-0 area is feasible

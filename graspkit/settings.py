@@ -24,6 +24,8 @@ OBJECTIVES = ("feasible", "paper")
 
 #: a strategy: a registered name (str) or an object implementing a `graspkit.plugin` interface
 STRATEGY = "strategy"
+#: the fingertip radius when `finger_radius` is None, in normalised units (the farthest vertex is at 1)
+FINGER_RADIUS = 0.05
 
 
 @dataclass(frozen=True)
@@ -204,7 +206,7 @@ class Settings:
     finger_radius: float | None = setting(None, kind=float, low=0.0, low_open=True, optional=True,
                                           flags=("--finger-radius",), panel="Fingertip", result=False,
                                           help="Fingertip sphere radius, input mesh units "
-                                               "(default: 0.05 x the object radius).")  # fmt: skip
+                                               f"(default: {FINGER_RADIUS:g} x the object radius).")  # fmt: skip
     finger_length: float = setting(0.0, kind=float, low=0.0, flags=("--finger-length",), panel="Fingertip",
                                    result=False, parse_range=False,
                                    help="Capsule length behind the fingertip along the approach, input units "
