@@ -1,13 +1,15 @@
 """Certified bounds on the shared meshes (issue 26): best grasp, proven bound and gap per cell.
 
     GRASPKIT_SHARED=/work/shared python bench/bench_certify.py --out cert.json \\
-        [--meshes teapot.off bunny.off] [--reach 0.133 0.33 0.5] [--time-budget 60] [--no-collision]
+        [--meshes teapot.off bunny.off | path/to/mesh.off] [--reach 0.133 0.33 0.5] [--time-budget 60] [--no-collision]
+    python bench/bench_certify.py --markdown cert.json
 
 Per (mesh, r) cell, `graspkit.certify` with default options otherwise (one seed run, then the
 branch and bound for `--time-budget` seconds, gap target 1%). Printed: faces, the seed run's Q,
 the best Q met, the proven upper bound, the gap, nodes bounded, exact leaves and seconds of branch
-and bound. The same rows go to `--out` (JSON, or CSV if the name ends in .csv); `--markdown FILE` renders an
-`--out` JSON file of earlier runs as docs/results.md's table and exits.
+and bound. A name in `--meshes` that is an existing file is read from there, any other from
+$GRASPKIT_SHARED/meshes. The same rows go to `--out` (JSON, or CSV if the name ends in .csv);
+`--markdown FILE` renders an `--out` JSON file of earlier runs as docs/results.md's table.
 """
 
 from __future__ import annotations
@@ -57,32 +59,36 @@ def markdown(rows: list[dict]) -> str:
 
 
 def main() -> None:
-    if len(sys.argv) == 3 and sys.argv[1] == "--markdown":
-        print(markdown(json.loads(Path(sys.argv[2]).read_text())))
-        return
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--meshes", nargs="+", default=ALL)
     ap.add_argument("--reach", nargs="+", type=float, default=[0.133, 0.33, 0.5])
     ap.add_argument("--time-budget", type=float, default=60.0, help="seconds of branch and bound per cell")
     ap.add_argument("--gap", type=float, default=0.01)
     ap.add_argument("--no-collision", action="store_true")
-    ap.add_argument("--out", required=True, help="JSON (or .csv) file for the rows")
+    ap.add_argument("--out", help="JSON (or .csv) file for the rows")
+    ap.add_argument("--markdown", metavar="JSON", help="print an --out JSON file's rows as results.md's table")
     a = ap.parse_args()
+    if a.markdown:
+        print(markdown(json.loads(Path(a.markdown).read_text())))
+        return
+    if not a.out:
+        ap.error("--out is required (or --markdown JSON)")
     shared = os.environ.get("GRASPKIT_SHARED")
-    if not shared:
+    if not shared and not all(Path(name).is_file() for name in a.meshes):
         sys.exit("bench_certify: set GRASPKIT_SHARED to the directory holding meshes/")
     rows = []
     print(f"{'mesh':20s} {'faces':>6s} {'r':>6s} {'seed Q':>8s} {'best':>8s} {'bound':>8s} {'gap':>7s} "
           f"{'nodes':>9s} {'leaves':>7s} {'s':>6s}  stopped")  # fmt: skip
     for name in a.meshes:
         for reach in a.reach:
-            row = cell(Path(shared) / "meshes" / name, reach, a.time_budget, a.gap, not a.no_collision)
+            path = Path(name) if Path(name).is_file() else Path(str(shared)) / "meshes" / name
+            row = cell(path, reach, a.time_budget, a.gap, not a.no_collision)
             rows.append(row)
 
             def f(x: float | None) -> str:
                 return "    none" if x is None else f"{x:8.4f}"
 
-            print(f"{name:20s} {row['faces']:6d} {reach:6.3f} {f(row['seed_q'])} {f(row['best'])} {f(row['bound'])} "
+            print(f"{path.name:20s} {row['faces']:6d} {reach:6.3f} {f(row['seed_q'])} {f(row['best'])} {f(row['bound'])} "
                   f"{100 * row['gap']:6.2f}% {row['nodes']:9d} {row['leaves']:7d} {row['bnb_s']:6.1f}  "
                   f"{row['stopped']}", flush=True)  # fmt: skip
     out = Path(a.out)

@@ -87,8 +87,8 @@ GRASP_SPACE = (
 )
 RELAXATIONS = (
     "Q: min over a finite direction set of the max over the sets' faces of each face's support value, and for "
-    "tuples of at most 256 faces a support value of the hull of the union of their wrenches found by a facet "
-    "descent (distinct faces, grasp filter and the contacts' coupling relaxed; leaves exact)",
+    f"tuples of at most {DESCENT_FACES} faces a support value of the hull of the union of their wrenches found by a "
+    "facet descent (distinct faces, grasp filter and the contacts' coupling relaxed; leaves exact)",
     "R: the largest of three lower bounds from the sets' bounding spheres (two dual bounds, R(centres) - 2 mean radius)",
 )
 
