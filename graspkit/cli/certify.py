@@ -52,6 +52,7 @@ def certify_command(
     from graspkit.certification import certify
     from graspkit.cli.commands import check_report, closed_stdout_is_a_sink, write_report, write_result
     from graspkit.files import check_output
+    from graspkit.report.certificate import status
 
     path = str(mesh) if mesh is not None else api.default_mesh()
     log = (lambda msg: None) if quiet else echo_err
@@ -76,14 +77,8 @@ def certify_command(
         out = sys.stderr if json_out == "-" else sys.stdout
         ub = "none (no grasp can count)" if c["upper_bound"] is None else f"{c['upper_bound']:.4f}"
         best = "none" if c["best"] is None else f"{c['best']:.4f}"
-        if c["exhausted"]:
-            verdict = "proven optimal"
-        elif c["proven_optimal"]:
-            verdict = f"proven within {100 * gap:g}%"
-        else:
-            verdict = "NOT proven"
         print(
-            f"certificate: best {best}  upper bound {ub}  gap {100 * c['gap']:.2f}%  {verdict} "
+            f"certificate: best {best}  upper bound {ub}  gap {100 * c['gap']:.2f}%  {status(c)} "
             f"({c['stopped']}; {c['nodes']} nodes, {c['open_nodes']} open, {c['leaves']} exact, {c['seconds']:.1f}s)\n"
             f"best grasp: Q {g['quality']:.4f}  R {g['reachability']:.3f} (bound {settings.reach})  faces {g['faces']}",
             file=out,

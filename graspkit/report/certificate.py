@@ -82,16 +82,20 @@ def default_over_bound(cert: dict[str, Any]) -> float | None:
     return seed / ub
 
 
+def status(cert: dict[str, Any]) -> str:
+    """What is proven, in a few words (the report's verdict and `graspkit certify`'s summary line)."""
+    if cert["upper_bound"] is None:
+        return "proven: no grasp of the space can count"
+    if cert["exhausted"]:
+        return "proven optimal"
+    if cert["proven_optimal"]:
+        return f"proven within {100 * cert['requested_gap']:g}% of the optimum"
+    return "NOT proven"
+
+
 def verdict(cert: dict[str, Any]) -> str:
     """Proven or not, and why the branch and bound stopped."""
-    why = STOPPED.get(cert["stopped"], cert["stopped"])
-    if cert["upper_bound"] is None:
-        return f"proven: no grasp of the space can count ({why})"
-    if cert["exhausted"]:
-        return f"proven optimal ({why})"
-    if cert["proven_optimal"]:
-        return f"proven within {100 * cert['requested_gap']:g}% of the optimum ({why})"
-    return f"NOT proven ({why})"
+    return f"{status(cert)} ({STOPPED.get(cert['stopped'], cert['stopped'])})"
 
 
 def ratio_text(cert: dict[str, Any]) -> str:
