@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import heapq
 import itertools
+import math
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -47,6 +48,7 @@ from typing import Any
 import numpy as np
 
 from graspkit.hierarchy import Hierarchy
+from graspkit.kernels import kernel
 from graspkit.quality import FORCE_CLOSURE_TOL, L1Level, fixed_directions, primitive_wrenches
 from graspkit.reachability import centroid_reach, penalty
 from graspkit.settings import DEFAULTS
@@ -74,6 +76,11 @@ DESCENT_STEPS = 200
 #: leaves the reach bound nothing to prune; 4x keeps sets compact (cow r = 0.133: open bound 0.32 against
 #: 0.44 after 30 s) and still apart across a thin wall
 SET_POSITION_WEIGHT = 4.0
+#: tuples of at most this many grasps are enumerated: each grasp bounded by its exact R, the direction set
+#: and transferred facets, those that may beat the best kept as leaves
+ENUMERATE = 8192
+#: leaves of each enumerated batch evaluated at once, highest bounds first (the search's better grasps)
+EAGER_LEAVES = 4
 #: a batch's children are descended when bounded if there are at most this many (else when they reach the top)
 EAGER_DESCENTS = 20_000
 
@@ -266,6 +273,107 @@ def union_descent(wrenches: np.ndarray, faces: np.ndarray, start: np.ndarray, de
     return float(facet_descent(pts, np.ascontiguousarray(start, dtype=np.float64), decide, DESCENT_STEPS, work, lines))
 
 
+@kernel(
+    "int64(int64[::1], int64[::1], boolean[::1], float32[:, ::1], float64[:, ::1], float64, boolean, float64, float64,"
+    " float64, int64[::1], int64[:, ::1], float64[::1])"
+)
+def enumerate_grasps(
+    members: np.ndarray,
+    offsets: np.ndarray,
+    same: np.ndarray,
+    support: np.ndarray,
+    points: np.ndarray,
+    reach: float,
+    paper: bool,
+    alpha: float,
+    scale: float,
+    above: float,
+    order: np.ndarray,
+    rows: np.ndarray,
+    bounds: np.ndarray,
+) -> int:
+    """The grasps of one tuple of face sets whose bound may beat `above`, written to rows/bounds.
+
+    Slot i's faces are members[offsets[i]:offsets[i + 1]]; same[i]: slot i holds the same set as
+    slot i - 1 (then only index pairs in increasing order: each unordered pair once, distinct
+    faces). Each grasp gets its exact R (Eq. 1, from `points`) and the direction-set bound on Q:
+    min over the directions d of max over its faces of support[f, d], walked in `order`, the
+    direction that ruled out the previous grasp first (moved to the front). A grasp is dropped once
+    one direction proves its objective (feasible: Q with R <= reach; paper: theta of Eq. 2, with
+    `alpha`) <= `above`, with the bounder's rounding allowance and `scale`. Returns how many grasps
+    were written (rows must hold the product of the sets' sizes).
+    """
+    m = offsets.shape[0] - 1
+    n_dirs = order.shape[0]
+    idx = np.empty(m, dtype=np.int64)
+    face = np.empty(m, dtype=np.int64)
+    for i in range(m):
+        idx[i] = 0
+        if offsets[i + 1] <= offsets[i]:
+            return 0
+    limit = max(above, 1e-7)  # FORCE_CLOSURE_TOL: a feasible grasp is force-closed
+    count = 0
+    while True:
+        ok = True
+        for i in range(1, m):
+            if same[i] and idx[i] <= idx[i - 1]:
+                ok = False
+                break
+        if ok:
+            cx, cy, cz = 0.0, 0.0, 0.0
+            for i in range(m):
+                f = members[offsets[i] + idx[i]]
+                for j in range(i):
+                    if face[j] == f:  # distinct faces (sets that are not the same are disjoint in the search)
+                        ok = False
+                face[i] = f
+                cx += points[f, 0]
+                cy += points[f, 1]
+                cz += points[f, 2]
+            cx, cy, cz = cx / m, cy / m, cz / m
+            r = 0.0
+            for i in range(m):
+                f = face[i]
+                dx, dy, dz = points[f, 0] - cx, points[f, 1] - cy, points[f, 2] - cz
+                r += math.sqrt(dx * dx + dy * dy + dz * dz)
+            r /= m
+            pen = 0.0
+            if ok and r > reach + 1e-12:
+                if not paper:
+                    ok = False
+                else:
+                    pen = math.expm1(alpha * (r - reach))
+        if ok:
+            low = np.inf
+            for pos in range(n_dirs):
+                d = order[pos]
+                v = support[face[0], d]
+                for i in range(1, m):
+                    v = max(v, support[face[i], d])
+                q = max(v * scale + 1e-9, 0.0)  # BOUND_SLACK
+                if (paper and q - pen <= above) or (not paper and q <= limit):
+                    for back in range(pos, 0, -1):
+                        order[back] = order[back - 1]
+                    order[0] = d
+                    ok = False
+                    break
+                low = min(low, q)
+            if ok:
+                for i in range(m):
+                    rows[count, i] = face[i]
+                bounds[count] = low - pen
+                count += 1
+        i = m - 1
+        while i >= 0:
+            idx[i] += 1
+            if idx[i] < offsets[i + 1] - offsets[i]:
+                break
+            idx[i] = 0
+            i -= 1
+        if i < 0:
+            return count
+
+
 def reach_lower_bound(center: np.ndarray, radius: np.ndarray) -> np.ndarray:
     """Lower bounds on Eq. (1)'s R for contacts in balls (B, m, 3), (B, m): the largest of three bounds.
 
@@ -386,6 +494,8 @@ class BranchAndBound:
         self.learn = learn
         self._pending: list[np.ndarray] = []  # facet normals waiting to join the directions
         self.bounder = Bounder(self.tree, self.wrenches, p.objective, p.reach, p.alpha, scale, directions, descend)
+        self._rows, self._bounds = np.empty((0, p.contacts), dtype=np.int64), np.empty(0)  # enumerate's output
+        self._order = np.arange(len(directions))  # enumerate's direction order (move to front)
         if seeds:
             self.evaluate(np.stack(seeds))
             self._pending = []  # the seeds' facets are in the directions already
@@ -428,6 +538,17 @@ class BranchAndBound:
             self._pending.append(self.facet_normals(self.best_faces, SEED_FACETS))
         return values
 
+    def close(self, rows: np.ndarray) -> None:
+        """Evaluate leaves exactly (the best may rise) and learn the facets that disproved them: they
+        disprove tuples near them too."""
+        if not len(rows):
+            return
+        self.evaluate(rows)
+        if self.learn:
+            self._pending += [self.facet_normals(t, LEAF_FACETS) for t in rows]
+            if sum(map(len, self._pending)) >= 64:
+                self.add_directions()
+
     def add_directions(self) -> None:
         """Add the pending facet normals (new best grasps', leaves') to the directions; bounds met before
         stay valid, only looser than they could now be."""
@@ -439,6 +560,7 @@ class BranchAndBound:
         more = tree_support(self.tree, face_support(self.wrenches, extra))
         self.tree.support = np.ascontiguousarray(np.concatenate([self.tree.support, more], axis=1))
         self.bounder.directions = self.directions_used
+        self._order = np.r_[self._order, np.arange(len(self._order), len(self.directions_used))]
 
     def children(self, t: np.ndarray) -> np.ndarray:
         """The child tuples of one tuple (sorted node ids): its split set's c-multisets of children."""
@@ -462,6 +584,46 @@ class BranchAndBound:
             chosen = chosen[keep]
         out = np.concatenate([np.broadcast_to(rest, (len(chosen), len(rest))), chosen], axis=1)
         return np.sort(out, axis=1)
+
+    def grasp_count(self, tuples: np.ndarray) -> np.ndarray:
+        """How many m-tuples of faces each tuple of sets holds (an upper bound on its distinct grasps)."""
+        return np.prod(self.tree.size[tuples].astype(np.float64), axis=1)
+
+    def enumerate(self, tuples: np.ndarray, above: float) -> tuple[np.ndarray, np.ndarray]:
+        """Every grasp of small tuples of sets that may beat `above`, and its upper bound.
+
+        A tuple's grasps are its sets' products (distinct faces; a set held twice gives each pair
+        once), each bounded on its own, so the contacts' coupling is no longer relaxed: R exactly and
+        Q by the direction set (`enumerate_grasps`), then by facets transferred from the tuple's most
+        promising grasp (`L1Level.refine`, with its descent). Returns sorted face rows (G, m),
+        leaves of the search, and their bounds."""
+        m = tuples.shape[1]
+        p, b = self.space, self.bounder
+        out_rows, out_bounds = [], []
+        for t in tuples:
+            lists = [self.tree.members[x] for x in t]
+            need = int(np.prod([len(f) for f in lists]))
+            if len(self._rows) < need:
+                self._rows, self._bounds = np.empty((need, m), dtype=np.int64), np.empty(need)
+            same = np.r_[False, t[1:] == t[:-1]]
+            offsets = np.cumsum([0] + [len(f) for f in lists])
+            n = enumerate_grasps(np.concatenate(lists), offsets, same, self.tree.support, self.midpoints, p.reach,
+                                 p.objective == "paper", p.alpha, b.scale, above, self._order, self._rows,
+                                 self._bounds)  # fmt: skip
+            if not n:
+                continue
+            g, value = self._rows[:n].copy(), self._bounds[:n].copy()
+            r = centroid_reach(self.midpoints[g])
+            pen = penalty(r, p.reach, p.alpha) if p.objective == "paper" else 0.0
+            decide = np.broadcast_to((above + pen - BOUND_SLACK) / b.scale, (n,)).astype(np.float64)
+            q = self.exact_q.refine(g, g[int(np.argmax(value))], decide)
+            value = np.minimum(value, b._value(q, r))
+            live = np.flatnonzero(value > above)
+            out_rows.append(np.sort(g[live], axis=1))
+            out_bounds.append(value[live])
+        if not out_rows:
+            return np.zeros((0, m), dtype=np.int64), np.zeros(0)
+        return np.concatenate(out_rows), np.concatenate(out_bounds)
 
     def run(self, gap: float = 0.01, time_budget: float | None = None, progress: Callable[[Step], None] | None = None,
             batch: int = 64, every: float = 1.0) -> Certificate:  # fmt: skip
@@ -522,12 +684,18 @@ class BranchAndBound:
             arr = np.array(popped, dtype=np.int64)
             leaf = self.tree.is_leaf(arr).all(axis=1)
             if leaf.any():
-                self.evaluate(arr[leaf])
-                if self.learn:  # the facets that disproved these leaves disprove tuples near them
-                    self._pending += [self.facet_normals(t, LEAF_FACETS) for t in arr[leaf]]
-                    if sum(map(len, self._pending)) >= 64:
-                        self.add_directions()
-            inner, above = arr[~leaf], np.asarray(parent_bounds)[~leaf]
+                self.close(arr[leaf])
+            few = ~leaf & (self.grasp_count(arr) <= ENUMERATE)
+            if few.any():  # small tuples at the top: their grasps, each bounded alone, become leaves
+                rows, leaf_bounds = self.enumerate(arr[few], self.best + BOUND_SLACK)
+                nodes += len(rows)
+                now = np.argsort(-leaf_bounds, kind="stable")[:EAGER_LEAVES]
+                self.close(rows[now])
+                later = np.setdiff1d(np.arange(len(rows)), now)
+                for b, t in zip(leaf_bounds[later].tolist(), rows[later].tolist(), strict=True):
+                    if b > self.best + BOUND_SLACK:
+                        heapq.heappush(heap, (-b, next(counter), tuple(t), True))
+            inner, above = arr[~leaf & ~few], np.asarray(parent_bounds)[~leaf & ~few]
             if not len(inner):
                 continue
             split = [self.children(t) for t in inner]
@@ -618,7 +786,9 @@ def certify(
         raise GraspkitError("time_budget", f"must be a finite number of seconds > 0, got {time_budget!r}")
     for attr, want in (("quality", "l1"), ("reachability", "centroid")):
         if strategy_name(getattr(s, attr)) != want:
-            raise GraspkitError(attr, f"certify bounds only the {want!r} {attr}, got {strategy_name(getattr(s, attr))!r}")
+            raise GraspkitError(
+                attr, f"certify bounds only the {want!r} {attr}, got {strategy_name(getattr(s, attr))!r}"
+            )
     if s.time_budget is not None:
         raise GraspkitError("time_budget", "certify's time budget is its own keyword (the seed runs use restarts)")
     prep = api.prepare(api.default_mesh() if source is None else source, s, log, name)

@@ -137,7 +137,7 @@ class Warmed:
 def warm(progress: Callable[[Warmed], None] | None = None) -> list[Warmed]:
     """Make every kernel's dispatcher (compiling those not in numba's cache), callees first;
     `progress` sees each as it is done."""
-    from graspkit import bounds, mesh  # noqa: F401  (the modules that declare kernels)
+    from graspkit import bounds, certification, mesh  # noqa: F401  (the modules that declare kernels)
 
     done: list[Warmed] = []
     _ANNOUNCED[0] = True  # the caller says what it does

@@ -176,6 +176,7 @@ def test_a_tightened_bound_fails_these_checks(feasible_case, monkeypatch):
     assert bad > 0
     real = certification.reach_lower_bound
     monkeypatch.setattr(certification, "reach_lower_bound", lambda c, r: 1.25 * real(c, r))
+    monkeypatch.setattr(certification, "ENUMERATE", 0)  # every tuple split down to its grasps by this bound
     bb, cert, uppers = _certify(problem())
     assert cert.best < truth - TOL and min(uppers) < truth - TOL
     bad, checked = _node_violations(bb, enum, values)
@@ -207,6 +208,50 @@ def test_union_descent_tightens_and_a_dropped_set_is_caught(feasible_case, monke
     monkeypatch.setattr(certification, "union_descent", partial)
     bad, checked = _node_violations(certification.BranchAndBound(problem()), enum, enum.values())
     assert checked > 50 and bad > 0
+
+
+def _enumeration_misses(bb, enum, values, tuples, above):
+    """Grasps of the tuples that score above `above` but are missing from `BranchAndBound.enumerate`'s
+    leaves or bounded below their exact objective; and the leaves that are no grasp of any tuple."""
+    inside = _ancestors(bb.tree)
+    rows, bounds = bb.enumerate(tuples, above)
+    leaves = {tuple(r): b for r, b in zip(rows.tolist(), bounds.tolist(), strict=True)}
+    missed, held = 0, set()
+    for t in tuples:
+        masks = inside[t][:, enum.rows]
+        hit = np.zeros(len(enum.rows), dtype=bool)
+        for perm in itertools.permutations(range(3)):
+            hit |= masks[0, :, perm[0]] & masks[1, :, perm[1]] & masks[2, :, perm[2]]
+        held |= {tuple(r) for r in enum.rows[hit].tolist()}
+        for g in np.flatnonzero(hit & (values > above)):
+            b = leaves.get(tuple(enum.rows[g].tolist()))
+            missed += b is None or b < values[g] - 1e-12
+    return missed, len(set(leaves) - held), len(leaves), len(held)
+
+
+def test_enumeration_keeps_every_grasp_that_can_beat_the_best(feasible_case, paper_case, monkeypatch):
+    """Small tuples are replaced by their grasps, each bounded alone: every grasp above the threshold
+    is among them with a bound at least its exact objective (Qhull's route), nothing else is, and most
+    grasps are ruled out. Bounds scaled by 0.97 (a mutant) lose grasps that can beat it."""
+    rng = np.random.default_rng(2)
+    for _, problem, enum in (feasible_case, paper_case):
+        values = enum.values()
+        finite = values[np.isfinite(values)]
+        bb = certification.BranchAndBound(problem())
+        nodes = np.arange(len(bb.tree.children))
+        tuples = np.sort(rng.choice(nodes[bb.tree.size[nodes] >= 2], size=(300, 3)), axis=1)
+        inside = _ancestors(bb.tree)
+        apart = [
+            all(a == b or not (inside[a] & inside[b]).any() for a, b in itertools.combinations(t, 2)) for t in tuples
+        ]
+        small = (bb.grasp_count(tuples) <= certification.ENUMERATE) & (bb.grasp_count(tuples) >= 8)
+        tuples = tuples[small & np.array(apart)][:60]  # as in the search: sets the same or disjoint
+        above = float(np.quantile(finite, 0.8))
+        missed, foreign, kept, held = _enumeration_misses(bb, enum, values, tuples, above)
+        assert len(tuples) >= 20 and missed == 0 and foreign == 0
+        assert kept < 0.5 * held  # it rules grasps out
+        mutant = certification.BranchAndBound(problem(), scale=0.97)
+        assert _enumeration_misses(mutant, enum, values, tuples, above)[0] > 0
 
 
 def test_reach_lower_bound_is_below_every_reach():
