@@ -53,8 +53,11 @@ def markdown(rows: list[dict]) -> str:
     for r in rows:
         ratio = "-" if r["seed_q"] is None or not r["bound"] else f"{r['seed_q'] / r['bound']:.2f}"
         gap = f"**{100 * r['gap']:.2f}%** (proven)" if r["proven"] else f"{100 * r['gap']:.1f}%"
+        if r["stopped"] == "exhausted":
+            gap = "**0** (exhausted)"
+        bound = "none: no grasp can count" if r["bound"] is None else f(r["bound"])
         out.append(f"| {Path(r['mesh']).stem} | {r['faces']:,} | {r['reach']} | {f(r['seed_q'])} | {f(r['best'])} | "
-                   f"{f(r['bound'])} | {gap} | {ratio} | {r['nodes']:,} | {r['bnb_s']:.0f} |")  # fmt: skip
+                   f"{bound} | {gap} | {ratio} | {r['nodes']:,} | {r['bnb_s']:.0f} |")  # fmt: skip
     return "\n".join(out)
 
 

@@ -25,6 +25,9 @@ rho_i): for any u_i with |u_i| <= 1 and sum u_i = 0, R >= (1/m) sum_i (u_i . c_i
 used with u_i from the centres' centroid and with every pair of sets, and R >= R(c) - 2 mean rho. Relaxed in the bound (never
 in the leaves, which are evaluated exactly): the contacts' distinctness within one set, the grasp
 filter, and the coupling between the contacts' choices (each set maximises each direction alone).
+A tuple of at most ENUMERATE grasps, once at the top of the search, is replaced by its grasps, each
+bounded alone (exact R, the direction set for its own faces, transferred facets): there only the
+grasp filter is relaxed.
 
 The sets are the hierarchy's own: each level-l face belongs to the level-(l+1) face nearest to it
 in Eq. (5)'s 6D features with the midpoint weighted 4x (compact sets, for the reach bound), so every level-0
@@ -96,6 +99,8 @@ RELAXATIONS = (
     "Q: min over a finite direction set of the max over the sets' faces of each face's support value, and for "
     f"tuples of at most {DESCENT_FACES} faces a support value of the hull of the union of their wrenches found by a "
     "facet descent (distinct faces, grasp filter and the contacts' coupling relaxed; leaves exact)",
+    f"tuples of at most {ENUMERATE} grasps: each grasp bounded alone, by its exact R and, for its own faces, the "
+    "direction set and facets transferred from the tuple's best-bounded grasp (only the grasp filter relaxed)",
     "R: the largest of three lower bounds from the sets' bounding spheres (two dual bounds, R(centres) - 2 mean radius)",
 )
 
