@@ -12,6 +12,11 @@ kernel is about to be compiled rather than loaded, `announce` logs one warning o
 ``graspkit`` logger, once per process: without logging configured, Python prints it as one line
 on stderr, in the command line and in a notebook alike; a program that configures logging gets
 it through its own handlers (``logging.getLogger("graspkit").setLevel(logging.ERROR)`` silences it).
+
+A kernel that another kernel calls by name is linked into its caller and optimised there again.
+`function` instead hands a kernel to another as an argument of numba's first-class function type
+(``FunctionType(signature)`` in the caller's signature): the caller calls it through its address,
+so its code is compiled once, in its own library.
 """
 
 from __future__ import annotations
@@ -41,6 +46,7 @@ class Kernel:
     signature: str
     options: dict[str, Any]
     dispatcher: Any = None
+    value: Any = None  #: the kernel as a first-class function value, once made (`function`)
 
     @property
     def name(self) -> str:
@@ -101,6 +107,30 @@ def dispatch(entry: Kernel) -> Any:
 
         entry.dispatcher = njit(entry.signature, cache=True, nogil=True, **entry.options)(entry.fn)
         return entry.dispatcher
+
+
+def function(fn: Callable[..., Any]) -> Any:
+    """Kernel `fn` as a value of numba's first-class function type, for a kernel whose signature
+    takes ``FunctionType(<fn's signature>)``: numba's wrapper address protocol over `fn`'s
+    compiled C-callable wrapper, its address read once per process (`fn`'s dispatcher itself
+    would do too, but numba then looks the address up on every call, 25-50 us each)."""
+    entry: Kernel = fn.kernel  # type: ignore[attr-defined]
+    if entry.value is None:
+        with _LOCK:
+            entry.value = entry.value or _address_of(entry)
+    return entry.value
+
+
+def _address_of(entry: Kernel) -> Any:
+    """numba's wrapper-address-protocol object for `entry`'s one compile result (the address of its
+    C-callable wrapper), or its dispatcher (which numba also accepts) when this numba has none."""
+    from numba.core import types
+
+    dispatcher = entry.dispatcher or dispatch(entry)
+    try:
+        return types.CompileResultWAP(dispatcher.overloads[dispatcher.signatures[0]])
+    except (AttributeError, ValueError):  # numba's compile results differ: the portable form
+        return dispatcher
 
 
 def announce() -> None:
