@@ -111,9 +111,8 @@ def dispatch(entry: Kernel) -> Any:
 
 def function(fn: Callable[..., Any]) -> Any:
     """Kernel `fn` as a value of numba's first-class function type, for a kernel whose signature
-    takes ``FunctionType(<fn's signature>)``: numba's wrapper address protocol over `fn`'s
-    compiled C-callable wrapper, its address read once per process (`fn`'s dispatcher itself
-    would do too, but numba then looks the address up on every call, 25-50 us each)."""
+    takes ``FunctionType(<fn's signature>)``: an `Address`, made once per process (`fn`'s
+    dispatcher itself would do too, but numba then looks its address up on every call, 25-50 us)."""
     entry: Kernel = fn.kernel  # type: ignore[attr-defined]
     if entry.value is None:
         with _LOCK:
@@ -121,14 +120,31 @@ def function(fn: Callable[..., Any]) -> Any:
     return entry.value
 
 
-def _address_of(entry: Kernel) -> Any:
-    """numba's wrapper-address-protocol object for `entry`'s one compile result (the address of its
-    C-callable wrapper), or its dispatcher (which numba also accepts) when this numba has none."""
-    from numba.core import types
+class Address:
+    """One compiled kernel as a first-class function value: numba's wrapper address protocol
+    (``__wrapper_address__``, ``signature``) over the address of its C-callable wrapper, and its
+    numba type ready made (``_numba_type_``), which numba reads instead of building the type anew
+    from the signature on every call (most of the 10 us a call costs otherwise)."""
 
+    def __init__(self, compiled: Any) -> None:
+        from numba.core import types
+
+        self._address: int = types.CompileResultWAP(compiled).address
+        self._numba_type_ = types.FunctionType(compiled.signature)
+
+    def __wrapper_address__(self) -> int:
+        return self._address
+
+    def signature(self) -> Any:
+        return self._numba_type_.signature
+
+
+def _address_of(entry: Kernel) -> Any:
+    """`entry`'s one compile result as an `Address`, or its dispatcher (which numba also accepts,
+    looking its address up on every call) when this numba's compile results have no C wrapper."""
     dispatcher = entry.dispatcher or dispatch(entry)
     try:
-        return types.CompileResultWAP(dispatcher.overloads[dispatcher.signatures[0]])
+        return Address(dispatcher.overloads[dispatcher.signatures[0]])
     except (AttributeError, ValueError):  # numba's compile results differ: the portable form
         return dispatcher
 
@@ -167,7 +183,7 @@ class Warmed:
 def warm(progress: Callable[[Warmed], None] | None = None) -> list[Warmed]:
     """Make every kernel's dispatcher (compiling those not in numba's cache), callees first;
     `progress` sees each as it is done."""
-    from graspkit import bounds, mesh  # noqa: F401  (the modules that declare kernels)
+    from graspkit import bounds  # noqa: F401  (the module that declares the kernels)
 
     done: list[Warmed] = []
     _ANNOUNCED[0] = True  # the caller says what it does

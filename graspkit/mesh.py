@@ -18,7 +18,6 @@ import numpy as np
 from graspkit import readers
 from graspkit.arrays import unique_rows
 from graspkit.errors import GraspkitError
-from graspkit.kernels import kernel
 
 SUPPORTED_SUFFIXES = (".off", ".ply", ".obj", ".stl")
 
@@ -232,38 +231,29 @@ def clean_indexed(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, 
     return uniq[used], remap[faces], source, notes
 
 
-@kernel("Tuple((int8[::1], boolean))(int64[::1], int64[::1], int8[::1])")
-def _orientation_flips(indptr: np.ndarray, neighbours: np.ndarray, opposed: np.ndarray) -> tuple[np.ndarray, bool]:
-    """Breadth-first 2-colouring of the face graph: flip[g] = flip[f] xor opposed[f -> g].
+def _orientation_flips(n: int, f: np.ndarray, g: np.ndarray, same: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Which of n faces to flip so that flip[g] = flip[f] xor same for every pair (f, g), each
+    connected component keeping its lowest-index face as read; False when the constraints conflict
+    (a non-orientable surface such as a Moebius strip).
 
-    Each connected component keeps its lowest-index face as read. False when the constraints
-    conflict (a non-orientable surface such as a Moebius strip). A numba kernel (`graspkit.kernels`).
+    Components of the double cover, whose node f + n s is face f flipped (s = 1) or not: a pair
+    joins (f, s) to (g, s xor same). The constraints conflict where a face meets its own flip;
+    otherwise face f is flipped when (f, 0) is not joined to (c, 0), c its component's lowest face.
     """
-    n = len(indptr) - 1
-    flip = np.empty(n, dtype=np.int8)  # np.full would compile numba's implementation of it apart
-    for f in range(n):
-        flip[f] = -1
-    queue = np.empty(n, dtype=np.int64)
-    ok = True
-    for seed in range(n):
-        if flip[seed] >= 0:
-            continue
-        flip[seed] = 0
-        head, tail = 0, 1
-        queue[0] = seed
-        while head < tail:
-            f = queue[head]
-            head += 1
-            for e in range(indptr[f], indptr[f + 1]):
-                g = neighbours[e]
-                want = flip[f] ^ opposed[e]
-                if flip[g] < 0:
-                    flip[g] = want
-                    queue[tail] = g
-                    tail += 1
-                elif flip[g] != want:
-                    ok = False
-    return flip, ok
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+
+    a = np.concatenate([f, f + n])
+    b = np.concatenate([g + n * same, g + n * (1 - same)])
+    graph = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(2 * n, 2 * n))
+    _, label = connected_components(graph, directed=False)
+    if np.any(label[:n] == label[n:]):
+        return np.zeros(n, dtype=bool), False
+    component = np.minimum(label[:n], label[n:])  # the same for both halves of a component
+    _, lowest = np.unique(component, return_index=True)  # each component's lowest face
+    seed = np.empty(2 * n, dtype=np.int64)
+    seed[component[lowest]] = lowest
+    return label[:n] != label[seed[component]], True
 
 
 def consistent_orientation(
@@ -277,17 +267,12 @@ def consistent_orientation(
     half = np.flatnonzero(uses[ids] == 2)
     half = half[np.argsort(ids[half], kind="stable")].reshape(-1, 2)  # the two uses of each edge
     forward = directed[:, 0] < directed[:, 1]
-    same = (forward[half[:, 0]] == forward[half[:, 1]]).astype(np.int8)  # same direction: one flips
-    src = np.concatenate([half[:, 0], half[:, 1]]) // 3
-    dst = np.concatenate([half[:, 1], half[:, 0]]) // 3
-    order = np.argsort(src, kind="stable")
-    indptr = np.zeros(len(faces) + 1, dtype=np.int64)
-    indptr[1:] = np.cumsum(np.bincount(src, minlength=len(faces)))
-    flip, ok = _orientation_flips(indptr, dst[order].astype(np.int64), np.concatenate([same, same])[order])
+    same = (forward[half[:, 0]] == forward[half[:, 1]]).astype(np.int64)  # same direction: one flips
+    flip, ok = _orientation_flips(len(faces), half[:, 0] // 3, half[:, 1] // 3, same)
     if not ok:
         return faces, False
     out = faces.copy()
-    out[flip == 1] = out[flip == 1][:, [0, 2, 1]]
+    out[flip] = out[flip][:, [0, 2, 1]]
     return out, True
 
 

@@ -131,8 +131,7 @@ def test_warm_compiles_every_kernel_and_then_nothing_is_left_to_compile(tmp_path
                           env=env)  # fmt: skip
     assert warm.returncode == 0, warm.stderr
     lines = warm.stdout.strip().splitlines()
-    import graspkit.bounds  # noqa: F401  (graspkit.bounds and graspkit.mesh declare the kernels)
-    import graspkit.mesh  # noqa: F401
+    import graspkit.bounds  # noqa: F401  (graspkit.bounds declares the kernels)
     from graspkit import kernels
 
     standalone = list(kernels.KERNELS.values())
