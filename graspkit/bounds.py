@@ -96,7 +96,7 @@ def _project_off(g: np.ndarray, basis: np.ndarray, rank: int) -> None:
 _DESCENT = "float64(float64[:, ::1], float64[::1], float64, int64, float64[:, ::1], float64[:, ::1])"
 
 
-@kernel(_DESCENT, fastmath=_FAST)
+@kernel(_DESCENT, fastmath=_FAST, no_cfunc_wrapper=False)  # passed as a function: its C wrapper is called
 def facet_descent(
     pts: np.ndarray, start: np.ndarray, decide: float, steps: int, work: np.ndarray, lines: np.ndarray
 ) -> float:

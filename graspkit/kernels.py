@@ -35,6 +35,11 @@ LOG = logging.getLogger("graspkit")
 #: seconds a cold compile of every kernel takes, its CPU time in `bench/bench_compile.py` (docs/performance-startup.md)
 COMPILE_ALL_S = 6
 
+#: numba options of every kernel unless it says otherwise: no C-callable wrapper (numba makes one
+#: for every function by default; only a kernel handed to another by `function` is called
+#: through it, and it is code to optimise and compile: 0.4 s of a cold compile of all kernels)
+DEFAULTS: dict[str, Any] = {"no_cfunc_wrapper": True}
+
 NOTICE = "graspkit: compiling numba kernels once (about {seconds:.0f} s; `graspkit warm` does this ahead)"
 
 
@@ -105,7 +110,8 @@ def dispatch(entry: Kernel) -> Any:
             announce()
         from numba import njit
 
-        entry.dispatcher = njit(entry.signature, cache=True, nogil=True, **entry.options)(entry.fn)
+        options = {**DEFAULTS, **entry.options}
+        entry.dispatcher = njit(entry.signature, cache=True, nogil=True, **options)(entry.fn)
         return entry.dispatcher
 
 
@@ -141,7 +147,9 @@ class Address:
 
 def _address_of(entry: Kernel) -> Any:
     """`entry`'s one compile result as an `Address`, or its dispatcher (which numba also accepts,
-    looking its address up on every call) when this numba's compile results have no C wrapper."""
+    looking its address up on every call) when this numba's compile results differ."""
+    if {**DEFAULTS, **entry.options}["no_cfunc_wrapper"]:
+        raise TypeError(f"kernel {_key(entry.fn)} is passed as a function: declare it with no_cfunc_wrapper=False")
     dispatcher = entry.dispatcher or dispatch(entry)
     try:
         return Address(dispatcher.overloads[dispatcher.signatures[0]])
