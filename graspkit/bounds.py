@@ -20,11 +20,10 @@ structure of their cone polygons instead of asked of Qhull (the search's hulls, 
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 
-from graspkit.kernels import function, kernel
+from graspkit.kernels import kernel
 
 # fast-math without the no-NaN / no-inf assumptions: the kernels use infinities as sentinels
 _FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
@@ -92,11 +91,10 @@ def _project_off(g: np.ndarray, basis: np.ndarray, rank: int) -> None:
             g[c] -= dot * basis[i, c]
 
 
-#: `facet_descent`'s signature; `_transferred_facet_bounds` takes it as a first-class function of it
-_DESCENT = "float64(float64[:, ::1], float64[::1], float64, int64, float64[:, ::1], float64[:, ::1])"
-
-
-@kernel(_DESCENT, fastmath=_FAST, no_cfunc_wrapper=False)  # passed as a function: its C wrapper is called
+@kernel(
+    "float64(float64[:, ::1], float64[::1], float64, int64, float64[:, ::1], float64[:, ::1])",
+    fastmath=_FAST,
+)
 def facet_descent(
     pts: np.ndarray, start: np.ndarray, decide: float, steps: int, work: np.ndarray, lines: np.ndarray
 ) -> float:
@@ -278,6 +276,10 @@ def facet_descent(
     return min(best, _support(pts, y) / math.sqrt(yy))
 
 
+@kernel(
+    "float64[::1](float64[:, :, ::1], int64[:, ::1], int64[:, ::1], int64[:, ::1], float64[::1], boolean, int64)",
+    fastmath=_FAST,
+)
 def transferred_facet_bounds(
     wrenches: np.ndarray,
     rows: np.ndarray,
@@ -299,28 +301,6 @@ def transferred_facet_bounds(
     on its own hull, often to its exact Q (the walk's facets, transferred from another hull, are
     only near the candidate's own); it walks on if that leaves it undecided. -1: no descents.
     """
-    return _transferred_facet_bounds(
-        wrenches, rows, first, then, decide, move_to_front, descend_after, function(facet_descent)
-    )
-
-
-@kernel(
-    "float64[::1](float64[:, :, ::1], int64[:, ::1], int64[:, ::1], int64[:, ::1], float64[::1], boolean, int64,"
-    f" FunctionType({_DESCENT}))",
-    fastmath=_FAST,
-)
-def _transferred_facet_bounds(
-    wrenches: np.ndarray,
-    rows: np.ndarray,
-    first: np.ndarray,
-    then: np.ndarray,
-    decide: np.ndarray,
-    move_to_front: bool,
-    descend_after: int,
-    descent: Any,
-) -> np.ndarray:
-    """`transferred_facet_bounds`' kernel; `descent` is `facet_descent` as a first-class function
-    (called through its address, so that its code is not linked and optimised again here)."""
     n_rows, m = rows.shape
     k = wrenches.shape[1]
     n = m * k
@@ -348,7 +328,7 @@ def _transferred_facet_bounds(
             # the one descent: after `descend_after` facets, or at the walk's end if it had no bound then
             if not descended and best < np.inf and (pos == descend_after or pos == n_order):
                 descended = True
-                best = min(best, descent(pts, toward, decide[p], 32, work, lines))
+                best = min(best, facet_descent(pts, toward, decide[p], 32, work, lines))
                 if best < decide[p]:
                     break
             if pos == n_order:

@@ -12,11 +12,6 @@ kernel is about to be compiled rather than loaded, `announce` logs one warning o
 ``graspkit`` logger, once per process: without logging configured, Python prints it as one line
 on stderr, in the command line and in a notebook alike; a program that configures logging gets
 it through its own handlers (``logging.getLogger("graspkit").setLevel(logging.ERROR)`` silences it).
-
-A kernel that another kernel calls by name is linked into its caller and optimised there again.
-`function` instead hands a kernel to another as an argument of numba's first-class function type
-(``FunctionType(signature)`` in the caller's signature): the caller calls it through its address,
-so its code is compiled once, in its own library.
 """
 
 from __future__ import annotations
@@ -36,8 +31,8 @@ LOG = logging.getLogger("graspkit")
 COMPILE_ALL_S = 6
 
 #: numba options of every kernel unless it says otherwise: no C-callable wrapper (numba makes one
-#: for every function by default; only a kernel handed to another by `function` is called
-#: through it, and it is code to optimise and compile: 0.4 s of a cold compile of all kernels)
+#: for every function by default, for ctypes/cffi callers and first-class function values, which
+#: graspkit has none of; it is code to optimise and compile: 0.4 s of a cold compile of all kernels)
 DEFAULTS: dict[str, Any] = {"no_cfunc_wrapper": True}
 
 NOTICE = "graspkit: compiling numba kernels once (about {seconds:.0f} s; `graspkit warm` does this ahead)"
@@ -51,7 +46,6 @@ class Kernel:
     signature: str
     options: dict[str, Any]
     dispatcher: Any = None
-    value: Any = None  #: the kernel as a first-class function value, once made (`function`)
 
     @property
     def name(self) -> str:
@@ -113,48 +107,6 @@ def dispatch(entry: Kernel) -> Any:
         options = {**DEFAULTS, **entry.options}
         entry.dispatcher = njit(entry.signature, cache=True, nogil=True, **options)(entry.fn)
         return entry.dispatcher
-
-
-def function(fn: Callable[..., Any]) -> Any:
-    """Kernel `fn` as a value of numba's first-class function type, for a kernel whose signature
-    takes ``FunctionType(<fn's signature>)``: an `Address`, made once per process (`fn`'s
-    dispatcher itself would do too, but numba then looks its address up on every call, 25-50 us)."""
-    entry: Kernel = fn.kernel  # type: ignore[attr-defined]
-    if entry.value is None:
-        with _LOCK:
-            entry.value = entry.value or _address_of(entry)
-    return entry.value
-
-
-class Address:
-    """One compiled kernel as a first-class function value: numba's wrapper address protocol
-    (``__wrapper_address__``, ``signature``) over the address of its C-callable wrapper, and its
-    numba type ready made (``_numba_type_``), which numba reads instead of building the type anew
-    from the signature on every call (most of the 10 us a call costs otherwise)."""
-
-    def __init__(self, compiled: Any) -> None:
-        from numba.core import types
-
-        self._address: int = types.CompileResultWAP(compiled).address
-        self._numba_type_ = types.FunctionType(compiled.signature)
-
-    def __wrapper_address__(self) -> int:
-        return self._address
-
-    def signature(self) -> Any:
-        return self._numba_type_.signature
-
-
-def _address_of(entry: Kernel) -> Any:
-    """`entry`'s one compile result as an `Address`, or its dispatcher (which numba also accepts,
-    looking its address up on every call) when this numba's compile results differ."""
-    if {**DEFAULTS, **entry.options}["no_cfunc_wrapper"]:
-        raise TypeError(f"kernel {_key(entry.fn)} is passed as a function: declare it with no_cfunc_wrapper=False")
-    dispatcher = entry.dispatcher or dispatch(entry)
-    try:
-        return Address(dispatcher.overloads[dispatcher.signatures[0]])
-    except (AttributeError, ValueError):  # numba's compile results differ: the portable form
-        return dispatcher
 
 
 def announce() -> None:
