@@ -30,6 +30,11 @@ LOG = logging.getLogger("graspkit")
 #: seconds a cold compile of every kernel takes, its CPU time in `bench/bench_compile.py` (docs/performance-startup.md)
 COMPILE_ALL_S = 6
 
+#: numba options of every kernel unless it says otherwise: no C-callable wrapper (numba makes one
+#: for every function by default, for ctypes/cffi callers and first-class function values, which
+#: graspkit has none of; it is code to optimise and compile: 0.4 s of a cold compile of all kernels)
+DEFAULTS: dict[str, Any] = {"no_cfunc_wrapper": True}
+
 NOTICE = "graspkit: compiling numba kernels once (about {seconds:.0f} s; `graspkit warm` does this ahead)"
 
 
@@ -99,7 +104,8 @@ def dispatch(entry: Kernel) -> Any:
             announce()
         from numba import njit
 
-        entry.dispatcher = njit(entry.signature, cache=True, nogil=True, **entry.options)(entry.fn)
+        options = {**DEFAULTS, **entry.options}
+        entry.dispatcher = njit(entry.signature, cache=True, nogil=True, **options)(entry.fn)
         return entry.dispatcher
 
 
@@ -137,7 +143,7 @@ class Warmed:
 def warm(progress: Callable[[Warmed], None] | None = None) -> list[Warmed]:
     """Make every kernel's dispatcher (compiling those not in numba's cache), callees first;
     `progress` sees each as it is done."""
-    from graspkit import bounds, certification, mesh  # noqa: F401  (the modules that declare kernels)
+    from graspkit import bounds, certification  # noqa: F401  (the modules that declare kernels)
 
     done: list[Warmed] = []
     _ANNOUNCED[0] = True  # the caller says what it does
