@@ -501,6 +501,7 @@ class BranchAndBound:
         self.bounder = Bounder(self.tree, self.wrenches, p.objective, p.reach, p.alpha, scale, directions, descend)
         self._rows, self._bounds = np.empty((0, p.contacts), dtype=np.int64), np.empty(0)  # enumerate's output
         self._order = np.arange(len(directions))  # enumerate's direction order (move to front)
+        self._points = np.ascontiguousarray(self.midpoints, dtype=np.float64)  # enumerate's midpoints
         if seeds:
             self.evaluate(np.stack(seeds))
             self._pending = []  # the seeds' facets are in the directions already
@@ -612,9 +613,9 @@ class BranchAndBound:
                 self._rows, self._bounds = np.empty((need, m), dtype=np.int64), np.empty(need)
             same = np.r_[False, t[1:] == t[:-1]]
             offsets = np.cumsum([0] + [len(f) for f in lists])
-            n = enumerate_grasps(np.concatenate(lists), offsets, same, self.tree.support, self.midpoints, p.reach,
-                                 p.objective == "paper", p.alpha, b.scale, above, self._order, self._rows,
-                                 self._bounds)  # fmt: skip
+            faces = np.concatenate(lists).astype(np.int64)
+            n = enumerate_grasps(faces, offsets, same, self.tree.support, self._points, p.reach, p.objective == "paper",
+                                 p.alpha, b.scale, above, self._order, self._rows, self._bounds)  # fmt: skip
             if not n:
                 continue
             g, value = self._rows[:n].copy(), self._bounds[:n].copy()
