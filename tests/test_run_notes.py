@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 
 import numpy as np
+import pytest
 
 import graspkit
 from graspkit.quality import l1_quality
@@ -31,6 +32,7 @@ def test_more_workers_than_cores_or_runs_are_capped_and_said():
     assert not [line for line in said if "capped" in line]
 
 
+@pytest.mark.slow  # about 50 s: a whole search on exact hulls without the fast path
 def test_a_metric_without_a_fast_path_is_said_once():
     said: list[str] = []
     res = graspkit.synthesize(icosphere(1), levels=0, fingertip=False, quality=PlainL1(), log=said.append)
@@ -63,6 +65,7 @@ def test_each_long_stage_of_a_large_mesh_is_announced_before_it_starts(tmp_path,
     assert not [line for line in said if "reading" in line or "building the hierarchy" in line]  # small: quiet
 
 
+@pytest.mark.slow  # about 30 s: a run long enough for progress lines
 def test_a_slow_metric_shows_progress_within_a_run(monkeypatch):
     from graspkit import api
     from graspkit.shapes import bean
