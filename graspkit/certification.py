@@ -280,7 +280,7 @@ def union_descent(wrenches: np.ndarray, faces: np.ndarray, start: np.ndarray, de
 
 @kernel(
     "int64(int64[::1], int64[::1], boolean[::1], float32[:, ::1], float64[:, ::1], float64, boolean, float64, float64,"
-    " float64, int64[::1], int64[:, ::1], float64[::1])"
+    " float64, float64, float64, int64[::1], int64[:, ::1], float64[::1])"
 )
 def enumerate_grasps(
     members: np.ndarray,
@@ -292,6 +292,8 @@ def enumerate_grasps(
     paper: bool,
     alpha: float,
     scale: float,
+    slack: float,
+    tol: float,
     above: float,
     order: np.ndarray,
     rows: np.ndarray,
@@ -305,8 +307,9 @@ def enumerate_grasps(
     min over the directions d of max over its faces of support[f, d], walked in `order`, the
     direction that ruled out the previous grasp first (moved to the front). A grasp is dropped once
     one direction proves its objective (feasible: Q with R <= reach; paper: theta of Eq. 2, with
-    `alpha`) <= `above`, with the bounder's rounding allowance and `scale`. Returns how many grasps
-    were written (rows must hold the product of the sets' sizes).
+    `alpha`; feasible also needs Q > `tol`) <= `above`, with the bounder's `scale` and rounding
+    allowance `slack` (`Bounder._value`). Returns how many grasps were written (rows must hold the
+    product of the sets' sizes).
     """
     m = offsets.shape[0] - 1
     n_dirs = order.shape[0]
@@ -316,7 +319,7 @@ def enumerate_grasps(
         idx[i] = 0
         if offsets[i + 1] <= offsets[i]:
             return 0
-    limit = max(above, 1e-7)  # FORCE_CLOSURE_TOL: a feasible grasp is force-closed
+    limit = max(above, tol)  # a feasible grasp is force-closed
     count = 0
     while True:
         ok = True
@@ -355,7 +358,7 @@ def enumerate_grasps(
                 v = support[face[0], d]
                 for i in range(1, m):
                     v = max(v, support[face[i], d])
-                q = max(v * scale + 1e-9, 0.0)  # BOUND_SLACK
+                q = max(v * scale + slack, 0.0)
                 if (paper and q - pen <= above) or (not paper and q <= limit):
                     for back in range(pos, 0, -1):
                         order[back] = order[back - 1]
@@ -615,7 +618,8 @@ class BranchAndBound:
             offsets = np.cumsum([0] + [len(f) for f in lists])
             faces = np.concatenate(lists).astype(np.int64)
             n = enumerate_grasps(faces, offsets, same, self.tree.support, self._points, p.reach, p.objective == "paper",
-                                 p.alpha, b.scale, above, self._order, self._rows, self._bounds)  # fmt: skip
+                                 p.alpha, b.scale, BOUND_SLACK, FORCE_CLOSURE_TOL, above, self._order, self._rows,
+                                 self._bounds)  # fmt: skip
             if not n:
                 continue
             g, value = self._rows[:n].copy(), self._bounds[:n].copy()

@@ -229,7 +229,7 @@ def _enumeration_misses(bb, enum, values, tuples, above):
     return missed, len(set(leaves) - held), len(leaves), len(held)
 
 
-def test_enumeration_keeps_every_grasp_that_can_beat_the_best(feasible_case, paper_case, monkeypatch):
+def test_enumeration_keeps_every_grasp_that_can_beat_the_best(feasible_case, paper_case):
     """Small tuples are replaced by their grasps, each bounded alone: every grasp above the threshold
     is among them with a bound at least its exact objective (Qhull's route), nothing else is, and most
     grasps are ruled out. Bounds scaled by 0.97 (a mutant) lose grasps that can beat it."""
