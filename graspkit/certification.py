@@ -17,7 +17,8 @@ equals min over unit directions v of the hull's support function h(v), and h_gra
 h_{W_i}(v) <= max_i max_{f in S_i} h_f(v) =: H(v). So for ANY finite set D of unit directions,
 min_{v in D} H(v) >= Q of every grasp drawn from the sets (and Q = 0 otherwise). D holds the
 signed axes, the 6D sign patterns, well-spread random unit vectors and the binding facet normals of
-the seed runs' grasps. A tuple holding at most DESCENT_FACES faces is bounded tighter: every grasp's
+the seed runs' grasps. A tuple holding at most DESCENT_FACES faces (DESCENT_TOP once it reaches the
+top of the search) is bounded tighter: every grasp's
 wrench hull lies inside the hull of the union of the sets' wrenches, so any support value of that
 union, in any direction, bounds each grasp's Q; a descent over the union's facets
 (`bounds.facet_descent`, from the direction-set minimiser) finds a low one. R has a lower bound from the sets' bounding spheres (centre c_i, radius
@@ -71,7 +72,11 @@ CHUNK = 4096
 #: most open nodes kept; past this the search stops and says so (memory)
 MAX_OPEN = 3_000_000
 #: tuples holding at most this many faces get the union-hull descent on top of the direction-set bound
+#: when they are made (a split's children)
 DESCENT_FACES = 256
+#: larger tuples, up to this many faces, get it once they reach the top of the search (lazily: near the
+#: root there are many, and most never reach the top)
+DESCENT_TOP = 4096
 #: pivots of one union-hull descent
 DESCENT_STEPS = 200
 #: weight of the midpoint against the normal when a face joins the nearest coarser face's set: with Eq. (5)'s
@@ -97,7 +102,7 @@ GRASP_SPACE = (
 )
 RELAXATIONS = (
     "Q: min over a finite direction set of the max over the sets' faces of each face's support value, and for "
-    f"tuples of at most {DESCENT_FACES} faces a support value of the hull of the union of their wrenches found by a "
+    f"tuples of at most {DESCENT_TOP} faces a support value of the hull of the union of their wrenches found by a "
     "facet descent (distinct faces, grasp filter and the contacts' coupling relaxed; leaves exact)",
     f"tuples of at most {ENUMERATE} grasps: each grasp bounded alone, by its exact R and, for its own faces, the "
     "direction set and facets transferred from the tuple's best-bounded grasp (only the grasp filter relaxed)",
@@ -423,12 +428,13 @@ class Bounder:
             return q - penalty(r, self.reach, self.alpha)
         return np.where((r <= self.reach) & (q > FORCE_CLOSURE_TOL), q, -np.inf)
 
-    def bound(self, tuples: np.ndarray, above: float = -np.inf, descend: bool = True) -> np.ndarray:
+    def bound(self, tuples: np.ndarray, above: float = -np.inf, descend: bool = True,
+              faces: int | None = None) -> np.ndarray:  # fmt: skip
         """Upper bound on the objective over every grasp in each tuple of sets; -inf where none can count.
 
         With `descend`, tuples whose direction-set bound exceeds `above` and that hold at most
-        DESCENT_FACES faces get the tighter union-hull descent (`union_descent`), stopped once they
-        are proven <= `above`.
+        `faces` (default DESCENT_FACES) faces get the tighter union-hull descent (`union_descent`),
+        stopped once they are proven <= `above`.
         """
         tuples = np.ascontiguousarray(tuples, dtype=np.int64)
         q, arg = quality_bound(self.tree.support, tuples)
@@ -436,7 +442,7 @@ class Bounder:
         value = self._value(q, r)
         if not (descend and self.descend) or self.directions is None:
             return value
-        todo = np.flatnonzero((value > above) & self.descendable(tuples))
+        todo = np.flatnonzero((value > above) & self.descendable(tuples, faces))
         pen = penalty(r[todo], self.reach, self.alpha) if self.objective == "paper" else np.zeros(len(todo))
         members = self.tree.members
         for b, extra in zip(todo.tolist(), pen.tolist(), strict=True):
@@ -446,11 +452,11 @@ class Bounder:
         value[todo] = self._value(q[todo], r[todo])
         return value
 
-    def descendable(self, tuples: np.ndarray) -> np.ndarray:
-        """Tuples the union-hull descent is for: at most DESCENT_FACES faces, not a single grasp (a
+    def descendable(self, tuples: np.ndarray, faces: int | None = None) -> np.ndarray:
+        """Tuples the union-hull descent is for: at most `faces` (DESCENT_FACES) faces, not a single grasp (a
         leaf is evaluated exactly instead)."""
         tuples = np.asarray(tuples)
-        small = self.tree.size[tuples].sum(axis=1) <= DESCENT_FACES
+        small = self.tree.size[tuples].sum(axis=1) <= (DESCENT_FACES if faces is None else faces)
         return small & ~self.tree.is_leaf(tuples).all(axis=1) if self.descend else np.zeros(len(tuples), dtype=bool)
 
 
@@ -685,7 +691,7 @@ class BranchAndBound:
                     fresh_bounds.append(-nb)
             if fresh:  # the union-hull descent, for the tuples that reached the top only (lazily)
                 arr = np.array(fresh, dtype=np.int64)
-                bounds = np.minimum(self.bounder.bound(arr, self.best + BOUND_SLACK), fresh_bounds)
+                bounds = np.minimum(self.bounder.bound(arr, self.best + BOUND_SLACK, faces=DESCENT_TOP), fresh_bounds)
                 for b, t in zip(bounds.tolist(), fresh, strict=True):
                     if b > self.best + BOUND_SLACK:
                         heapq.heappush(heap, (-b, next(counter), t, True))
@@ -718,7 +724,10 @@ class BranchAndBound:
             eager = len(kids) <= EAGER_DESCENTS
             bounds = np.minimum(self.bounder.bound(kids, self.best + BOUND_SLACK, descend=eager), above)
             keep = np.flatnonzero(bounds > self.best + BOUND_SLACK)
-            done = np.ones(len(keep), dtype=bool) if eager else ~self.bounder.descendable(kids[keep])
+            lazy = self.bounder.descendable(kids[keep], DESCENT_TOP)  # descended when at the top
+            if eager:
+                lazy &= ~self.bounder.descendable(kids[keep])
+            done = ~lazy
             for b, t, d in zip(bounds[keep].tolist(), kids[keep].tolist(), done.tolist(), strict=True):
                 heapq.heappush(heap, (-b, next(counter), tuple(t), d))
         upper, g = state()

@@ -210,6 +210,31 @@ def test_union_descent_tightens_and_a_dropped_set_is_caught(feasible_case, monke
     assert checked > 50 and bad > 0
 
 
+def test_descents_at_the_top_keep_the_optimum(feasible_case, monkeypatch):
+    """Tuples larger than DESCENT_FACES are descended once they reach the top of the search (up to
+    DESCENT_TOP faces): with a tiny DESCENT_FACES (so most tuples take that path) and no enumeration,
+    the search still exhausts to the enumerated optimum, its open bound never below it; and those
+    large tuples' descents happen only with DESCENT_TOP above DESCENT_FACES."""
+    h, problem, enum = feasible_case
+    truth = float(enum.values().max())
+    real, large = certification.union_descent, []
+
+    def counted(w, faces, start, decide):
+        large.append(len(faces) > 16)
+        return real(w, faces, start, decide)
+
+    monkeypatch.setattr(certification, "union_descent", counted)
+    monkeypatch.setattr(certification, "ENUMERATE", 0)
+    monkeypatch.setattr(certification, "DESCENT_FACES", 16)
+    bb, cert, uppers = _certify(problem())
+    assert cert.exhausted and cert.best == pytest.approx(truth, abs=TOL)
+    assert min(uppers) >= truth - TOL and sum(large) > 20
+    monkeypatch.setattr(certification, "DESCENT_TOP", 16)
+    large.clear()
+    _, without, _ = _certify(problem())
+    assert without.best == pytest.approx(truth, abs=TOL) and sum(large) == 0 and len(large) > 0
+
+
 def _enumeration_misses(bb, enum, values, tuples, above):
     """Grasps of the tuples that score above `above` but are missing from `BranchAndBound.enumerate`'s
     leaves or bounded below their exact objective; and the leaves that are no grasp of any tuple."""
