@@ -1,11 +1,12 @@
 """Certified bounds on the shared meshes (issue 26): best grasp, proven bound and gap per cell.
 
     GRASPKIT_SHARED=/work/shared python bench/bench_certify.py --out cert.json \\
-        [--meshes teapot.off bunny.off | path/to/mesh.off] [--reach 0.133 0.33 0.5] [--time-budget 60] [--no-collision]
+        [--meshes teapot.off bunny.off | path/to/mesh.off] [--reach 0.133 0.33 0.5] [--time-budget 60] [--no-collision] [--clock cpu]
     python bench/bench_certify.py --markdown cert.json
 
 Per (mesh, r) cell, `graspkit.certify` with default options otherwise (one seed run, then the
-branch and bound for `--time-budget` seconds, gap target 1%). Printed: faces, the seed run's Q,
+branch and bound for `--time-budget` seconds of wall time, or with `--clock cpu` of the process's CPU
+time, gap target 1%). Printed: faces, the seed run's Q,
 the best Q met, the proven upper bound, the gap, nodes bounded, exact leaves and seconds of branch
 and bound. A name in `--meshes` that is an existing file is read from there, any other from
 $GRASPKIT_SHARED/meshes. The same rows go to `--out` (JSON, or CSV if the name ends in .csv);
@@ -26,19 +27,20 @@ ALL = ["teapot.off", "bunny.off", "cow.off", "dinopet.off", "genustwo.off", "hol
        "torus30x30.off", "stanford-bunny.obj"]  # fmt: skip
 
 
-def cell(path: Path, reach: float, budget: float, gap: float, collision: bool) -> dict:
+def cell(path: Path, reach: float, budget: float, gap: float, collision: bool, clock: str = "wall") -> dict:
     """One certify run and its row."""
     import graspkit
 
     t0 = time.perf_counter()
-    res = graspkit.certify(str(path), reach=reach, fingertip=collision, gap=gap, time_budget=budget)
+    res = graspkit.certify(str(path), reach=reach, fingertip=collision, gap=gap, time_budget=budget,
+                           clock=time.process_time if clock == "cpu" else None)  # fmt: skip
     c = res.doc["certificate"]
     return {
         "mesh": path.name, "faces": res.doc["mesh"]["faces_per_level"][0], "reach": reach,
         "seed_q": c["seed_best"], "best": c["best"],
         "bound": c["upper_bound"], "gap": c["gap"], "proven": c["proven_optimal"], "stopped": c["stopped"],
         "nodes": c["nodes"], "open": c["open_nodes"], "leaves": c["leaves"], "bnb_s": c["seconds"],
-        "wall_s": time.perf_counter() - t0,
+        "wall_s": time.perf_counter() - t0, "clock": clock,
     }  # fmt: skip
 
 
@@ -67,6 +69,9 @@ def main() -> None:
     ap.add_argument("--reach", nargs="+", type=float, default=[0.133, 0.33, 0.5])
     ap.add_argument("--time-budget", type=float, default=60.0, help="seconds of branch and bound per cell")
     ap.add_argument("--gap", type=float, default=0.01)
+    ap.add_argument("--clock", choices=["wall", "cpu"], default="wall",
+                    help="what --time-budget and the seconds count: wall time, or this process's CPU time (on a busy "
+                         "machine, other jobs then do not shorten the budget)")  # fmt: skip
     ap.add_argument("--no-collision", action="store_true")
     ap.add_argument("--out", help="JSON (or .csv) file for the rows")
     ap.add_argument("--markdown", metavar="JSON", help="print an --out JSON file's rows as results.md's table")
@@ -85,7 +90,7 @@ def main() -> None:
     for name in a.meshes:
         for reach in a.reach:
             path = Path(name) if Path(name).is_file() else Path(str(shared)) / "meshes" / name
-            row = cell(path, reach, a.time_budget, a.gap, not a.no_collision)
+            row = cell(path, reach, a.time_budget, a.gap, not a.no_collision, a.clock)
             rows.append(row)
 
             def f(x: float | None) -> str:

@@ -642,9 +642,10 @@ class BranchAndBound:
         return np.concatenate(out_rows), np.concatenate(out_bounds)
 
     def run(self, gap: float = 0.01, time_budget: float | None = None, progress: Callable[[Step], None] | None = None,
-            batch: int = 64, every: float = 1.0) -> Certificate:  # fmt: skip
-        """Search until the gap is at most `gap` (or every node is closed) or `time_budget` seconds pass."""
-        t0 = time.perf_counter()
+            batch: int = 64, every: float = 1.0, clock: Callable[[], float] = time.perf_counter) -> Certificate:  # fmt: skip
+        """Search until the gap is at most `gap` (or every node is closed) or `time_budget` seconds of
+        `clock` pass."""
+        t0 = clock()
         m = self.space.contacts
         heap: list[tuple[float, int, tuple[int, ...], bool]] = []
         self.open = heap  # (-bound, order, tuple, tightened) of the open nodes, a heap: what is left to prove
@@ -668,7 +669,7 @@ class BranchAndBound:
             if g <= gap:
                 stopped = "gap"
                 break
-            now = time.perf_counter()
+            now = clock()
             if time_budget is not None and now - t0 >= time_budget:
                 stopped = "time budget"
                 break
@@ -734,7 +735,7 @@ class BranchAndBound:
         exhausted = not heap or -heap[0][0] <= self.best + BOUND_SLACK  # nothing open can beat the best
         if exhausted:
             stopped = "exhausted"
-        seconds = time.perf_counter() - t0
+        seconds = clock() - t0
         if progress is not None:
             progress(Step(nodes, len(heap), upper, _none(self.best), g, seconds))
         return Certificate(
@@ -778,6 +779,7 @@ def certify(
     progress: Callable[[Step], None] | None = None,
     log: Callable[[str], None] | None = None,
     name: str | None = None,
+    clock: Callable[[], float] | None = None,
     **changes: Any,
 ) -> Any:
     """Certify the best grasp of a mesh: a default run (`settings.restarts` starts) seeds a branch and
@@ -785,8 +787,11 @@ def certify(
     ``doc["certificate"]`` (`Certificate.as_dict`) and, if it beat the seed runs, the best grasp met.
 
     `gap`: stop once (bound - best) / bound <= gap; `time_budget`: seconds of branch and bound
-    (after the seed runs); `progress(Step)` about once a second. Only the L1 quality and the
-    centroid reachability (Eq. 1) are bounded; other strategies are a GraspkitError.
+    (after the seed runs); `progress(Step)` about once a second; `clock`: what the budget and the
+    certificate's seconds count (wall time, `time.perf_counter`, unless given: `time.process_time`
+    counts this process's CPU time, which other jobs on a shared machine do not shorten). Only the
+    L1 quality and the centroid reachability (Eq. 1) are bounded; other strategies are a
+    GraspkitError.
     """
     import math
 
@@ -810,6 +815,8 @@ def certify(
             )
     if s.time_budget is not None:
         raise GraspkitError("time_budget", "certify's time budget is its own keyword (the seed runs use restarts)")
+    if clock is not None and not callable(clock):
+        raise GraspkitError("clock", f"must be a function returning seconds (e.g. time.process_time), got {clock!r}")
     prep = api.prepare(api.default_mesh() if source is None else source, s, log, name)
     t0 = time.perf_counter()
     tasks = [t for i in range(s.restarts) for t in prep.tasks(i)]
@@ -831,7 +838,7 @@ def certify(
         log(f"graspkit: certify: {prep.path}: {len(bb.tree.children) - bb.tree.n_faces} face sets over "
             f"{int(bb.tree.size[bb.tree.root])} allowed faces, {len(bb.directions_used)} directions; seed best "
             f"{_text(bb.best)}")  # fmt: skip
-    cert = bb.run(gap, time_budget, progress)
+    cert = bb.run(gap, time_budget, progress, clock=clock or time.perf_counter)
     if bb.best_faces is not None and not any(
         sorted(np.asarray(r.faces).tolist()) == sorted(bb.best_faces.tolist()) for r in runs
     ):

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from graspkit import api, certification, shapes
+from graspkit.errors import GraspkitError
 from graspkit.quality import FORCE_CLOSURE_TOL, wrench_set_quality
 from graspkit.reachability import centroid_reach, penalty
 from graspkit.settings import Settings
@@ -233,6 +234,21 @@ def test_descents_at_the_top_keep_the_optimum(feasible_case, monkeypatch):
     large.clear()
     _, without, _ = _certify(problem())
     assert without.best == pytest.approx(truth, abs=TOL) and sum(large) == 0 and len(large) > 0
+
+
+def test_the_budget_counts_the_given_clock(feasible_case):
+    """`clock` is what the time budget and the certificate's seconds count: a clock that ticks one
+    second per reading stops the search after a handful of readings, with its seconds."""
+    h, problem, enum = feasible_case
+    ticks = itertools.count()
+    cert = certification.BranchAndBound(problem()).run(
+        gap=0.0, time_budget=5, every=1e9, clock=lambda: float(next(ticks))
+    )
+    assert cert.stopped == "time budget" and 5 <= cert.seconds <= 7
+    wall = certification.BranchAndBound(problem()).run(gap=0.0, time_budget=30)
+    assert wall.exhausted and wall.seconds < 30
+    with pytest.raises(GraspkitError, match="clock: must be a function"):
+        certification.certify(shapes.bean(0), clock=5)
 
 
 def _enumeration_misses(bb, enum, values, tuples, above):
