@@ -569,10 +569,10 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
     from 1e4x they drift by up to 1e-7, and the grasps mostly go to Qhull).
     """
     m = 3
-    if k < 3 or points.shape[0] != m * k or points.shape[1] != 6:
-        return -1
-    capacity = k**3 + 6 * k**2 + 3
-    if eq.shape[0] < capacity or eq.shape[1] != 7 or simplices.shape[0] < capacity or simplices.shape[1] != 6:
+    capacity = k * k * (k + 6) + 3
+    # the checks below combine conditions with | (one block each): no short-circuit is needed
+    if ((k < 3) | (points.shape[0] != m * k) | (points.shape[1] != 6) | (eq.shape[0] < capacity) | (eq.shape[1] != 7)
+            | (simplices.shape[0] < capacity) | (simplices.shape[1] != 6)):  # fmt: skip
         return -1
     base = np.empty((m, 6))
     a = np.empty((m, 6))
@@ -584,24 +584,28 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
         sin_t[j] = math.sin(2.0 * np.pi * j / k)
     for i in range(m):
         for c in range(6):
-            base[i, c], a[i, c], b[i, c] = 0.0, 0.0, 0.0
+            base[i, c] = 0.0
+            a[i, c] = 0.0
+            b[i, c] = 0.0
         for j in range(k):
             for c in range(6):
                 w = points[i * k + j, c]
                 base[i, c] += w / k
                 a[i, c] += 2.0 * cos_t[j] * w / k
                 b[i, c] += 2.0 * sin_t[j] * w / k
-        aa, bb, ab = 0.0, 0.0, 0.0
+        aa = 0.0
+        bb = 0.0
+        ab = 0.0
         for c in range(6):
             aa += a[i, c] * a[i, c]
             bb += b[i, c] * b[i, c]
             ab += a[i, c] * b[i, c]
-        if aa * bb - ab * ab <= 1e-12 * max(aa * bb, 1e-300):  # a flat polygon (mu = 0): not this form
-            return -1
+        off = aa * bb - ab * ab <= 1e-12 * max(aa * bb, 1e-300)  # a flat polygon (mu = 0): not this form
         for j in range(k):
             for c in range(6):
-                if abs(base[i, c] + cos_t[j] * a[i, c] + sin_t[j] * b[i, c] - points[i * k + j, c]) > tol:
-                    return -1
+                off |= abs(base[i, c] + cos_t[j] * a[i, c] + sin_t[j] * b[i, c] - points[i * k + j, c]) > tol
+        if off:
+            return -1
     parts = np.empty((m, 4, k, 3, 7))
     for i in range(m):
         _part_rows(base[i], a[i], b[i], k, parts[i])
@@ -618,61 +622,59 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
     count = 0
     for comp in range(_COMPOSITIONS.shape[0]):
         kinds = _COMPOSITIONS[comp]
-        t1, t2, t3 = kinds[0], kinds[1], kinds[2]
-        n1 = k if t1 == 1 or t1 == 2 else 1
-        n2 = k if t2 == 1 or t2 == 2 else 1
-        n3 = k if t3 == 1 or t3 == 2 else 1
+        t1 = kinds[0]
+        t2 = kinds[1]
+        t3 = kinds[2]
+        n1 = k if t1 % 3 else 1  # a vertex or an edge: k choices; nothing or the whole polygon: one
+        n2 = k if t2 % 3 else 1
+        n3 = k if t3 % 3 else 1
         free = t3 + 1  # dimension of the null space of the first two contacts' rows
+        # the third contact's rows in the free basis (below), padded to 3 x 4 by the unit rows
+        # e_(t3 + 1) .. e_3: the generalised cross product of the 3 rows is then the null vector y
+        # of the t3 x free block (zero beyond it), for every t3 alike; the unit pattern is also
+        # zero right of the block (f >= free > r + 1 for r < t3), which alone is rewritten per facet
+        for r in range(3):
+            for f in range(4):
+                proj[r, f] = 1.0 if f == r + 1 else 0.0
         for c1 in range(n1):
             chosen[0] = c1
             for r in range(t1):
                 for c in range(7):
                     rows[r, c] = parts[0, t1, c1, r, c]
-            if _gram_schmidt(rows, 0, t1, basis, 0, 1e-18) != t1:  # dependent rows
-                return -1
+            dependent = _gram_schmidt(rows, 0, t1, basis, 0, 1e-18) != t1  # returned for below (n2 >= 1)
             for c2 in range(n2):
                 chosen[1] = c2
                 for r in range(t2):
                     for c in range(7):
                         rows[t1 + r, c] = parts[1, t2, c2, r, c]
-                if (_gram_schmidt(rows, t1, t1 + t2, basis, t1, 1e-18) != t1 + t2
-                        or _gram_schmidt(axes, 0, 7, basis, t1 + t2, 0.01) != 7):  # fmt: skip
+                if (dependent | (_gram_schmidt(rows, t1, t1 + t2, basis, t1, 1e-18) != t1 + t2)
+                        | (_gram_schmidt(axes, 0, 7, basis, t1 + t2, 0.01) != 7)):  # fmt: skip
                     return -1
                 for c3 in range(n3):
                     chosen[2] = c3
-                    # the third contact's rows in the free basis, padded to 3 x 4 by the unit rows
-                    # e_(t3 + 1) .. e_3: the generalised cross product of the 3 rows is then the null
-                    # vector y of the t3 x free block (zero beyond it), for every t3 alike
-                    for r in range(3):
-                        for f in range(4):
-                            if r >= t3:
-                                proj[r, f] = 1.0 if f == r + 1 else 0.0
-                            elif f >= free:
-                                proj[r, f] = 0.0
-                            else:
-                                dot = 0.0
-                                for c in range(7):
-                                    dot += parts[2, t3, c3, r, c] * basis[t1 + t2 + f, c]
-                                proj[r, f] = dot
                     scale = 1.0
                     for r in range(t3):
                         nr = 0.0
                         for f in range(free):
-                            nr += proj[r, f] * proj[r, f]
+                            dot = 0.0
+                            for c in range(7):
+                                dot += parts[2, t3, c3, r, c] * basis[t1 + t2 + f, c]
+                            proj[r, f] = dot
+                            nr += dot * dot
                         scale *= math.sqrt(nr)
                     for f in range(4):  # y_f: (-1)^f times the minor of the columns other than f
-                        p, q, r = _OTHERS[f, 0], _OTHERS[f, 1], _OTHERS[f, 2]
+                        p = _OTHERS[f, 0]
+                        q = _OTHERS[f, 1]
+                        r = _OTHERS[f, 2]
                         det = (
                             proj[0, p] * (proj[1, q] * proj[2, r] - proj[1, r] * proj[2, q])
                             - proj[0, q] * (proj[1, p] * proj[2, r] - proj[1, r] * proj[2, p])
                             + proj[0, r] * (proj[1, p] * proj[2, q] - proj[1, q] * proj[2, p])
                         )
-                        y[f] = det if f % 2 == 0 else -det
+                        y[f] = -det if f % 2 else det
                     ny = 0.0
                     for f in range(free):
                         ny += y[f] * y[f]
-                    if ny <= 1e-18 * scale * scale:
-                        return -1
                     for c in range(7):
                         v = 0.0
                         for f in range(free):
@@ -681,25 +683,31 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
                     nn = 0.0
                     for c in range(6):
                         nn += x[c] * x[c]
-                    if nn <= 1e-18 * ny:  # x = V y, |x| = |y|: a normal part this small is no hyperplane
+                    # x = V y, |x| = |y|: a normal part this small is no hyperplane
+                    if (ny <= 1e-18 * scale * scale) | (nn <= 1e-18 * ny):
                         return -1
                     nn = math.sqrt(nn)
                     for c in range(7):
                         x[c] /= nn
                     # every wrench off the spanning part strictly on one side
-                    above, below, touch = False, False, False
+                    above = False
+                    below = False
+                    touch = False
                     for i in range(m):
                         kind = kinds[i]
                         if kind == 3:
                             continue
-                        on = chosen[i]
-                        hb, ha, hbb = 0.0, 0.0, 0.0
+                        on = chosen[i] if kind else -1  # the spanning vertices skipped: on (and on + 1)
+                        after = (on + 1) % k if kind == 2 else -1
+                        hb = 0.0
+                        ha = 0.0
+                        hbb = 0.0
                         for c in range(6):
                             hb += x[c] * base[i, c]
                             ha += x[c] * a[i, c]
                             hbb += x[c] * b[i, c]
                         for j in range(k):
-                            if kind >= 1 and (j == on or (kind == 2 and j == (on + 1) % k)):
+                            if (j == on) | (j == after):
                                 continue
                             v = hb + ha * cos_t[j] + hbb * sin_t[j] - x[6]
                             if v > tol:
@@ -708,36 +716,29 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
                                 below = True
                             else:
                                 touch = True
-                        if above and below:
+                        if above & below:
                             break
-                    if above and below:
+                    if above & below:
                         continue
-                    if touch:  # a supporting plane through a wrench beyond its spanning part: not general
-                        return -1
                     sign = -1.0 if above else 1.0
                     for c in range(6):
                         eq[count, c] = sign * x[c]
                     eq[count, 6] = -sign * x[6]
+                    # the spanning wrenches (a vertex: on; an edge: on, on + 1; the polygon: 0, k // 3,
+                    # 2k // 3), each on the plane as given; `touch` (a supporting plane through a
+                    # wrench beyond its spanning part) or one off it: not general
                     s = 0
                     for i in range(m):
-                        kind, on = kinds[i], chosen[i]
-                        if kind == 1:
-                            simplices[count, s] = i * k + on
+                        kind = kinds[i]
+                        for r in range(kind):
+                            at = i * k + ((chosen[i] + r) % k if kind < 3 else (r * k) // 3)
+                            simplices[count, s] = at
                             s += 1
-                        elif kind == 2:
-                            simplices[count, s] = i * k + on
-                            simplices[count, s + 1] = i * k + (on + 1) % k
-                            s += 2
-                        elif kind == 3:
-                            simplices[count, s] = i * k
-                            simplices[count, s + 1] = i * k + k // 3
-                            simplices[count, s + 2] = i * k + (2 * k) // 3
-                            s += 3
-                    for r in range(6):  # the spanning wrenches themselves on the plane, as given
-                        v = 0.0
-                        for c in range(6):
-                            v += x[c] * points[simplices[count, r], c]
-                        if abs(v - x[6]) > tol:
-                            return -1
+                            v = 0.0
+                            for c in range(6):
+                                v += x[c] * points[at, c]
+                            touch |= abs(v - x[6]) > tol
+                    if touch:
+                        return -1
                     count += 1
     return count
