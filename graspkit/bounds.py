@@ -110,9 +110,14 @@ def facet_descent(
     whatever the pivots' rounding. `work` (n + 15, 6) and `lines` (2, n) are scratch space.
     """
     n = pts.shape[0]
-    basis, inv, y, g, tab = work[0:6], work[6:12], work[12], work[13], work[15 : 15 + n]
+    basis = work[0:6]
+    inv = work[6:12]
+    y = work[12]
+    g = work[13]
     toward_g = work[14]
-    py, pg = lines[0], lines[1]
+    tab = work[15 : 15 + n]
+    py = lines[0]
+    pg = lines[1]
     tight = np.empty(6, dtype=np.int64)
     h = -np.inf
     for j in range(n):
@@ -135,7 +140,7 @@ def facet_descent(
     rank = 0
     for _ in range(12):
         for j in range(n):
-            if rank < 6 and py[j] >= 1.0 - 1e-12:
+            if (rank < 6) & (py[j] >= 1.0 - 1e-12):
                 for c in range(6):
                     g[c] = pts[j, c]
                 _project_off(g, basis, rank)
@@ -154,7 +159,7 @@ def facet_descent(
         # |y| (it is orthogonal to y): the coordinate axis that keeps most of its length
         gn = 0.0
         for axis in range(-1, 6):
-            if axis >= 0 and gn >= 1e-6:
+            if (axis >= 0) & (gn >= 1e-6):
                 break
             for c in range(6):
                 g[c] = y[c] if axis < 0 else (1.0 if c == axis else 0.0)
@@ -168,11 +173,12 @@ def facet_descent(
                     toward_g[c] = g[c]
         for c in range(6):
             g[c] = toward_g[c]
-        if gn < 1e-12:
-            return best
+        if gn < 1e-12:  # rank < 6 here: best is returned below
+            break
         # ratio test along g; points with pts[j] . g <= eps (e.g. the other cone edges of a
         # contact whose plane is already tight, a hair above 0 by rounding) cannot stop it
-        t_min, hi = np.inf, -np.inf
+        t_min = np.inf
+        hi = -np.inf
         for j in range(n):
             d = 0.0
             for c in range(6):
@@ -203,15 +209,19 @@ def facet_descent(
             return best
         if piv != col:
             for c in range(6):
-                basis[col, c], basis[piv, c] = basis[piv, c], basis[col, c]
-                inv[col, c], inv[piv, c] = inv[piv, c], inv[col, c]
+                swap = basis[col, c]
+                basis[col, c] = basis[piv, c]
+                basis[piv, c] = swap
+                swap = inv[col, c]
+                inv[col, c] = inv[piv, c]
+                inv[piv, c] = swap
         f = 1.0 / basis[col, col]
         for c in range(6):
             basis[col, c] *= f
             inv[col, c] *= f
         for r in range(6):
             f = basis[r, col]
-            if r != col and f != 0.0:
+            if (r != col) & (f != 0.0):
                 for c in range(6):
                     basis[r, c] -= f * basis[col, c]
                     inv[r, c] -= f * inv[col, c]
@@ -228,27 +238,36 @@ def facet_descent(
     for _ in range(steps):
         if 1.0 < decide * math.sqrt(yy):  # offset 1 / |y| below decide (checked below from the points)
             break
-        grown, leave, enter, step = yy * (1.0 + 1e-9), -1, -1, 0.0
+        grown = yy * (1.0 + 1e-9)
+        leave = -1
+        enter = -1
+        step = 0.0
         for i in range(6):
-            ye, ee = 0.0, 0.0
+            ye = 0.0
+            ee = 0.0
             for c in range(6):
                 ye -= y[c] * inv[c, i]
                 ee += inv[c, i] * inv[c, i]
             eps = 1e-10 * math.sqrt(ee)
-            t_min, j_min = np.inf, -1
+            t_min = np.inf
+            j_min = -1
             for j in range(n):
                 pe = -tab[j, i]
                 if pe > eps:
                     t = max(0.0, (1.0 - py[j]) / pe)
                     if t < t_min:
-                        t_min, j_min = t, j
+                        t_min = t
+                        j_min = j
             if j_min < 0:  # an unbounded edge: every point on the far side of e
                 for c in range(6):
                     g[c] = -inv[c, i]
                 return min(best, _support(pts, g) / math.sqrt(ee))
             ny = yy + t_min * (2.0 * ye + t_min * ee)
             if ny > grown:
-                grown, leave, enter, step = ny, i, j_min, t_min
+                grown = ny
+                leave = i
+                enter = j_min
+                step = t_min
         if leave < 0:  # a local minimum of the offset (or a degenerate vertex: no edge grows)
             break
         # y moves along edge `leave`; row `enter` takes its place in the basis
@@ -265,7 +284,7 @@ def facet_descent(
         for j in range(n):
             tab[j, leave] *= f
         for c in range(6):
-            if c != leave and g[c] != 0.0:
+            if (c != leave) & (g[c] != 0.0):
                 for r in range(6):
                     inv[r, c] -= inv[r, leave] * g[c]
                 for j in range(n):
@@ -695,8 +714,6 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
                     touch = False
                     for i in range(m):
                         kind = kinds[i]
-                        if kind == 3:
-                            continue
                         on = chosen[i] if kind else -1  # the spanning vertices skipped: on (and on + 1)
                         after = (on + 1) % k if kind == 2 else -1
                         hb = 0.0
@@ -706,16 +723,14 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
                             hb += x[c] * base[i, c]
                             ha += x[c] * a[i, c]
                             hbb += x[c] * b[i, c]
-                        for j in range(k):
-                            if (j == on) | (j == after):
-                                continue
+                        for j in range(k if kind < 3 else 0):  # the whole polygon spans: none to check
                             v = hb + ha * cos_t[j] + hbb * sin_t[j] - x[6]
-                            if v > tol:
-                                above = True
-                            elif v < -tol:
-                                below = True
-                            else:
-                                touch = True
+                            up = v > tol
+                            down = v < -tol
+                            off = (j != on) & (j != after)
+                            above |= off & up
+                            below |= off & down
+                            touch |= off & (up == down)  # neither: on the plane (or NaN)
                         if above & below:
                             break
                     if above & below:
