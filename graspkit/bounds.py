@@ -628,7 +628,6 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
     parts = np.empty((m, 4, k, 3, 7))
     for i in range(m):
         _part_rows(base[i], a[i], b[i], k, parts[i])
-    rows = np.empty((6, 7))
     basis = np.empty((7, 7))
     axes = np.empty((7, 7))  # the coordinate axes of x, which complete a basis
     for r in range(7):
@@ -655,29 +654,26 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
         for r in range(3):
             for f in range(4):
                 proj[r, f] = 1.0 if f == r + 1 else 0.0
+        top = t1 + t2  # the free basis: basis[top:top + free]
         for c1 in range(n1):
             chosen[0] = c1
-            for r in range(t1):
-                for c in range(7):
-                    rows[r, c] = parts[0, t1, c1, r, c]
-            dependent = _gram_schmidt(rows, 0, t1, basis, 0, 1e-18) != t1  # returned for below (n2 >= 1)
+            # each contact's rows (parts[i, kind, choice][:kind]) into the basis
+            dependent = _gram_schmidt(parts[0, t1, c1], 0, t1, basis, 0, 1e-18) != t1  # returned below (n2 >= 1)
             for c2 in range(n2):
                 chosen[1] = c2
-                for r in range(t2):
-                    for c in range(7):
-                        rows[t1 + r, c] = parts[1, t2, c2, r, c]
-                if (dependent | (_gram_schmidt(rows, t1, t1 + t2, basis, t1, 1e-18) != t1 + t2)
-                        | (_gram_schmidt(axes, 0, 7, basis, t1 + t2, 0.01) != 7)):  # fmt: skip
+                if (dependent | (_gram_schmidt(parts[1, t2, c2], 0, t2, basis, t1, 1e-18) != top)
+                        | (_gram_schmidt(axes, 0, 7, basis, top, 0.01) != 7)):  # fmt: skip
                     return -1
                 for c3 in range(n3):
                     chosen[2] = c3
                     scale = 1.0
+                    third = parts[2, t3, c3]
                     for r in range(t3):
                         nr = 0.0
                         for f in range(free):
                             dot = 0.0
                             for c in range(7):
-                                dot += parts[2, t3, c3, r, c] * basis[t1 + t2 + f, c]
+                                dot += third[r, c] * basis[top + f, c]
                             proj[r, f] = dot
                             nr += dot * dot
                         scale *= math.sqrt(nr)
@@ -697,7 +693,7 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
                     for c in range(7):
                         v = 0.0
                         for f in range(free):
-                            v += y[f] * basis[t1 + t2 + f, c]
+                            v += y[f] * basis[top + f, c]
                         x[c] = v
                     nn = 0.0
                     for c in range(6):
