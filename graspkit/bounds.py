@@ -94,6 +94,7 @@ def _project_off(g: np.ndarray, basis: np.ndarray, rank: int) -> None:
 @kernel(
     "float64(float64[:, ::1], float64[::1], float64, int64, float64[:, ::1], float64[:, ::1])",
     fastmath=_FAST,
+    locals={"rank": "int64", "leave": "int64", "enter": "int64", "j_min": "int64"},
 )
 def facet_descent(
     pts: np.ndarray, start: np.ndarray, decide: float, steps: int, work: np.ndarray, lines: np.ndarray
@@ -418,7 +419,7 @@ def gathered_support_bound(support: np.ndarray, index: np.ndarray) -> np.ndarray
     return out
 
 
-@kernel("boolean[::1](float64[:, :, ::1], float64, int64)")
+@kernel("boolean[::1](float64[:, :, ::1], float64, int64)", locals={"first": "int64", "arg": "int64"})
 def separated(wrench_sets: np.ndarray, tol: float, iterations: int = 64) -> np.ndarray:
     """True where a direction u with max_w u . w < -tol proves the origin outside the hull.
 
@@ -570,7 +571,11 @@ def _gram_schmidt(rows: np.ndarray, first: int, count: int, basis: np.ndarray, h
     return have
 
 
-@kernel("int64(float64[:, ::1], int64, float64, float64[:, ::1], int64[:, ::1])", fastmath=_FAST)
+@kernel(
+    "int64(float64[:, ::1], int64, float64, float64[:, ::1], int64[:, ::1])",
+    fastmath=_FAST,
+    locals={"count": "int64", "s": "int64", "above": "boolean", "below": "boolean", "touch": "boolean"},
+)
 def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplices: np.ndarray) -> int:
     """The facets of the convex hull of three contacts' cone-edge wrenches, without Qhull.
 

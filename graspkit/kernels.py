@@ -69,7 +69,13 @@ def _key(fn: Callable[..., Any]) -> str:
 
 def kernel(signature: str, **options: Any) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
     """Declare `fn` a kernel of `signature` (numba's string form, e.g. ``"float64(float64[:, ::1])"``)
-    with numba ``njit`` `options`; calls are made with every argument (defaults filled in here)."""
+    with numba ``njit`` `options`; calls are made with every argument (defaults filled in here).
+
+    ``locals`` names numba types by their names in ``numba.types`` (``{"count": "int64"}``), so that
+    declaring a kernel imports no numba. A counter or flag started from a literal (``count = 0``,
+    ``found = False``) is typed as that literal first and widened once per loop level it is
+    updated in, each widening one more pass of numba's type inference over every call in the
+    kernel; declared, it is typed once (the same machine code)."""
 
     def register(fn: Callable[..., Any]) -> Callable[..., Any]:
         entry = Kernel(fn, signature, options)
@@ -102,9 +108,11 @@ def dispatch(entry: Kernel) -> Any:
         if not _ANNOUNCED[0] and not cached(entry):
             _ANNOUNCED[0] = True
             announce()
-        from numba import njit
+        from numba import njit, types
 
         options = {**DEFAULTS, **entry.options}
+        if "locals" in options:  # numba's types by name: numba is imported only here
+            options["locals"] = {var: getattr(types, name) for var, name in options["locals"].items()}
         entry.dispatcher = njit(entry.signature, cache=True, nogil=True, **options)(entry.fn)
         return entry.dispatcher
 
