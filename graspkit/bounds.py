@@ -208,18 +208,14 @@ def facet_descent(
                 piv = r
         if abs(basis[piv, col]) < 1e-13:
             return best
-        if piv != col:
-            for c in range(6):
-                swap = basis[col, c]
-                basis[col, c] = basis[piv, c]
-                basis[piv, c] = swap
-                swap = inv[col, c]
-                inv[col, c] = inv[piv, c]
-                inv[piv, c] = swap
-        f = 1.0 / basis[col, col]
-        for c in range(6):
-            basis[col, c] *= f
-            inv[col, c] *= f
+        f = 1.0 / basis[piv, col]
+        for c in range(6):  # rows col and piv swapped (nothing moves if they are one), the pivot row scaled
+            swap = basis[piv, c]
+            basis[piv, c] = basis[col, c]
+            basis[col, c] = swap * f
+            swap = inv[piv, c]
+            inv[piv, c] = inv[col, c]
+            inv[col, c] = swap * f
         for r in range(6):
             f = basis[r, col]
             if (r != col) & (f != 0.0):
@@ -272,17 +268,14 @@ def facet_descent(
         if leave < 0:  # a local minimum of the offset (or a degenerate vertex: no edge grows)
             break
         # y moves along edge `leave`; row `enter` takes its place in the basis
-        for c in range(6):
+        tight[leave] = enter
+        f = 1.0 / tab[enter, leave]
+        for c in range(6):  # each read before it is scaled
             y[c] -= step * inv[c, leave]
+            inv[c, leave] *= f
+            g[c] = tab[enter, c]
         for j in range(n):
             py[j] -= step * tab[j, leave]
-        tight[leave] = enter
-        for c in range(6):
-            g[c] = tab[enter, c]
-        f = 1.0 / g[leave]
-        for r in range(6):
-            inv[r, leave] *= f
-        for j in range(n):
             tab[j, leave] *= f
         for c in range(6):
             if (c != leave) & (g[c] != 0.0):
