@@ -200,7 +200,8 @@ def facet_descent(
     for i in range(6):
         for c in range(6):
             basis[i, c] = pts[tight[i], c]
-            inv[i, c] = 1.0 if i == c else 0.0
+            inv[i, c] = 0.0
+        inv[i, i] = 1.0
     for col in range(6):  # Gauss-Jordan with partial pivoting
         piv = col
         for r in range(col + 1, 6):
@@ -630,7 +631,8 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
     axes = np.empty((7, 7))  # the coordinate axes of x, which complete a basis
     for r in range(7):
         for c in range(7):
-            axes[r, c] = 1.0 if r == c else 0.0
+            axes[r, c] = 0.0
+        axes[r, r] = 1.0
     proj = np.empty((3, 4))
     y = np.empty(4)
     x = np.empty(7)
@@ -651,7 +653,8 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
         # zero right of the block (f >= free > r + 1 for r < t3), which alone is rewritten per facet
         for r in range(3):
             for f in range(4):
-                proj[r, f] = 1.0 if f == r + 1 else 0.0
+                proj[r, f] = 0.0
+            proj[r, r + 1] = 1.0
         top = t1 + t2  # the free basis: basis[top:top + free]
         for c1 in range(n1):
             chosen[0] = c1
