@@ -112,9 +112,17 @@ def dispatch(entry: Kernel) -> Any:
 
         options = {**DEFAULTS, **entry.options}
         if "locals" in options:  # numba's types by name: numba is imported only here
-            options["locals"] = {var: getattr(types, name) for var, name in options["locals"].items()}
+            options["locals"] = {var: _numba_type(types, entry, var, name) for var, name in options["locals"].items()}
         entry.dispatcher = njit(entry.signature, cache=True, nogil=True, **options)(entry.fn)
         return entry.dispatcher
+
+
+def _numba_type(types: Any, entry: Kernel, var: str, name: str) -> Any:
+    """The numba type called `name` (``"int64"``), declared for local `var` of `entry`."""
+    found = getattr(types, name, None)
+    if not isinstance(found, types.Type):
+        raise ValueError(f"kernel {entry.name}: locals: {var}: {name!r} is not a numba type")
+    return found
 
 
 def announce() -> None:
