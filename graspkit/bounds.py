@@ -94,6 +94,7 @@ def _project_off(g: np.ndarray, basis: np.ndarray, rank: int) -> None:
 @kernel(
     "float64(float64[:, ::1], float64[::1], float64, int64, float64[:, ::1], float64[:, ::1])",
     fastmath=_FAST,
+    locals={"rank": "int64", "leave": "int64", "enter": "int64", "j_min": "int64"},
 )
 def facet_descent(
     pts: np.ndarray, start: np.ndarray, decide: float, steps: int, work: np.ndarray, lines: np.ndarray
@@ -110,9 +111,14 @@ def facet_descent(
     whatever the pivots' rounding. `work` (n + 15, 6) and `lines` (2, n) are scratch space.
     """
     n = pts.shape[0]
-    basis, inv, y, g, tab = work[0:6], work[6:12], work[12], work[13], work[15 : 15 + n]
+    basis = work[0:6]
+    inv = work[6:12]
+    y = work[12]
+    g = work[13]
     toward_g = work[14]
-    py, pg = lines[0], lines[1]
+    tab = work[15 : 15 + n]
+    py = lines[0]
+    pg = lines[1]
     tight = np.empty(6, dtype=np.int64)
     h = -np.inf
     for j in range(n):
@@ -135,7 +141,7 @@ def facet_descent(
     rank = 0
     for _ in range(12):
         for j in range(n):
-            if rank < 6 and py[j] >= 1.0 - 1e-12:
+            if (rank < 6) & (py[j] >= 1.0 - 1e-12):
                 for c in range(6):
                     g[c] = pts[j, c]
                 _project_off(g, basis, rank)
@@ -154,7 +160,7 @@ def facet_descent(
         # |y| (it is orthogonal to y): the coordinate axis that keeps most of its length
         gn = 0.0
         for axis in range(-1, 6):
-            if axis >= 0 and gn >= 1e-6:
+            if (axis >= 0) & (gn >= 1e-6):
                 break
             for c in range(6):
                 g[c] = y[c] if axis < 0 else (1.0 if c == axis else 0.0)
@@ -168,11 +174,12 @@ def facet_descent(
                     toward_g[c] = g[c]
         for c in range(6):
             g[c] = toward_g[c]
-        if gn < 1e-12:
-            return best
+        if gn < 1e-12:  # rank < 6 here: best is returned below
+            break
         # ratio test along g; points with pts[j] . g <= eps (e.g. the other cone edges of a
         # contact whose plane is already tight, a hair above 0 by rounding) cannot stop it
-        t_min, hi = np.inf, -np.inf
+        t_min = np.inf
+        hi = -np.inf
         for j in range(n):
             d = 0.0
             for c in range(6):
@@ -193,7 +200,8 @@ def facet_descent(
     for i in range(6):
         for c in range(6):
             basis[i, c] = pts[tight[i], c]
-            inv[i, c] = 1.0 if i == c else 0.0
+            inv[i, c] = 0.0
+        inv[i, i] = 1.0
     for col in range(6):  # Gauss-Jordan with partial pivoting
         piv = col
         for r in range(col + 1, 6):
@@ -201,17 +209,17 @@ def facet_descent(
                 piv = r
         if abs(basis[piv, col]) < 1e-13:
             return best
-        if piv != col:
-            for c in range(6):
-                basis[col, c], basis[piv, c] = basis[piv, c], basis[col, c]
-                inv[col, c], inv[piv, c] = inv[piv, c], inv[col, c]
-        f = 1.0 / basis[col, col]
-        for c in range(6):
-            basis[col, c] *= f
-            inv[col, c] *= f
+        f = 1.0 / basis[piv, col]
+        for c in range(6):  # rows col and piv swapped (nothing moves if they are one), the pivot row scaled
+            swap = basis[piv, c]
+            basis[piv, c] = basis[col, c]
+            basis[col, c] = swap * f
+            swap = inv[piv, c]
+            inv[piv, c] = inv[col, c]
+            inv[col, c] = swap * f
         for r in range(6):
             f = basis[r, col]
-            if r != col and f != 0.0:
+            if (r != col) & (f != 0.0):
                 for c in range(6):
                     basis[r, c] -= f * basis[col, c]
                     inv[r, c] -= f * inv[col, c]
@@ -228,44 +236,50 @@ def facet_descent(
     for _ in range(steps):
         if 1.0 < decide * math.sqrt(yy):  # offset 1 / |y| below decide (checked below from the points)
             break
-        grown, leave, enter, step = yy * (1.0 + 1e-9), -1, -1, 0.0
+        grown = yy * (1.0 + 1e-9)
+        leave = -1
+        enter = -1
+        step = 0.0
         for i in range(6):
-            ye, ee = 0.0, 0.0
+            ye = 0.0
+            ee = 0.0
             for c in range(6):
                 ye -= y[c] * inv[c, i]
                 ee += inv[c, i] * inv[c, i]
             eps = 1e-10 * math.sqrt(ee)
-            t_min, j_min = np.inf, -1
+            t_min = np.inf
+            j_min = -1
             for j in range(n):
                 pe = -tab[j, i]
                 if pe > eps:
                     t = max(0.0, (1.0 - py[j]) / pe)
                     if t < t_min:
-                        t_min, j_min = t, j
+                        t_min = t
+                        j_min = j
             if j_min < 0:  # an unbounded edge: every point on the far side of e
                 for c in range(6):
                     g[c] = -inv[c, i]
                 return min(best, _support(pts, g) / math.sqrt(ee))
             ny = yy + t_min * (2.0 * ye + t_min * ee)
             if ny > grown:
-                grown, leave, enter, step = ny, i, j_min, t_min
+                grown = ny
+                leave = i
+                enter = j_min
+                step = t_min
         if leave < 0:  # a local minimum of the offset (or a degenerate vertex: no edge grows)
             break
         # y moves along edge `leave`; row `enter` takes its place in the basis
-        for c in range(6):
+        tight[leave] = enter
+        f = 1.0 / tab[enter, leave]
+        for c in range(6):  # each read before it is scaled
             y[c] -= step * inv[c, leave]
+            inv[c, leave] *= f
+            g[c] = tab[enter, c]
         for j in range(n):
             py[j] -= step * tab[j, leave]
-        tight[leave] = enter
-        for c in range(6):
-            g[c] = tab[enter, c]
-        f = 1.0 / g[leave]
-        for r in range(6):
-            inv[r, leave] *= f
-        for j in range(n):
             tab[j, leave] *= f
         for c in range(6):
-            if c != leave and g[c] != 0.0:
+            if (c != leave) & (g[c] != 0.0):
                 for r in range(6):
                     inv[r, c] -= inv[r, leave] * g[c]
                 for j in range(n):
@@ -399,7 +413,7 @@ def gathered_support_bound(support: np.ndarray, index: np.ndarray) -> np.ndarray
     return out
 
 
-@kernel("boolean[::1](float64[:, :, ::1], float64, int64)")
+@kernel("boolean[::1](float64[:, :, ::1], float64, int64)", locals={"first": "int64", "arg": "int64"})
 def separated(wrench_sets: np.ndarray, tol: float, iterations: int = 64) -> np.ndarray:
     """True where a direction u with max_w u . w < -tol proves the origin outside the hull.
 
@@ -551,7 +565,11 @@ def _gram_schmidt(rows: np.ndarray, first: int, count: int, basis: np.ndarray, h
     return have
 
 
-@kernel("int64(float64[:, ::1], int64, float64, float64[:, ::1], int64[:, ::1])", fastmath=_FAST)
+@kernel(
+    "int64(float64[:, ::1], int64, float64, float64[:, ::1], int64[:, ::1])",
+    fastmath=_FAST,
+    locals={"count": "int64", "s": "int64", "above": "boolean", "below": "boolean", "touch": "boolean"},
+)
 def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplices: np.ndarray) -> int:
     """The facets of the convex hull of three contacts' cone-edge wrenches, without Qhull.
 
@@ -569,10 +587,10 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
     from 1e4x they drift by up to 1e-7, and the grasps mostly go to Qhull).
     """
     m = 3
-    if k < 3 or points.shape[0] != m * k or points.shape[1] != 6:
-        return -1
-    capacity = k**3 + 6 * k**2 + 3
-    if eq.shape[0] < capacity or eq.shape[1] != 7 or simplices.shape[0] < capacity or simplices.shape[1] != 6:
+    capacity = k * k * (k + 6) + 3
+    # the checks below combine conditions with | (one block each): no short-circuit is needed
+    if ((k < 3) | (points.shape[0] != m * k) | (points.shape[1] != 6) | (eq.shape[0] < capacity) | (eq.shape[1] != 7)
+            | (simplices.shape[0] < capacity) | (simplices.shape[1] != 6)):  # fmt: skip
         return -1
     base = np.empty((m, 6))
     a = np.empty((m, 6))
@@ -584,33 +602,37 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
         sin_t[j] = math.sin(2.0 * np.pi * j / k)
     for i in range(m):
         for c in range(6):
-            base[i, c], a[i, c], b[i, c] = 0.0, 0.0, 0.0
+            base[i, c] = 0.0
+            a[i, c] = 0.0
+            b[i, c] = 0.0
         for j in range(k):
             for c in range(6):
                 w = points[i * k + j, c]
                 base[i, c] += w / k
                 a[i, c] += 2.0 * cos_t[j] * w / k
                 b[i, c] += 2.0 * sin_t[j] * w / k
-        aa, bb, ab = 0.0, 0.0, 0.0
+        aa = 0.0
+        bb = 0.0
+        ab = 0.0
         for c in range(6):
             aa += a[i, c] * a[i, c]
             bb += b[i, c] * b[i, c]
             ab += a[i, c] * b[i, c]
-        if aa * bb - ab * ab <= 1e-12 * max(aa * bb, 1e-300):  # a flat polygon (mu = 0): not this form
-            return -1
+        off = aa * bb - ab * ab <= 1e-12 * max(aa * bb, 1e-300)  # a flat polygon (mu = 0): not this form
         for j in range(k):
             for c in range(6):
-                if abs(base[i, c] + cos_t[j] * a[i, c] + sin_t[j] * b[i, c] - points[i * k + j, c]) > tol:
-                    return -1
+                off |= abs(base[i, c] + cos_t[j] * a[i, c] + sin_t[j] * b[i, c] - points[i * k + j, c]) > tol
+        if off:
+            return -1
     parts = np.empty((m, 4, k, 3, 7))
     for i in range(m):
         _part_rows(base[i], a[i], b[i], k, parts[i])
-    rows = np.empty((6, 7))
     basis = np.empty((7, 7))
     axes = np.empty((7, 7))  # the coordinate axes of x, which complete a basis
     for r in range(7):
         for c in range(7):
-            axes[r, c] = 1.0 if r == c else 0.0
+            axes[r, c] = 0.0
+        axes[r, r] = 1.0
     proj = np.empty((3, 4))
     y = np.empty(4)
     x = np.empty(7)
@@ -618,126 +640,117 @@ def cone_facets(points: np.ndarray, k: int, tol: float, eq: np.ndarray, simplice
     count = 0
     for comp in range(_COMPOSITIONS.shape[0]):
         kinds = _COMPOSITIONS[comp]
-        t1, t2, t3 = kinds[0], kinds[1], kinds[2]
-        n1 = k if t1 == 1 or t1 == 2 else 1
-        n2 = k if t2 == 1 or t2 == 2 else 1
-        n3 = k if t3 == 1 or t3 == 2 else 1
+        t1 = kinds[0]
+        t2 = kinds[1]
+        t3 = kinds[2]
+        n1 = k if t1 % 3 else 1  # a vertex or an edge: k choices; nothing or the whole polygon: one
+        n2 = k if t2 % 3 else 1
+        n3 = k if t3 % 3 else 1
         free = t3 + 1  # dimension of the null space of the first two contacts' rows
+        # the third contact's rows in the free basis (below), padded to 3 x 4 by the unit rows
+        # e_(t3 + 1) .. e_3: the generalised cross product of the 3 rows is then the null vector y
+        # of the t3 x free block (zero beyond it), for every t3 alike; the unit pattern is also
+        # zero right of the block (f >= free > r + 1 for r < t3), which alone is rewritten per facet
+        for r in range(3):
+            for f in range(4):
+                proj[r, f] = 0.0
+            proj[r, r + 1] = 1.0
+        top = t1 + t2  # the free basis: basis[top:top + free]
         for c1 in range(n1):
             chosen[0] = c1
-            for r in range(t1):
-                for c in range(7):
-                    rows[r, c] = parts[0, t1, c1, r, c]
-            if _gram_schmidt(rows, 0, t1, basis, 0, 1e-18) != t1:  # dependent rows
-                return -1
+            # each contact's rows (parts[i, kind, choice][:kind]) into the basis
+            dependent = _gram_schmidt(parts[0, t1, c1], 0, t1, basis, 0, 1e-18) != t1  # returned below (n2 >= 1)
             for c2 in range(n2):
                 chosen[1] = c2
-                for r in range(t2):
-                    for c in range(7):
-                        rows[t1 + r, c] = parts[1, t2, c2, r, c]
-                if (_gram_schmidt(rows, t1, t1 + t2, basis, t1, 1e-18) != t1 + t2
-                        or _gram_schmidt(axes, 0, 7, basis, t1 + t2, 0.01) != 7):  # fmt: skip
+                if (dependent | (_gram_schmidt(parts[1, t2, c2], 0, t2, basis, t1, 1e-18) != top)
+                        | (_gram_schmidt(axes, 0, 7, basis, top, 0.01) != 7)):  # fmt: skip
                     return -1
                 for c3 in range(n3):
                     chosen[2] = c3
-                    # the third contact's rows in the free basis, padded to 3 x 4 by the unit rows
-                    # e_(t3 + 1) .. e_3: the generalised cross product of the 3 rows is then the null
-                    # vector y of the t3 x free block (zero beyond it), for every t3 alike
-                    for r in range(3):
-                        for f in range(4):
-                            if r >= t3:
-                                proj[r, f] = 1.0 if f == r + 1 else 0.0
-                            elif f >= free:
-                                proj[r, f] = 0.0
-                            else:
-                                dot = 0.0
-                                for c in range(7):
-                                    dot += parts[2, t3, c3, r, c] * basis[t1 + t2 + f, c]
-                                proj[r, f] = dot
                     scale = 1.0
+                    third = parts[2, t3, c3]
                     for r in range(t3):
                         nr = 0.0
                         for f in range(free):
-                            nr += proj[r, f] * proj[r, f]
+                            dot = 0.0
+                            for c in range(7):
+                                dot += third[r, c] * basis[top + f, c]
+                            proj[r, f] = dot
+                            nr += dot * dot
                         scale *= math.sqrt(nr)
                     for f in range(4):  # y_f: (-1)^f times the minor of the columns other than f
-                        p, q, r = _OTHERS[f, 0], _OTHERS[f, 1], _OTHERS[f, 2]
+                        p = _OTHERS[f, 0]
+                        q = _OTHERS[f, 1]
+                        r = _OTHERS[f, 2]
                         det = (
                             proj[0, p] * (proj[1, q] * proj[2, r] - proj[1, r] * proj[2, q])
                             - proj[0, q] * (proj[1, p] * proj[2, r] - proj[1, r] * proj[2, p])
                             + proj[0, r] * (proj[1, p] * proj[2, q] - proj[1, q] * proj[2, p])
                         )
-                        y[f] = det if f % 2 == 0 else -det
+                        y[f] = -det if f % 2 else det
                     ny = 0.0
                     for f in range(free):
                         ny += y[f] * y[f]
-                    if ny <= 1e-18 * scale * scale:
-                        return -1
                     for c in range(7):
                         v = 0.0
                         for f in range(free):
-                            v += y[f] * basis[t1 + t2 + f, c]
+                            v += y[f] * basis[top + f, c]
                         x[c] = v
                     nn = 0.0
                     for c in range(6):
                         nn += x[c] * x[c]
-                    if nn <= 1e-18 * ny:  # x = V y, |x| = |y|: a normal part this small is no hyperplane
+                    # x = V y, |x| = |y|: a normal part this small is no hyperplane
+                    if (ny <= 1e-18 * scale * scale) | (nn <= 1e-18 * ny):
                         return -1
                     nn = math.sqrt(nn)
                     for c in range(7):
                         x[c] /= nn
                     # every wrench off the spanning part strictly on one side
-                    above, below, touch = False, False, False
+                    above = False
+                    below = False
+                    touch = False
                     for i in range(m):
                         kind = kinds[i]
-                        if kind == 3:
-                            continue
-                        on = chosen[i]
-                        hb, ha, hbb = 0.0, 0.0, 0.0
+                        on = chosen[i] if kind else -1  # the spanning vertices skipped: on (and on + 1)
+                        after = (on + 1) % k if kind == 2 else -1
+                        hb = 0.0
+                        ha = 0.0
+                        hbb = 0.0
                         for c in range(6):
                             hb += x[c] * base[i, c]
                             ha += x[c] * a[i, c]
                             hbb += x[c] * b[i, c]
-                        for j in range(k):
-                            if kind >= 1 and (j == on or (kind == 2 and j == (on + 1) % k)):
-                                continue
+                        for j in range(k if kind < 3 else 0):  # the whole polygon spans: none to check
                             v = hb + ha * cos_t[j] + hbb * sin_t[j] - x[6]
-                            if v > tol:
-                                above = True
-                            elif v < -tol:
-                                below = True
-                            else:
-                                touch = True
-                        if above and below:
+                            up = v > tol
+                            down = v < -tol
+                            off = (j != on) & (j != after)
+                            above |= off & up
+                            below |= off & down
+                            touch |= off & (up == down)  # neither: on the plane (or NaN)
+                        if above & below:
                             break
-                    if above and below:
+                    if above & below:
                         continue
-                    if touch:  # a supporting plane through a wrench beyond its spanning part: not general
-                        return -1
                     sign = -1.0 if above else 1.0
                     for c in range(6):
                         eq[count, c] = sign * x[c]
                     eq[count, 6] = -sign * x[6]
+                    # the spanning wrenches (a vertex: on; an edge: on, on + 1; the polygon: 0, k // 3,
+                    # 2k // 3), each on the plane as given; `touch` (a supporting plane through a
+                    # wrench beyond its spanning part) or one off it: not general
                     s = 0
                     for i in range(m):
-                        kind, on = kinds[i], chosen[i]
-                        if kind == 1:
-                            simplices[count, s] = i * k + on
+                        kind = kinds[i]
+                        for r in range(kind):
+                            at = i * k + ((chosen[i] + r) % k if kind < 3 else (r * k) // 3)
+                            simplices[count, s] = at
                             s += 1
-                        elif kind == 2:
-                            simplices[count, s] = i * k + on
-                            simplices[count, s + 1] = i * k + (on + 1) % k
-                            s += 2
-                        elif kind == 3:
-                            simplices[count, s] = i * k
-                            simplices[count, s + 1] = i * k + k // 3
-                            simplices[count, s + 2] = i * k + (2 * k) // 3
-                            s += 3
-                    for r in range(6):  # the spanning wrenches themselves on the plane, as given
-                        v = 0.0
-                        for c in range(6):
-                            v += x[c] * points[simplices[count, r], c]
-                        if abs(v - x[6]) > tol:
-                            return -1
+                            v = 0.0
+                            for c in range(6):
+                                v += x[c] * points[at, c]
+                            touch |= abs(v - x[6]) > tol
+                    if touch:
+                        return -1
                     count += 1
     return count
