@@ -147,3 +147,22 @@ def test_warm_compiles_every_kernel_and_then_nothing_is_left_to_compile(tmp_path
                           "--json", str(out)], capture_output=True, text=True, timeout=600, env=env)  # fmt: skip
     assert run.returncode == 0, run.stderr
     assert "compiling numba kernels" not in run.stderr
+
+
+def test_a_kernel_declaring_an_unknown_local_type_is_a_one_line_error():
+    """`kernel(..., locals=...)` names numba types as strings; a name that is no numba type fails when
+    the kernel is made, naming the kernel, the variable and the name (not numba's own traceback)."""
+    from graspkit import kernels
+
+    @kernels.kernel("int64(int64)", locals={"count": "int65"})
+    def counting(n: int) -> int:
+        count = 0
+        for _ in range(n):
+            count += 1
+        return count
+
+    try:
+        with pytest.raises(ValueError, match=r"kernel counting: locals: count: 'int65' is not a numba type"):
+            counting(3)
+    finally:
+        kernels.KERNELS.pop(f"{__name__}.counting", None)
