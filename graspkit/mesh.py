@@ -327,7 +327,7 @@ def inside_closed(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -
     """
     if not len(points):
         return np.zeros(0, dtype=bool)
-    from graspkit.hierarchy import import_open3d
+    from graspkit._open3d import import_open3d
 
     o3d = import_open3d()
     scene = o3d.t.geometry.RaycastingScene()
