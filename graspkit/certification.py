@@ -18,7 +18,7 @@ h_{W_i}(v) <= max_i max_{f in S_i} h_f(v) =: H(v). So for ANY finite set D of un
 min_{v in D} H(v) >= Q of every grasp drawn from the sets (and Q = 0 otherwise). D holds the
 signed axes, the 6D sign patterns, well-spread random unit vectors and the binding facet normals of
 the seed runs' grasps. A tuple holding at most DESCENT_FACES faces (DESCENT_TOP once it reaches the
-top of the search) is bounded tighter: every grasp's
+top of the search, while the descents of its size class keep pruning) is bounded tighter: every grasp's
 wrench hull lies inside the hull of the union of the sets' wrenches, so any support value of that
 union, in any direction, bounds each grasp's Q; a descent over the union's facets
 (`bounds.facet_descent`, from the direction-set minimiser) finds a low one. R has a lower bound from the sets' bounding spheres (centre c_i, radius
@@ -77,6 +77,15 @@ DESCENT_FACES = 256
 #: larger tuples, up to this many faces, get it once they reach the top of the search (lazily: near the
 #: root there are many, and most never reach the top)
 DESCENT_TOP = 4096
+#: a size class of tuples at the top (faces within one octave: up to DESCENT_FACES, 2x, 4x, ...) keeps its
+#: descents while at least this fraction of the recent ones prove their tuple no better than the best;
+#: below it those tuples are split instead, which costs less there (octopus at r = 0.33: 2% of the
+#: 257-512 face descents pruned, at 530 us each; cow at r = 0.33: 43%)
+TOP_PRUNE_RATE = 0.2
+#: weight of one descent in its class's running prune rate (about the last 500 count)
+TOP_RATE_MEMORY = 0.002
+#: one in this many tuples of a class whose descents stopped is still descended, to keep measuring
+TOP_PROBE = 16
 #: pivots of one union-hull descent
 DESCENT_STEPS = 200
 #: weight of the midpoint against the normal when a face joins the nearest coarser face's set: with Eq. (5)'s
@@ -511,6 +520,9 @@ class BranchAndBound:
         self._rows, self._bounds = np.empty((0, p.contacts), dtype=np.int64), np.empty(0)  # enumerate's output
         self._order = np.arange(len(directions))  # enumerate's direction order (move to front)
         self._points = np.ascontiguousarray(self.midpoints, dtype=np.float64)  # enumerate's midpoints
+        classes = int(np.ceil(np.log2(DESCENT_TOP / DESCENT_FACES))) + 1 if DESCENT_TOP > DESCENT_FACES else 1
+        self._top_rate = np.ones(max(classes, 1))  # per size class, the running prune rate of descents at the top
+        self._top_skipped = np.zeros(len(self._top_rate), dtype=np.int64)
         if seeds:
             self.evaluate(np.stack(seeds))
             self._pending = []  # the seeds' facets are in the directions already
@@ -599,6 +611,23 @@ class BranchAndBound:
             chosen = chosen[keep]
         out = np.concatenate([np.broadcast_to(rest, (len(chosen), len(rest))), chosen], axis=1)
         return np.sort(out, axis=1)
+
+    def _top_descents(self, tuples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Which tuples at the top get their descent (their size class's recent prune rate is at least
+        TOP_PRUNE_RATE, or it is their class's probe), and each one's size class."""
+        faces = self.tree.size[tuples].sum(axis=1)
+        size = np.maximum(0, np.ceil(np.log2(np.maximum(faces, 1) / DESCENT_FACES))).astype(np.int64)
+        size = np.minimum(size, len(self._top_rate) - 1)
+        go = self._top_rate[size] >= TOP_PRUNE_RATE
+        for i in np.flatnonzero(~go).tolist():
+            self._top_skipped[size[i]] += 1
+            go[i] = self._top_skipped[size[i]] % TOP_PROBE == 0
+        return go, size
+
+    def _learn_top(self, size: np.ndarray, pruned: np.ndarray) -> None:
+        """Move each size class's running prune rate toward the outcomes of its descents."""
+        for c, p in zip(size.tolist(), pruned.tolist(), strict=True):
+            self._top_rate[c] += TOP_RATE_MEMORY * (float(p) - self._top_rate[c])
 
     def grasp_count(self, tuples: np.ndarray) -> np.ndarray:
         """How many m-tuples of faces each tuple of sets holds (an upper bound on its distinct grasps)."""
@@ -691,9 +720,13 @@ class BranchAndBound:
                     fresh.append(t)
                     fresh_bounds.append(-nb)
             if fresh:  # the union-hull descent, for the tuples that reached the top only (lazily)
-                arr = np.array(fresh, dtype=np.int64)
-                bounds = np.minimum(self.bounder.bound(arr, self.best + BOUND_SLACK, faces=DESCENT_TOP), fresh_bounds)
-                for b, t in zip(bounds.tolist(), fresh, strict=True):
+                arr, bounds = np.array(fresh, dtype=np.int64), np.array(fresh_bounds)
+                go, size = self._top_descents(arr)
+                if go.any():
+                    low = self.bounder.bound(arr[go], self.best + BOUND_SLACK, faces=DESCENT_TOP)
+                    bounds[go] = np.minimum(low, bounds[go])
+                    self._learn_top(size[go], bounds[go] <= self.best + BOUND_SLACK)
+                for b, t in zip(bounds.tolist(), fresh, strict=True):  # the others are split when popped
                     if b > self.best + BOUND_SLACK:
                         heapq.heappush(heap, (-b, next(counter), t, True))
             if not popped:

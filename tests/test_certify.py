@@ -236,6 +236,45 @@ def test_descents_at_the_top_keep_the_optimum(feasible_case, monkeypatch):
     assert without.best == pytest.approx(truth, abs=TOL) and sum(large) == 0 and len(large) > 0
 
 
+def test_top_descents_stop_where_they_do_not_prune(feasible_case, monkeypatch):
+    """A size class of tuples whose descents at the top prune less than TOP_PRUNE_RATE is split
+    instead, except one tuple in TOP_PROBE, descended to keep measuring: the search still exhausts to
+    the enumerated optimum, and the large tuples' descents are at most the probes."""
+    h, problem, enum = feasible_case
+    truth = float(enum.values().max())
+    real, large = certification.union_descent, []
+
+    def counted(w, faces, start, decide):
+        large.append(len(faces) > 16)
+        return real(w, faces, start, decide)
+
+    monkeypatch.setattr(certification, "union_descent", counted)
+    monkeypatch.setattr(certification, "ENUMERATE", 0)
+    monkeypatch.setattr(certification, "DESCENT_FACES", 16)
+    monkeypatch.setattr(certification, "TOP_PRUNE_RATE", 2.0)  # no class ever keeps its descents
+    bb, cert, uppers = _certify(problem())
+    assert cert.exhausted and cert.best == pytest.approx(truth, abs=TOL) and min(uppers) >= truth - TOL
+    probes = int((bb._top_skipped[1:] // certification.TOP_PROBE).sum())
+    assert probes > 0 and 0 < sum(large) <= probes
+
+
+def test_a_class_whose_descents_fail_keeps_only_its_probes(feasible_case):
+    """The running prune rate of a size class falls below TOP_PRUNE_RATE after a run of descents that
+    prune nothing, and then only every TOP_PROBE-th tuple of that class is descended; prunes bring
+    the class back."""
+    bb = certification.BranchAndBound(feasible_case[1]())
+    tuples = np.full((64, 3), bb.tree.root, dtype=np.int64)
+    go, size = bb._top_descents(tuples)
+    assert go.all()
+    c = int(size[0])
+    bb._learn_top(np.full(2000, c), np.zeros(2000, dtype=bool))
+    assert bb._top_rate[c] < certification.TOP_PRUNE_RATE
+    go, _ = bb._top_descents(np.repeat(tuples, 2, axis=0))
+    assert go.sum() == 128 // certification.TOP_PROBE
+    bb._learn_top(np.full(2000, c), np.ones(2000, dtype=bool))
+    assert bb._top_descents(tuples)[0].all()
+
+
 def test_the_budget_counts_the_given_clock(feasible_case):
     """`clock` is what the time budget and the certificate's seconds count: a clock that ticks one
     second per reading stops the search after a handful of readings, with its seconds."""
