@@ -80,8 +80,9 @@ DESCENT_TOP = 4096
 #: a size class of tuples at the top (faces within one octave: up to DESCENT_FACES, 2x, 4x, ...) keeps its
 #: descents while at least this fraction of the recent ones prove their tuple no better than the best;
 #: below it those tuples are split instead, which costs less there (octopus at r = 0.33: 2% of the
-#: 257-512 face descents pruned, at 530 us each; cow at r = 0.33: 43%)
-TOP_PRUNE_RATE = 0.2
+#: 257-512 face descents pruned, at 530 us each). Descents that prune 13-44% still pay by the bounds
+#: they tighten (holyplate and the 69k bunny at r = 0.5, cow at r = 0.33: at 0.2 the first two lost)
+TOP_PRUNE_RATE = 0.05
 #: weight of one descent in its class's running prune rate (about the last 500 count)
 TOP_RATE_MEMORY = 0.002
 #: one in this many tuples of a class whose descents stopped is still descended, to keep measuring
