@@ -1,16 +1,13 @@
-"""The Python facade: the README's example, every mesh source, settings, results, strategy objects."""
+"""The Python facade: every mesh source, settings, results, strategy objects (the README's examples run in test_docs)."""
 
 from __future__ import annotations
 
 import json
-import os
-import re
 import subprocess
 import sys
 
 import numpy as np
 import pytest
-from conftest import REPO
 
 import graspkit
 from graspkit import api
@@ -27,27 +24,6 @@ def bean_file(tmp_path_factory):
     path = tmp_path_factory.mktemp("api") / "bean.off"
     write_off(str(path), *bean(3))
     return path
-
-
-def python_blocks(section: str) -> list[str]:
-    """The ```python blocks of a README section."""
-    text = (REPO / "README.md").read_text()
-    body = text.split(f"## {section}\n", 1)[1].split("\n## ", 1)[0]
-    return re.findall(r"```python\n(.*?)```", body, flags=re.S)
-
-
-def test_readme_python_examples_run_as_written(tmp_path, monkeypatch):
-    blocks = python_blocks("Python API")
-    assert len(blocks) >= 2
-    monkeypatch.chdir(tmp_path)
-    os.symlink(REPO / "meshes", tmp_path / "meshes")
-    for code in blocks:
-        namespace: dict = {}
-        exec(compile(code, "README.md", "exec"), namespace)
-    doc = json.loads((tmp_path / "bean.json").read_text())
-    assert doc["schema"] == "graspkit.result/1" and len(doc["runs"]) == 4
-    best = graspkit.Result.from_json(tmp_path / "bean.json").grasp
-    assert best.force_closed and best.points_input.shape == (3, 3)
 
 
 def test_every_mesh_source_gives_the_same_grasp(bean_file):

@@ -10,6 +10,7 @@ are in the fast suite; the docs pages' are marked slow (they run experiments' wo
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import shlex
@@ -133,6 +134,21 @@ def page_dir(tmp_path_factory, request) -> Path:
     return _DIRS[block.page]
 
 
+def readme_api_result(directory: Path) -> None:
+    """What the README's Python API example says it writes: `bean.json`, a graspkit.result/1
+    document with one run per restart (`restarts=4`) whose best grasp is force-closed, with its
+    three contacts in the mesh file's coordinates."""
+    doc = json.loads((directory / "bean.json").read_text())
+    assert doc["schema"] == "graspkit.result/1" and len(doc["runs"]) == 4
+    best = graspkit.Result.from_json(directory / "bean.json").grasp
+    assert best.force_closed and best.points_input.shape == (3, 3)
+
+
+#: a line of a README block -> the check of what that block wrote, run right after the block (a
+#: later block may replace the file); the block runs once, here, as a script a user starts
+WRITES = {'result.to_json("bean.json")': readme_api_result}
+
+
 def _param(b: Block):
     marks = [] if b.page == "README.md" else [pytest.mark.slow]
     return pytest.param(b, id=b.id, marks=marks)
@@ -148,6 +164,9 @@ def test_code_block_runs(block: Block, page_dir: Path) -> None:
         res = subprocess.run([sys.executable, script.name], cwd=page_dir, env=env(), capture_output=True,
                              text=True, timeout=900)  # fmt: skip
         assert res.returncode == 0, f"{block.id}: the python block failed:\n{res.stdout[-2000:]}{res.stderr[-3000:]}"
+        for line, check in WRITES.items():
+            if block.page == "README.md" and line in block.code:
+                check(page_dir)
         return
     for argv in commands(block):
         res = subprocess.run([sys.executable, "-m", "graspkit", *argv], cwd=page_dir, env=env(),
@@ -171,6 +190,11 @@ def test_the_readme_has_runnable_blocks_and_its_test_command_excludes_slow_tests
     readme = [b for b in all_blocks() if b.page == "README.md"]
     assert any(b.lang == "python" and not b.skip for b in readme)
     text = (REPO / "README.md").read_text()
+    api = text.split("## Python API\n", 1)[1].split("\n## ", 1)[0]
+    api_blocks = [b for b in readme if b.lang == "python" and not b.skip and b.code in api]
+    assert len(api_blocks) >= 2
+    for line in WRITES:  # every check of what a block writes has its one block, in the Python API section
+        assert sum(line in b.code for b in readme) == 1 and any(line in b.code for b in api_blocks), line
     assert '-m "not slow"' in text, "the README's test command should leave out the slow tests"
 
 

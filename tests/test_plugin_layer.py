@@ -196,17 +196,24 @@ def _factory(kind: str):
     return Broken
 
 
+@pytest.fixture(scope="module")
+def unbroken_report() -> dict[str, str]:
+    """The conformance report of `_Physical` with nothing broken, computed once for the module:
+    every case below compares against the same deterministic run of every check."""
+    return testing.check_plugin("quality", _factory(""))
+
+
 @pytest.mark.parametrize(
     "kind, check",
     [("ignores_mu", "quality:non_decreasing_in_mu"), ("falls_with_mu", "quality:non_decreasing_in_mu"),
      ("ignores_centre", "quality:depends_on_centre"), ("negative", "quality:force_closed_non_negative"),
      ("one_sided", "quality:half_space_not_force_closed")],
 )  # fmt: skip
-def test_physically_wrong_metrics_fail_the_named_property(kind, check):
+def test_physically_wrong_metrics_fail_the_named_property(kind, check, unbroken_report):
     with pytest.raises(testing.PluginCheckError) as err:
         testing.check_plugin("quality", _factory(kind))
     assert check in str(err.value), str(err.value)
-    assert testing.check_plugin("quality", _factory("")) is not None  # the unbroken metric passes all
+    assert unbroken_report is not None  # the unbroken metric passes all (check_plugin raised nothing)
 
 
 def test_a_metric_ignoring_the_centre_is_not_translation_invariant_either():
