@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import os
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +32,19 @@ def shared_mesh():
         return path
 
     return get
+
+
+def cli_in_process(*args: str) -> subprocess.CompletedProcess:
+    """`graspkit ARGS` run by typer's test runner in this process: its exit code, stdout and stderr.
+    For tests of what a command computes or writes, not of the process (start-up, signals, the
+    one-line error formatting of `graspkit.cli.main`), which saves the interpreter's start-up and
+    numba's cache loads per call."""
+    from typer.testing import CliRunner
+
+    from graspkit.cli import app
+
+    res = CliRunner().invoke(app, list(args))
+    return subprocess.CompletedProcess(["graspkit", *args], res.exit_code, res.stdout, res.stderr)
 
 
 def brute_force_quality(wrenches: np.ndarray, tol: float = 1e-9) -> float:

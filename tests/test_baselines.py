@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import cli_in_process
 
 from graspkit import hierarchy, mesh
 from graspkit.quality import L1Level, l1_quality, primitive_wrenches
@@ -95,9 +96,9 @@ def test_draw_counts_are_the_draws_of_the_generator(bean_level):
 
 def test_sample_cli_json_matches_run_shape(bean_file, tmp_path):
     out, ref = tmp_path / "s.json", tmp_path / "r.json"
-    p = graspkit("sample", str(bean_file), "-n", "300", "--batches", "2", "-r", "0.4", "--json", str(out))
+    p = cli_in_process("sample", str(bean_file), "-n", "300", "--batches", "2", "-r", "0.4", "--json", str(out))
     assert p.returncode == 0, p.stderr
-    graspkit("run", str(bean_file), "--levels", "1", "--top-faces", "60", "--no-collision", "--json", str(ref))
+    cli_in_process("run", str(bean_file), "--levels", "1", "--top-faces", "60", "--no-collision", "--json", str(ref))
     doc, run_doc = json.loads(out.read_text()), json.loads(ref.read_text())
     assert set(run_doc) <= set(doc) and set(run_doc["grasp"]) - {"collision"} <= set(doc["grasp"])
     assert len(doc["runs"]) == 2 and doc["runs"][0]["grasp"]["quality"] >= doc["runs"][1]["grasp"]["quality"]
@@ -109,7 +110,7 @@ def test_sample_cli_json_matches_run_shape(bean_file, tmp_path):
     assert g["quality"] == pytest.approx(float(q[0]), abs=1e-9)
     # --exhaustive computes every hull: same best grasp
     ex = tmp_path / "e.json"
-    graspkit("sample", str(bean_file), "-n", "300", "--batches", "2", "-r", "0.4", "--exhaustive", "--json", str(ex))
+    cli_in_process("sample", str(bean_file), "-n", "300", "--batches", "2", "-r", "0.4", "--exhaustive", "--json", str(ex))
     assert json.loads(ex.read_text())["grasp"]["faces"] == g["faces"]
 
 
@@ -184,9 +185,9 @@ def test_closing_on_a_sphere_lands_where_the_normal_points():
 def test_close_cli_uses_runs_starts(bean_file, tmp_path):
     out, ref = tmp_path / "c.json", tmp_path / "r.json"
     common = ["--levels", "1", "--top-faces", "60", "--init", "kmeans", "-r", "0.33"]
-    p = graspkit("close", str(bean_file), *common, "--json", str(out))
+    p = cli_in_process("close", str(bean_file), *common, "--json", str(out))
     assert p.returncode == 0, p.stderr
-    graspkit("run", str(bean_file), *common, "--no-collision", "--json", str(ref))
+    cli_in_process("run", str(bean_file), *common, "--no-collision", "--json", str(ref))
     doc, run_doc = json.loads(out.read_text()), json.loads(ref.read_text())
     assert sorted(map(tuple, (r["start_faces"] for r in doc["runs"]))) == sorted(
         map(tuple, (r["start_faces"] for r in run_doc["runs"]))

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import jsonschema
 import pytest
+from conftest import cli_in_process
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -40,8 +41,8 @@ def written(tmp_path_factory) -> dict[str, Path]:
     out = {}
     for name, args in commands.items():
         out[name] = d / f"{name}.json"
-        subprocess.run([sys.executable, "-m", "graspkit", *args, "--json", str(out[name]), "-q"], check=True,
-                       timeout=300)  # fmt: skip
+        proc = cli_in_process(*args, "--json", str(out[name]), "-q")
+        assert proc.returncode == 0, proc.stderr
     return out
 
 
