@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import cli_in_process
 
 import graspkit
 from graspkit import api
@@ -76,7 +77,8 @@ def test_bad_in_memory_meshes_are_one_line_errors(source, words):
 def test_the_cli_is_a_thin_caller_of_the_facade(bean_file, tmp_path):
     out = tmp_path / "cli.json"
     argv = ["run", str(bean_file), "--levels", "2", "--no-collision", "--beam", "1", "--restarts", "2", "-q"]
-    subprocess.run([sys.executable, "-m", "graspkit", *argv, "--json", str(out)], check=True)
+    proc = cli_in_process(*argv, "--json", str(out))
+    assert proc.returncode == 0, proc.stderr
     cli_doc = json.loads(out.read_text())
     lib = graspkit.synthesize(bean_file, restarts=2, **FAST).doc
     for key in ("schema", "mesh", "params", "grasp", "runs", "evaluations", "collision"):

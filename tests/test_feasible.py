@@ -9,6 +9,7 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import cli_in_process
 
 from graspkit import default_run, kicks, multilevel, restarts, result, strands
 from graspkit import hierarchy as hier
@@ -308,7 +309,7 @@ def small_mesh(tmp_path_factory):
 
 def test_cli_objective_and_budget_options(small_mesh, tmp_path):
     out = tmp_path / "g.json"
-    p = graspkit("run", str(small_mesh), "--levels", "1", "--time-budget", "1.5", "--json", str(out), "-q")
+    p = cli_in_process("run", str(small_mesh), "--levels", "1", "--time-budget", "1.5", "--json", str(out), "-q")
     assert p.returncode == 0, p.stderr
     doc = json.loads(out.read_text())
     assert doc["params"]["objective"] == "feasible" and doc["params"]["time_budget"] == 1.5
@@ -318,7 +319,7 @@ def test_cli_objective_and_budget_options(small_mesh, tmp_path):
         p = graspkit("run", str(small_mesh), *bad, "--json", str(tmp_path / "no.json"))
         assert p.returncode == 2 and flag in p.stderr and len(p.stderr.strip().splitlines()) == 1
         assert not (tmp_path / "no.json").exists()
-    p = graspkit("run", str(small_mesh), "--levels", "1", "--objective", "paper", "--json", str(out), "-q")
+    p = cli_in_process("run", str(small_mesh), "--levels", "1", "--objective", "paper", "--json", str(out), "-q")
     assert p.returncode == 0 and json.loads(out.read_text())["params"]["objective"] == "paper"
 
 
@@ -554,7 +555,7 @@ def test_kicks_option_in_results_and_on_the_command_line(small_mesh, tmp_path):
     assert Settings.from_result({"params": {"beam": 3}}).kicks == 0  # results from before the kicks made none
     assert Settings.from_result({"params": Settings(kicks=7).params()}).kicks == 7
     out = tmp_path / "k.json"
-    p = graspkit("run", str(small_mesh), "--levels", "1", "--kicks", "2", "--json", str(out), "-q")
+    p = cli_in_process("run", str(small_mesh), "--levels", "1", "--kicks", "2", "--json", str(out), "-q")
     assert p.returncode == 0, p.stderr
     doc = json.loads(out.read_text())
     assert doc["params"]["kicks"] == 2 and doc["runs"][0]["kicks"]["tried"] == 2

@@ -12,6 +12,7 @@ import time
 
 import numpy as np
 import pytest
+from conftest import cli_in_process
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -333,7 +334,7 @@ def test_huge_and_tiny_coordinates_give_the_same_mesh(tmp_path):
         write_off(str(path), v * factor, f)
         loaded[name] = meshmod.load(path)
         if name != "plain":
-            p = cli("run", str(path), *FAST, "--json", "-")
+            p = cli_in_process("run", str(path), *FAST, "--json", "-")
             assert p.returncode == 0, p.stderr
             assert json.loads(p.stdout)["grasp"]["force_closed"]
     plain = loaded["plain"]
