@@ -11,6 +11,7 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import cli_in_process
 from PIL import Image
 
 from graspkit import render as rd
@@ -28,9 +29,9 @@ def result_file(tmp_path_factory):
     mesh = d / "bean2.off"
     write_off(str(mesh), *bean(2))
     out = d / "result.json"
-    cmd = [sys.executable, "-m", "graspkit", "run", str(mesh), "--levels", "2", "--top-faces", "60",
-           "--workers", "1", "--no-collision", "--json", str(out), "-q"]  # fmt: skip
-    subprocess.run(cmd, check=True, timeout=300)
+    proc = cli_in_process("run", str(mesh), "--levels", "2", "--top-faces", "60", "--workers", "1", "--no-collision",
+                          "--json", str(out), "-q")  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
     return out
 
 

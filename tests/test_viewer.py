@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import cli_in_process
 
 from graspkit import render as rd
 from graspkit import report
@@ -52,7 +53,7 @@ def under_xvfb(*cmd: str, timeout: float = 150) -> subprocess.CompletedProcess:
 def result_json(tmp_path_factory) -> Path:
     """The shipped bean, 2 coarsening steps, 2 restarts, no fingertip check, saved as JSON."""
     out = tmp_path_factory.mktemp("view") / "bean.json"
-    res = graspkit(
+    res = cli_in_process(
         "run",
         str(BEAN),
         "--levels",
