@@ -89,8 +89,9 @@ def all_blocks() -> list[Block]:
     return [b for page in pages() for b in blocks_of(page) if runnable(b)]
 
 
-def write_placeholders(directory: Path) -> None:
-    """The files the docs' examples name, made from graspkit's shipped bean."""
+def write_placeholders(directory: Path, page_text: str) -> None:
+    """The files the docs' examples name, made from graspkit's shipped bean; the saved result (a
+    search, seconds of work) only for a page that names `result.json`."""
     shutil.copytree(REPO / "meshes", directory / "meshes")
     vertices, faces = bean(3)
     with open(directory / "scan.ply", "w") as f:
@@ -108,9 +109,10 @@ def write_placeholders(directory: Path) -> None:
             f.writelines(f"  vertex {x!r} {y!r} {z!r}\n" for x, y, z in tri)
             f.write(" endloop\nendfacet\n")
         f.write("endsolid part\n")
-    graspkit.synthesize(directory / "meshes" / "bean.off", restarts=2, fingertip=False).to_json(
-        directory / "result.json"
-    )
+    if "result.json" in page_text:
+        graspkit.synthesize(directory / "meshes" / "bean.off", restarts=2, fingertip=False).to_json(
+            directory / "result.json"
+        )
 
 
 def env() -> dict[str, str]:
@@ -129,7 +131,7 @@ def page_dir(tmp_path_factory, request) -> Path:
     block: Block = request.node.callspec.params["block"]
     if block.page not in _DIRS:
         d = tmp_path_factory.mktemp(re.sub(r"\W", "_", block.page))
-        write_placeholders(d)
+        write_placeholders(d, (REPO / block.page).read_text(encoding="utf-8"))
         _DIRS[block.page] = d
     return _DIRS[block.page]
 
