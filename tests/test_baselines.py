@@ -110,7 +110,9 @@ def test_sample_cli_json_matches_run_shape(bean_file, tmp_path):
     assert g["quality"] == pytest.approx(float(q[0]), abs=1e-9)
     # --exhaustive computes every hull: same best grasp
     ex = tmp_path / "e.json"
-    cli_in_process("sample", str(bean_file), "-n", "300", "--batches", "2", "-r", "0.4", "--exhaustive", "--json", str(ex))
+    cli_in_process(
+        "sample", str(bean_file), "-n", "300", "--batches", "2", "-r", "0.4", "--exhaustive", "--json", str(ex)
+    )
     assert json.loads(ex.read_text())["grasp"]["faces"] == g["faces"]
 
 

@@ -95,8 +95,10 @@ def write_placeholders(directory: Path, page_text: str) -> None:
     shutil.copytree(REPO / "meshes", directory / "meshes")
     vertices, faces = bean(3)
     with open(directory / "scan.ply", "w") as f:
-        f.write(f"ply\nformat ascii 1.0\nelement vertex {len(vertices)}\nproperty float x\nproperty float y\n"
-                f"property float z\nelement face {len(faces)}\nproperty list uchar int vertex_indices\nend_header\n")
+        f.write(
+            f"ply\nformat ascii 1.0\nelement vertex {len(vertices)}\nproperty float x\nproperty float y\n"
+            f"property float z\nelement face {len(faces)}\nproperty list uchar int vertex_indices\nend_header\n"
+        )
         f.writelines(f"{x!r} {y!r} {z!r}\n" for x, y, z in vertices)
         f.writelines(f"3 {a} {b} {c}\n" for a, b, c in faces)
     with open(directory / "bunny.obj", "w") as f:
@@ -173,7 +175,9 @@ def test_code_block_runs(block: Block, page_dir: Path) -> None:
     for argv in commands(block):
         res = subprocess.run([sys.executable, "-m", "graspkit", *argv], cwd=page_dir, env=env(),
                              capture_output=True, text=True, timeout=900)  # fmt: skip
-        assert res.returncode == 0, f"{block.id}: `graspkit {shlex.join(argv)}` exited {res.returncode}:\n{res.stderr[-3000:]}"
+        assert res.returncode == 0, (
+            f"{block.id}: `graspkit {shlex.join(argv)}` exited {res.returncode}:\n{res.stderr[-3000:]}"
+        )
 
 
 def test_blocks_are_found_and_markers_read(tmp_path) -> None:

@@ -177,7 +177,8 @@ class _Physical(HullL1):
             return HullL1(1.0, self.edges)(points, normals, center)
         if self.kind == "ignores_centre":
             return super().__call__(points - center, normals, np.zeros(3)) * 0 + HullL1(self.mu, self.edges)(
-                points, normals, np.zeros(3))
+                points, normals, np.zeros(3)
+            )
         if self.kind == "negative":  # an L-inf-like score shifted below zero on force-closed grasps
             return super().__call__(points, normals, center) - 0.05
         if self.kind == "one_sided":  # credits grasps whose normals all point one way
@@ -241,7 +242,9 @@ def test_checks_with_nothing_to_test_are_skipped_not_passed():
         def __call__(self, points, normals, center):
             return HullL1()(points, normals, center)
 
-    assert testing.check_plugin("quality", NoMu)["quality:non_decreasing_in_mu"].startswith("skipped: the metric declares no mu")
+    assert testing.check_plugin("quality", NoMu)["quality:non_decreasing_in_mu"].startswith(
+        "skipped: the metric declares no mu"
+    )
 
 
 @testing.parametrize("quality", HullL1)
