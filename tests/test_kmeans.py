@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import itertools
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
+from conftest import cli_in_process
 
 from graspkit import hierarchy as hier
 from graspkit.errors import GraspkitError
@@ -108,10 +107,10 @@ def test_impossible_requests_are_user_errors(level):
 def test_cli_runs_from_every_kmeans_start_and_reports_each(tmp_path):
     mesh = tmp_path / "bean.off"
     write_off(str(mesh), *bean(2))
-    args = [sys.executable, "-m", "graspkit", "run", str(mesh), "--levels", "1", "--top-faces", "60"]
+    args = ["run", str(mesh), "--levels", "1", "--top-faces", "60"]
     args += ["--no-collision", "--workers", "1", "--init", "kmeans", "--opt", "clusters=4", "--opt", "samples=8"]
     args += ["--seed", "3", "--json", str(tmp_path / "r.json")]
-    out = subprocess.run(args, capture_output=True, text=True, timeout=120)
+    out = cli_in_process(*args)
     assert out.returncode == 0, out.stderr
     doc = json.loads((tmp_path / "r.json").read_text())
     assert len(doc["runs"]) == 4  # C(4, 3) combinations of 4 clusters
