@@ -38,12 +38,13 @@ def cli_in_process(*args: str) -> subprocess.CompletedProcess:
     """`graspkit ARGS` run by typer's test runner in this process: its exit code, stdout and stderr.
     For tests of what a command computes or writes, not of the process (start-up, signals, the
     one-line error formatting of `graspkit.cli.main`), which saves the interpreter's start-up and
-    numba's cache loads per call."""
+    numba's cache loads per call. An exception the command does not turn into an exit code
+    propagates, with its traceback, as a failure of the calling test."""
     from typer.testing import CliRunner
 
     from graspkit.cli import app
 
-    res = CliRunner().invoke(app, list(args))
+    res = CliRunner().invoke(app, list(args), catch_exceptions=False)
     return subprocess.CompletedProcess(["graspkit", *args], res.exit_code, res.stdout, res.stderr)
 
 
