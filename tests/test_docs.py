@@ -10,6 +10,7 @@ are in the fast suite; the docs pages' are marked slow (they run experiments' wo
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import shlex
@@ -88,13 +89,16 @@ def all_blocks() -> list[Block]:
     return [b for page in pages() for b in blocks_of(page) if runnable(b)]
 
 
-def write_placeholders(directory: Path) -> None:
-    """The files the docs' examples name, made from graspkit's shipped bean."""
+def write_placeholders(directory: Path, page_text: str) -> None:
+    """The files the docs' examples name, made from graspkit's shipped bean; the saved result (a
+    search, seconds of work) only for a page that names `result.json`."""
     shutil.copytree(REPO / "meshes", directory / "meshes")
     vertices, faces = bean(3)
     with open(directory / "scan.ply", "w") as f:
-        f.write(f"ply\nformat ascii 1.0\nelement vertex {len(vertices)}\nproperty float x\nproperty float y\n"
-                f"property float z\nelement face {len(faces)}\nproperty list uchar int vertex_indices\nend_header\n")
+        f.write(
+            f"ply\nformat ascii 1.0\nelement vertex {len(vertices)}\nproperty float x\nproperty float y\n"
+            f"property float z\nelement face {len(faces)}\nproperty list uchar int vertex_indices\nend_header\n"
+        )
         f.writelines(f"{x!r} {y!r} {z!r}\n" for x, y, z in vertices)
         f.writelines(f"3 {a} {b} {c}\n" for a, b, c in faces)
     with open(directory / "bunny.obj", "w") as f:
@@ -107,9 +111,10 @@ def write_placeholders(directory: Path) -> None:
             f.writelines(f"  vertex {x!r} {y!r} {z!r}\n" for x, y, z in tri)
             f.write(" endloop\nendfacet\n")
         f.write("endsolid part\n")
-    graspkit.synthesize(directory / "meshes" / "bean.off", restarts=2, fingertip=False).to_json(
-        directory / "result.json"
-    )
+    if "result.json" in page_text:
+        graspkit.synthesize(directory / "meshes" / "bean.off", restarts=2, fingertip=False).to_json(
+            directory / "result.json"
+        )
 
 
 def env() -> dict[str, str]:
@@ -128,9 +133,24 @@ def page_dir(tmp_path_factory, request) -> Path:
     block: Block = request.node.callspec.params["block"]
     if block.page not in _DIRS:
         d = tmp_path_factory.mktemp(re.sub(r"\W", "_", block.page))
-        write_placeholders(d)
+        write_placeholders(d, (REPO / block.page).read_text(encoding="utf-8"))
         _DIRS[block.page] = d
     return _DIRS[block.page]
+
+
+def readme_api_result(directory: Path) -> None:
+    """What the README's Python API example says it writes: `bean.json`, a graspkit.result/1
+    document with one run per restart (`restarts=4`) whose best grasp is force-closed, with its
+    three contacts in the mesh file's coordinates."""
+    doc = json.loads((directory / "bean.json").read_text())
+    assert doc["schema"] == "graspkit.result/1" and len(doc["runs"]) == 4
+    best = graspkit.Result.from_json(directory / "bean.json").grasp
+    assert best.force_closed and best.points_input.shape == (3, 3)
+
+
+#: a line of a README block -> the check of what that block wrote, run right after the block (a
+#: later block may replace the file); the block runs once, here, as a script a user starts
+WRITES = {'result.to_json("bean.json")': readme_api_result}
 
 
 def _param(b: Block):
@@ -148,11 +168,16 @@ def test_code_block_runs(block: Block, page_dir: Path) -> None:
         res = subprocess.run([sys.executable, script.name], cwd=page_dir, env=env(), capture_output=True,
                              text=True, timeout=900)  # fmt: skip
         assert res.returncode == 0, f"{block.id}: the python block failed:\n{res.stdout[-2000:]}{res.stderr[-3000:]}"
+        for line, check in WRITES.items():
+            if block.page == "README.md" and line in block.code:
+                check(page_dir)
         return
     for argv in commands(block):
         res = subprocess.run([sys.executable, "-m", "graspkit", *argv], cwd=page_dir, env=env(),
                              capture_output=True, text=True, timeout=900)  # fmt: skip
-        assert res.returncode == 0, f"{block.id}: `graspkit {shlex.join(argv)}` exited {res.returncode}:\n{res.stderr[-3000:]}"
+        assert res.returncode == 0, (
+            f"{block.id}: `graspkit {shlex.join(argv)}` exited {res.returncode}:\n{res.stderr[-3000:]}"
+        )
 
 
 def test_blocks_are_found_and_markers_read(tmp_path) -> None:
@@ -171,6 +196,11 @@ def test_the_readme_has_runnable_blocks_and_its_test_command_excludes_slow_tests
     readme = [b for b in all_blocks() if b.page == "README.md"]
     assert any(b.lang == "python" and not b.skip for b in readme)
     text = (REPO / "README.md").read_text()
+    api = text.split("## Python API\n", 1)[1].split("\n## ", 1)[0]
+    api_blocks = [b for b in readme if b.lang == "python" and not b.skip and b.code in api]
+    assert len(api_blocks) >= 2
+    for line in WRITES:  # every check of what a block writes has its one block, in the Python API section
+        assert sum(line in b.code for b in readme) == 1 and any(line in b.code for b in api_blocks), line
     assert '-m "not slow"' in text, "the README's test command should leave out the slow tests"
 
 

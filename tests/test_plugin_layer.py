@@ -177,7 +177,8 @@ class _Physical(HullL1):
             return HullL1(1.0, self.edges)(points, normals, center)
         if self.kind == "ignores_centre":
             return super().__call__(points - center, normals, np.zeros(3)) * 0 + HullL1(self.mu, self.edges)(
-                points, normals, np.zeros(3))
+                points, normals, np.zeros(3)
+            )
         if self.kind == "negative":  # an L-inf-like score shifted below zero on force-closed grasps
             return super().__call__(points, normals, center) - 0.05
         if self.kind == "one_sided":  # credits grasps whose normals all point one way
@@ -196,17 +197,24 @@ def _factory(kind: str):
     return Broken
 
 
+@pytest.fixture(scope="module")
+def unbroken_report() -> dict[str, str]:
+    """The conformance report of `_Physical` with nothing broken, computed once for the module:
+    every case below compares against the same deterministic run of every check."""
+    return testing.check_plugin("quality", _factory(""))
+
+
 @pytest.mark.parametrize(
     "kind, check",
     [("ignores_mu", "quality:non_decreasing_in_mu"), ("falls_with_mu", "quality:non_decreasing_in_mu"),
      ("ignores_centre", "quality:depends_on_centre"), ("negative", "quality:force_closed_non_negative"),
      ("one_sided", "quality:half_space_not_force_closed")],
 )  # fmt: skip
-def test_physically_wrong_metrics_fail_the_named_property(kind, check):
+def test_physically_wrong_metrics_fail_the_named_property(kind, check, unbroken_report):
     with pytest.raises(testing.PluginCheckError) as err:
         testing.check_plugin("quality", _factory(kind))
     assert check in str(err.value), str(err.value)
-    assert testing.check_plugin("quality", _factory("")) is not None  # the unbroken metric passes all
+    assert unbroken_report is not None  # the unbroken metric passes all (check_plugin raised nothing)
 
 
 def test_a_metric_ignoring_the_centre_is_not_translation_invariant_either():
@@ -234,7 +242,9 @@ def test_checks_with_nothing_to_test_are_skipped_not_passed():
         def __call__(self, points, normals, center):
             return HullL1()(points, normals, center)
 
-    assert testing.check_plugin("quality", NoMu)["quality:non_decreasing_in_mu"].startswith("skipped: the metric declares no mu")
+    assert testing.check_plugin("quality", NoMu)["quality:non_decreasing_in_mu"].startswith(
+        "skipped: the metric declares no mu"
+    )
 
 
 @testing.parametrize("quality", HullL1)
