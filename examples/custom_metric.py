@@ -3,8 +3,8 @@
 `EndL1` is graspkit's L1 quality weighted towards contacts near one end of the object, the +x end
 of the bean's long axis seen from its centre of mass (a toy preference, e.g. for grasping a tool
 by its handle; measured from the centre, so moving the object moves the preference with it). It delegates to `graspkit.quality.L1` and keeps the fast path:
-`for_level` returns an evaluator whose bounds stay upper bounds (weights are <= 1 and Q >= 0), so
-the search still prunes. The conformance checks of `graspkit.testing` run first.
+`for_level` returns an evaluator whose bounds stay upper bounds (L1's bound times the contacts'
+mean weight, which is positive), so the search still prunes. The conformance checks of `graspkit.testing` run first.
 
     python examples/custom_metric.py [OUT_DIR]     # writes OUT_DIR/end_l1.json
 """
@@ -48,7 +48,7 @@ class EndL1:
 
 
 class EndL1Level:
-    """Q of (B, m) face grasps of one level, and upper bounds on it (L1's bounds: weights <= 1, Q >= 0)."""
+    """Q of (B, m) face grasps of one level, and upper bounds on it (L1's bounds times the same positive weights)."""
 
     def __init__(self, base, face_weight: np.ndarray) -> None:
         self.base = base
@@ -58,7 +58,7 @@ class EndL1Level:
         return self.base.evaluate(faces) * self.face_weight[faces].mean(axis=1)
 
     def bound(self, faces: np.ndarray, anchor: np.ndarray) -> np.ndarray:
-        return self.base.bound(faces, anchor)
+        return self.base.bound(faces, anchor) * self.face_weight[faces].mean(axis=1)
 
 
 def main(out: Path) -> None:
