@@ -112,7 +112,9 @@ def cold(codes: dict[str, str], mesh: str, repeats: int) -> dict[str, dict[str, 
     out: dict[str, dict[str, dict]] = {label: {} for label in codes}
     for _ in range(repeats):
         with ThreadPoolExecutor(len(codes)) as pool:
-            runs = dict(zip(codes, pool.map(lambda code: child(code, fresh(), mesh, "all"), codes.values()), strict=True))
+            runs = dict(
+                zip(codes, pool.map(lambda code: child(code, fresh(), mesh, "all"), codes.values()), strict=True)
+            )
         for label, allk in runs.items():
             got = {"compile all": {"wall": allk["compile_wall"], "cpu": allk["compile_cpu"]},
                    "first run": {"wall": allk["first"]["wall"], "cpu": allk["first"]["cpu"]},

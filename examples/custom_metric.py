@@ -68,8 +68,10 @@ def main(out: Path) -> None:
     preferred = graspkit.synthesize(MESH, quality=EndL1(), fingertip=False)
     for label, result in (("l1", plain), ("end-l1", preferred)):
         g = result.grasp
-        print(f"{label:9s} faces {g.faces.tolist()}  objective {g.objective:.4f}  "
-              f"mean contact x {g.points[:, 0].mean():+.3f}")
+        print(
+            f"{label:9s} faces {g.faces.tolist()}  objective {g.objective:.4f}  "
+            f"mean contact x {g.points[:, 0].mean():+.3f}"
+        )
     preferred.to_json(out / "end_l1.json")
     print(f"wrote {out / 'end_l1.json'} (params.quality = {preferred.params['quality']!r})")
 

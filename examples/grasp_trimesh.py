@@ -23,8 +23,10 @@ def main(out: Path) -> None:
     capsule = trimesh.creation.capsule(height=0.10, radius=0.02, count=[24, 24])
     result = graspkit.synthesize(capsule, name="capsule", contacts=3, reach=0.5, restarts=2)
     g = result.grasp
-    print(f"{len(capsule.faces)} faces; best of {len(result.runs)} runs: Q {g.quality:.4f}, "
-          f"force-closed {g.force_closed}, reachable {g.reachable}")
+    print(
+        f"{len(capsule.faces)} faces; best of {len(result.runs)} runs: Q {g.quality:.4f}, "
+        f"force-closed {g.force_closed}, reachable {g.reachable}"
+    )
     print("contact points (m):")
     print(np.array2string(g.points_input, precision=4, suppress_small=True))
     # `faces` index the capsule's own triangles, and each contact is its face's centroid

@@ -31,5 +31,7 @@ def main(out: Path, result_file: Path | None) -> None:
 
 
 if __name__ == "__main__":
-    main(Path(sys.argv[1]) if len(sys.argv) > 1 else Path("examples-out"),
-         Path(sys.argv[2]) if len(sys.argv) > 2 else None)
+    main(
+        Path(sys.argv[1]) if len(sys.argv) > 1 else Path("examples-out"),
+        Path(sys.argv[2]) if len(sys.argv) > 2 else None,
+    )

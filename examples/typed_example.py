@@ -1,6 +1,6 @@
 """A typed use of graspkit, checked by ``mypy --strict`` (tests/test_package.py).
 
-    python examples/typed_example.py        # the packaged bean, a few seconds
+python examples/typed_example.py        # the packaged bean, a few seconds
 """
 
 from __future__ import annotations

@@ -383,7 +383,9 @@ def prepare(source: Any, settings: Settings, log: Log | None = None, name: str |
         path, model, hierarchy, loading = mesh_and_hierarchy(source, settings, name, on_mesh=early, log=log)
         check_work(path, hierarchy, settings.contacts, settings.neighborhood, log)
         if log is not None and settings.fingertip and len(model.faces) >= LARGE_MESH and loading.get("cache") != "hit":
-            log(f"graspkit: {path}: checking the fingertip model at {len(model.faces)} faces (python-fcl; cached after)...")
+            log(
+                f"graspkit: {path}: checking the fingertip model at {len(model.faces)} faces (python-fcl; cached after)..."
+            )
         feas = fingertip_masks(path, model, hierarchy, settings, loading.get("key"), early)
     finally:
         if early is not None:
@@ -484,7 +486,9 @@ def _workers(asked: int, runs: int, log: Log | None) -> int:
     if asked and asked <= n:
         return asked
     if asked and log is not None:
-        log(f"graspkit: note: --workers {asked} capped at {n} (one per core and per run; more processes only add memory)")
+        log(
+            f"graspkit: note: --workers {asked} capped at {n} (one per core and per run; more processes only add memory)"
+        )
     return n
 
 

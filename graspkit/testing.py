@@ -369,7 +369,9 @@ def _force_closed_sample(mu: float = DEFAULTS.mu) -> tuple[np.ndarray, np.ndarra
     pts, nrm = level.midpoints[grasps], level.normals[grasps]
     p3, n3, _ = analytic_grasps()
     pts, nrm = np.concatenate([p3, pts]), np.concatenate([n3, nrm])
-    ref = np.array([float(np.ravel(l1_quality(pts[i], nrm[i], np.zeros(3), mu, DEFAULTS.cone_edges))[0]) for i in range(len(pts))])
+    ref = np.array(
+        [float(np.ravel(l1_quality(pts[i], nrm[i], np.zeros(3), mu, DEFAULTS.cone_edges))[0]) for i in range(len(pts))]
+    )
     keep = ref > 1e-6
     return pts[keep], nrm[keep]
 
@@ -394,7 +396,9 @@ def _q_half_space_zero(q: Any, force_closure: bool = True) -> None:
     pts = np.stack([np.sin(tilt) * np.cos(ang), np.sin(tilt) * np.sin(ang), np.cos(tilt)], axis=2)
     mu = float(getattr(q, "mu", 1.0))
     if np.degrees(np.arctan(mu)) + 12.0 >= 90.0:
-        _skip(f"mu {mu}: friction cones this wide reach past the half-space, so no grasp near one pole is known unclosed")
+        _skip(
+            f"mu {mu}: friction cones this wide reach past the half-space, so no grasp near one pole is known unclosed"
+        )
     values = _values(np.asarray(q(pts, -pts, np.zeros(3))), len(pts), "quality on one-sided grasps")
     bad = values > FORCE_CLOSURE_TOL
     _require(not bad.any(), f"grasps with every normal in one half-space score {values[bad][:3]}, expected <= 0")
@@ -422,7 +426,9 @@ def _q_mu_monotone(q: Any, force_closure: bool = True) -> None:
         bad = hi < lo - 1e-9 * np.maximum(1.0, np.abs(lo))
         _require(not bad.any(), f"Q falls when mu rises from {a} to {b}: {lo[bad][:3]} -> {hi[bad][:3]}")
     if force_closure:  # wider cones close more grasps: a force-closure metric must see it somewhere
-        _require(np.any(rows[2] > rows[0] + 1e-6), "Q is the same at mu 0.25 and 1 on every grasp: the metric ignores mu")
+        _require(
+            np.any(rows[2] > rows[0] + 1e-6), "Q is the same at mu 0.25 and 1 on every grasp: the metric ignores mu"
+        )
 
 
 def _q_translation_invariant(q: Any) -> None:
@@ -431,7 +437,10 @@ def _q_translation_invariant(q: Any) -> None:
     shift = np.array([0.7, -1.3, 2.1])
     a = np.asarray(q(pts, nrm, center))
     b = _values(np.asarray(q(pts + shift, nrm, center + shift)), len(pts), "quality on moved grasps")
-    _require(np.allclose(a, b, atol=1e-7, rtol=1e-6), f"Q changes when the grasp and the centre move together: {a[:3]} -> {b[:3]}")
+    _require(
+        np.allclose(a, b, atol=1e-7, rtol=1e-6),
+        f"Q changes when the grasp and the centre move together: {a[:3]} -> {b[:3]}",
+    )
 
 
 def _q_depends_on_centre(q: Any) -> None:
@@ -439,7 +448,9 @@ def _q_depends_on_centre(q: Any) -> None:
     pts, nrm = _force_closed_sample(float(getattr(q, "mu", 1.0)))
     a = np.asarray(q(pts, nrm, np.zeros(3)))
     b = _values(np.asarray(q(pts, nrm, np.array([0.35, -0.25, 0.15]))), len(pts), "quality about another centre")
-    _require(np.any(np.abs(a - b) > 1e-6), "Q is the same for every grasp when only the centre moves: the centre is ignored")
+    _require(
+        np.any(np.abs(a - b) > 1e-6), "Q is the same for every grasp when only the centre moves: the centre is ignored"
+    )
 
 
 # --------------------------------------------------------------------------- reachability

@@ -258,7 +258,12 @@ def render() -> str:
     for name in names:
         obj = getattr(graspkit, name)
         if isinstance(obj, str):
-            lines += [f"## `graspkit.{name}`", "", f"*str*: the installed version, `{obj!r}` when this page was made.", ""]
+            lines += [
+                f"## `graspkit.{name}`",
+                "",
+                f"*str*: the installed version, `{obj!r}` when this page was made.",
+                "",
+            ]
         elif inspect.isclass(obj):
             lines += describe_class(name, obj)
         elif callable(obj):

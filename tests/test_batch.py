@@ -320,7 +320,11 @@ def test_manifest_errors_name_file_and_line(tmp_path):
     cases = {
         "unknown.csv": ("path,reach,colour\na.off,0.5,red\n", "unknown.csv:2", "colour"),
         "value.csv": ("path,contacts\na.off,three\n", "value.csv:2", "contacts"),
-        "range.jsonl": ('{"path": "a.off"}\n\n{"path": "a.off", "contacts": 1}\n', "range.jsonl:3", "contacts: must be"),
+        "range.jsonl": (
+            '{"path": "a.off"}\n\n{"path": "a.off", "contacts": 1}\n',
+            "range.jsonl:3",
+            "contacts: must be",
+        ),
         "nopath.jsonl": ('{"reach": 0.3}\n', "nopath.jsonl:1", "no 'path'"),
         "json.jsonl": ("{not json\n", "json.jsonl:1", "not valid JSON"),
         "workers.csv": ("path,workers\na.off,4\n", "workers.csv:2", "workers"),

@@ -124,5 +124,3 @@ def test_shared_meshes_give_force_closed_reachable_grasps(shared_mesh, tmp_path)
                 np.array(g["points"])[None], np.array(g["normals"])[None], np.array(doc["mesh"]["center_of_mass"])
             )
             assert g["quality"] == pytest.approx(q[0], abs=1e-9)
-
-

@@ -125,8 +125,11 @@ def test_a_missing_mesh_is_a_file_not_found_error(tmp_path):
 
 @pytest.mark.parametrize(
     "exc",
-    [GraspkitError("--mu", "must be >= 0"), MeshNotFound("a.off"),
-     MissingExtra("graspkit batch", "needs the batch extra: pip install 'graspkit[batch]'")],  # fmt: skip
+    [
+        GraspkitError("--mu", "must be >= 0"),
+        MeshNotFound("a.off"),
+        MissingExtra("graspkit batch", "needs the batch extra: pip install 'graspkit[batch]'"),
+    ],  # fmt: skip
 )
 def test_errors_pickle_whole(exc):
     back = pickle.loads(pickle.dumps(exc))
@@ -165,7 +168,10 @@ def test_every_optional_import_goes_through_require():
         if path.name == "extras.py":
             continue
         tree = ast.parse(path.read_text(), str(path))
-        scopes: list[ast.AST] = [tree, *(n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef | ast.AsyncFunctionDef))]
+        scopes: list[ast.AST] = [
+            tree,
+            *(n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef | ast.AsyncFunctionDef)),
+        ]
         for scope in scopes:
             body = list(ast.iter_child_nodes(scope)) if scope is tree else list(ast.walk(scope))
             first_require = min((n.lineno for n in body if _is_require(n)), default=None)

@@ -571,7 +571,9 @@ SHARED = ["bunny.off", "cow.off", "dinopet.off", "genustwo.off", "holyplate.off"
 
 
 @pytest.mark.shared
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n == "stanford-bunny.obj" else n for n in SHARED])
+@pytest.mark.parametrize(
+    "name", [pytest.param(n, marks=pytest.mark.slow) if n == "stanford-bunny.obj" else n for n in SHARED]
+)
 def test_shared_meshes_read_as_open3d_reads_them(shared_mesh, name):
     """Same triangles; Open3D read text in single precision and renumbered OBJ vertices by first use."""
     import open3d as o3d

@@ -53,7 +53,9 @@ def test_each_long_stage_of_a_large_mesh_is_announced_before_it_starts(tmp_path,
     said: list[str] = []
     graspkit.synthesize(str(path), levels=2, fingertip=True, cache=False, log=said.append)
     reading = [i for i, line in enumerate(said) if "reading" in line and "MiB" in line]
-    building = [i for i, line in enumerate(said) if "1280 faces read and cleaned" in line and "building the hierarchy" in line]
+    building = [
+        i for i, line in enumerate(said) if "1280 faces read and cleaned" in line and "building the hierarchy" in line
+    ]
     fingertip = [i for i, line in enumerate(said) if "checking the fingertip model at 1280 faces" in line]
     planned = [i for i, line in enumerate(said) if "faces per level" in line]
     assert len(reading) == len(building) == len(fingertip) == len(planned) == 1, said

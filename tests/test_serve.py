@@ -411,9 +411,15 @@ def test_certify_answers_the_librarys_certificate(client, http):
     local = graspkit.certify((v, f), gap=0.0, **opts)
     a, b = served.doc["certificate"], local.doc["certificate"]
     assert a["proven_optimal"] and a["exhausted"] and a["gap"] == 0.0  # small enough to close exactly
-    assert a["best"] == pytest.approx(b["best"], abs=1e-12) and a["upper_bound"] == pytest.approx(b["upper_bound"], abs=1e-12)
+    assert a["best"] == pytest.approx(b["best"], abs=1e-12) and a["upper_bound"] == pytest.approx(
+        b["upper_bound"], abs=1e-12
+    )
     assert list(served.grasp.faces) == list(local.grasp.faces)
-    bad = http.post("/v1/certify", json={"mesh": {"vertices": v.tolist(), "faces": f.tolist()}, "certify": {"gap": 1.5}})
+    bad = http.post(
+        "/v1/certify", json={"mesh": {"vertices": v.tolist(), "faces": f.tolist()}, "certify": {"gap": 1.5}}
+    )
     assert bad.status_code == 422 and bad.json()["source"] == "certify.gap"
-    bad = http.post("/v1/certify", json={"mesh": {"vertices": v.tolist(), "faces": f.tolist()}, "certify": {"budget": 1}})
+    bad = http.post(
+        "/v1/certify", json={"mesh": {"vertices": v.tolist(), "faces": f.tolist()}, "certify": {"budget": 1}}
+    )
     assert bad.status_code == 422 and bad.json()["source"] == "certify.budget"

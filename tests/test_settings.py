@@ -251,7 +251,6 @@ def test_cli_errors_name_the_flag(sphere_file, tmp_path):
     assert not (tmp_path / "b").exists()
 
 
-
 def test_strategy_and_command_errors_name_the_keyword_in_python_and_the_flag_on_the_command_line(sphere_file, tmp_path):
     """Registry, certify and close errors: ``quality: ...`` from Python, ``--quality: ...`` from the CLI."""
     from graspkit.certification import certify
@@ -297,6 +296,7 @@ def test_strategy_and_command_errors_name_the_keyword_in_python_and_the_flag_on_
         assert res.exit_code == 2, (args, res.output)
         assert res.output.startswith(f"graspkit: error: {message}"), (args, res.output)
         assert len(res.output.strip().splitlines()) == 1 and not out.exists(), (args, res.output)
+
 
 def test_a_new_command_reuses_the_settings_options():
     """How a new command (`graspkit warm`, `certify`) takes every `run` option but the workers."""
@@ -374,7 +374,11 @@ def _restated_defaults(tree: ast.AST) -> list[tuple[int, str]]:
             pairs = [*zip(positional[len(positional) - len(a.defaults) :], a.defaults, strict=True),
                      *zip(a.kwonlyargs, a.kw_defaults, strict=True)]  # fmt: skip
             found += [(d.lineno, f"{p.arg}={d.value!r}") for p, d in pairs if restated(p.arg, d)]
-        elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and restated(node.target.id, node.value):
+        elif (
+            isinstance(node, ast.AnnAssign)
+            and isinstance(node.target, ast.Name)
+            and restated(node.target.id, node.value)
+        ):
             found.append((node.lineno, f"{node.target.id} = {node.value.value!r}"))  # type: ignore[union-attr]
         elif isinstance(node, ast.Call) and getattr(node.func, "id", getattr(node.func, "attr", None)) == "Option":
             args = [*node.args, *(k.value for k in node.keywords if k.arg in ("name", "default"))]
@@ -391,7 +395,7 @@ def _restated_defaults(tree: ast.AST) -> list[tuple[int, str]]:
 
 def test_the_literal_check_finds_restated_defaults():
     """The check below, on code written the way graspkit's was before the declarations."""
-    old = '''
+    old = """
 def l1_quality(points, normals, center, mu: float = 1.0, edges: int = 8): ...
 class Strategies:
     reach: float = 0.5
@@ -400,14 +404,14 @@ class Strategies:
 OPTIONS = (Option("mu", float, 1.0, "friction"),)
 feasible = q > 1e-7
 def build(mesh, steps: int = 4, top_faces: int = 100, min_faces: int = 8): ...
-'''
-    new = '''
+"""
+    new = """
 def l1_quality(points, normals, center, mu: float = DEFAULTS.mu, edges: int = DEFAULTS.cone_edges): ...
 class Part:
     alpha: float = 1.0  # an opacity, not the penalty factor
 def ring(adjacency, faces, eta: int = 1, steps: int = 2): ...
 feasible = q > FORCE_CLOSURE_TOL
-'''
+"""
     assert sorted(_restated_defaults(ast.parse(old))) == [
         (2, "edges=8"), (2, "mu=1.0"), (4, "reach = 0.5"), (5, "alpha = 4.0"), (6, "kicks = 6"),
         (7, "Option('mu', ..., 1.0)"), (8, "q > 1e-07"), (9, "steps=4"), (9, "top_faces=100"),
@@ -447,7 +451,12 @@ def test_public_defaults_are_the_declared_ones():
 def test_l1_takes_its_ranges_from_the_declaration():
     from graspkit.quality import L1
 
-    for mu, edges in ((-0.1, 8), (math.nan, 8), (1.0, SPECS["cone_edges"].low - 1), (1.0, SPECS["cone_edges"].high + 1)):
+    for mu, edges in (
+        (-0.1, 8),
+        (math.nan, 8),
+        (1.0, SPECS["cone_edges"].low - 1),
+        (1.0, SPECS["cone_edges"].high + 1),
+    ):
         with pytest.raises(ValueError, match="^mu must be a finite number in|^edges must be an integer in"):
             L1(mu, int(edges))
     assert L1(0.0, int(SPECS["cone_edges"].high)).edges == SPECS["cone_edges"].high

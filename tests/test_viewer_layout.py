@@ -22,7 +22,10 @@ import pytest
 REPO = Path(__file__).resolve().parent.parent
 BEAN = REPO / "meshes" / "bean.off"
 XVFB = shutil.which("xvfb-run")
-pytestmark = [pytest.mark.slow, pytest.mark.skipif(XVFB is None, reason="xvfb-run is not installed (apt-get install xvfb)")]
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif(XVFB is None, reason="xvfb-run is not installed (apt-get install xvfb)"),
+]
 
 DRIVER = textwrap.dedent(
     """
@@ -95,7 +98,9 @@ def test_panel_text_is_laid_out_at_first_show_without_overlaps(target, result_js
     assert {"q", "r", "force_closed", "reachable", "faces"} <= set(shown), texts
     for key in shown:
         w, h = wanted[key]
-        assert frames[key][2] >= w, f"label {key!r} ({texts[key]!r}) is {frames[key][2]} px wide but needs {w}: it wraps"
+        assert frames[key][2] >= w, (
+            f"label {key!r} ({texts[key]!r}) is {frames[key][2]} px wide but needs {w}: it wraps"
+        )
         assert frames[key][3] >= h, f"label {key!r} is {frames[key][3]} px high but needs {h}"
     for i, a in enumerate(shown):
         for b in shown[i + 1 :]:

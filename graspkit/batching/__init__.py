@@ -158,7 +158,7 @@ def _check_main_guard() -> None:
     if multiprocessing.parent_process() is not None and getattr(main, "__name__", "") == "__mp_main__":
         raise GraspkitError(
             getattr(main, "__file__", None) or "graspkit.batch",
-            'graspkit.batch was called while a Dask worker imported this script; put the call under '
+            "graspkit.batch was called while a Dask worker imported this script; put the call under "
             '`if __name__ == "__main__":` (worker processes import the script again)',
         )
 
@@ -212,4 +212,3 @@ def table(rows: list[dict[str, Any]], slowest: int = 5) -> str:
 
 
 __all__ = ["batch", "table"]
-

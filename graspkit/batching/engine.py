@@ -79,7 +79,8 @@ def connect(client: Any = None, scheduler: str | None = None, workers: int = 0, 
             if script is None or "failed to start" not in str(exc):
                 raise
             raise GraspkitError(
-                script, "Dask's worker processes failed to start; a script that calls graspkit.batch must do so "
+                script,
+                "Dask's worker processes failed to start; a script that calls graspkit.batch must do so "
                 'under `if __name__ == "__main__":` (each worker imports the script again)',
             ) from None
         try:

@@ -113,7 +113,9 @@ def read_manifest(path: str, base: Settings) -> list[Job]:
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise GraspkitError(path, f"cannot read the manifest: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+        raise GraspkitError(
+            path, f"cannot read the manifest: not UTF-8 text ({exc.reason} at byte {exc.start})"
+        ) from None
     folder = os.path.dirname(os.path.abspath(path))
     rows = _csv_rows(path, text) if path.lower().endswith(CSV_SUFFIXES) else _jsonl_rows(path, text)
     jobs = []
@@ -177,7 +179,9 @@ def _jsonl_rows(path: str, text: str) -> list[tuple[int, dict[str, Any]]]:
             raise GraspkitError(f"{path}:{line}", "each line must be a JSON object with 'path'")
         for k, v in obj.items():
             if not isinstance(v, str | int | float | bool) and v is not None:
-                raise GraspkitError(f"{path}:{line}", f"{k}: a value must be a string, number or boolean, got {type(v).__name__}")
+                raise GraspkitError(
+                    f"{path}:{line}", f"{k}: a value must be a string, number or boolean, got {type(v).__name__}"
+                )
         out.append((line, {_key(k): v for k, v in obj.items()}))
     return out
 

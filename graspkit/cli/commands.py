@@ -319,9 +319,13 @@ def experiment(
     top_faces: int = typer.Option(
         DEFAULTS.top_faces, "--top-faces", min=SPECS["top_faces"].low, help="Faces o wanted at the top level."
     ),
-    samples: int = typer.Option(STUDY_DEFAULTS.samples, "--samples", min=1, help="`sampling`: reachable grasps per batch."),
+    samples: int = typer.Option(
+        STUDY_DEFAULTS.samples, "--samples", min=1, help="`sampling`: reachable grasps per batch."
+    ),
     contacts: str | None = typer.Option(None, "--contacts", help="`contacts`: comma list of m (default 3,4,5)."),
-    restarts: int = typer.Option(STUDY_DEFAULTS.restarts, "--restarts", min=1, help="`best-known`: restarts of its many-restart method."),
+    restarts: int = typer.Option(
+        STUDY_DEFAULTS.restarts, "--restarts", min=1, help="`best-known`: restarts of its many-restart method."
+    ),
     workers: int = typer.Option(0, "--workers", min=0, help="Processes (0: one per core)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
 ) -> None:

@@ -24,8 +24,12 @@ MeshRoot = Annotated[
 TokenFile = Annotated[
     Path | None, typer.Option("--token-file", help="File holding the bearer token every /v1 request must send.")
 ]
-MaxUpload = Annotated[float, typer.Option("--max-upload-mb", min=0.001, help="Largest request body (upload, arrays), MB.")]
-CacheMb = Annotated[float, typer.Option("--cache-mb", min=0, help="Memory for prepared meshes, MB, shared by the workers.")]
+MaxUpload = Annotated[
+    float, typer.Option("--max-upload-mb", min=0.001, help="Largest request body (upload, arrays), MB.")
+]
+CacheMb = Annotated[
+    float, typer.Option("--cache-mb", min=0, help="Memory for prepared meshes, MB, shared by the workers.")
+]
 Grace = Annotated[
     float, typer.Option("--grace", min=0, help="Seconds a search running at SIGTERM may take to finish (then 503).")
 ]
@@ -80,7 +84,9 @@ def serve_command(
         from graspkit.serve.pool import Pool
 
         if not loopback(host) and token_file is None:
-            raise GraspkitError("--host", f"{host} is not a loopback address: give --token-file so requests need a token")
+            raise GraspkitError(
+                "--host", f"{host} is not a loopback address: give --token-file so requests need a token"
+            )
         token = None if token_file is None else read_token(token_file)
         roots = []
         for root in mesh_root or ():

@@ -96,9 +96,7 @@ class Entry:
             )
         self._check()
         if self._problem:
-            raise GraspkitError(
-                keyword(self.group), f"{self.group} {self.name!r} from {self.source}: {self._problem}"
-            )
+            raise GraspkitError(keyword(self.group), f"{self.group} {self.name!r} from {self.source}: {self._problem}")
         return self._factory
 
     @property

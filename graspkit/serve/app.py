@@ -68,7 +68,9 @@ def error_response(code: int, source: str, problem: str) -> "Response":
     """The JSON answer of an error: the one line, and its source and problem apart."""
     responses = extras.require("fastapi.responses", "serve", "graspkit serve")
     headers = {"WWW-Authenticate": "Bearer"} if code == 401 else None
-    return responses.JSONResponse({"error": f"{source}: {problem}", "source": source, "problem": problem}, code, headers)
+    return responses.JSONResponse(
+        {"error": f"{source}: {problem}", "source": source, "problem": problem}, code, headers
+    )
 
 
 # --------------------------------------------------------------------------- checks (pure)
@@ -134,7 +136,9 @@ def request_settings(given: Any) -> dict[str, Any]:
         raise HTTPProblem(422, "settings", f"must be an object of Settings fields, got {type(given).__name__}")
     for name in SERVICE_SETTINGS:
         if name in given:
-            raise HTTPProblem(422, name, "set by the service (graspkit serve --workers): each search runs in one worker")
+            raise HTTPProblem(
+                422, name, "set by the service (graspkit serve --workers): each search runs in one worker"
+            )
     from graspkit import api
 
     try:
@@ -273,7 +277,9 @@ async def parse_task(service: Service, request: "Request", kind: str = "grasps")
     options = certify_options(data.get("certify")) if kind == "certify" else {}
     mesh = data.get("mesh")
     if not isinstance(mesh, dict) or not ({"path"} == set(mesh) or {"vertices", "faces"} <= set(mesh)):
-        raise HTTPProblem(422, "mesh", 'must be {"path": ...} or {"vertices": [[x, y, z], ...], "faces": [[i, j, k], ...]}')
+        raise HTTPProblem(
+            422, "mesh", 'must be {"path": ...} or {"vertices": [[x, y, z], ...], "faces": [[i, j, k], ...]}'
+        )
     if "path" in mesh:
         path = mesh_path(mesh["path"], service.config.mesh_roots)
         loop = asyncio.get_running_loop()

@@ -134,7 +134,9 @@ class Client:
             if state["status"] == "done":
                 return Result(state["result"])
             if state["status"] in FINAL:
-                raise GraspkitError(str(state.get("source", f"job {job_id}")), str(state.get("problem", state["status"])))
+                raise GraspkitError(
+                    str(state.get("source", f"job {job_id}")), str(state.get("problem", state["status"]))
+                )
             if end is not None and time.monotonic() > end:
                 raise GraspkitError(f"job {job_id}", f"not done after {timeout:g} s (still {state['status']})")
             time.sleep(poll)
