@@ -26,6 +26,8 @@ import numpy as np
 from graspkit import extras
 
 GROUP = "graspkit.renderer"
+#: most renderer child processes at a time (each holds a renderer: Open3D's takes about 300 MB)
+MAX_RENDER_WORKERS = 4
 #: fallback when graspkit's own entry points are not installed (e.g. a stale editable install)
 BUILTIN = {"open3d": "graspkit.render:Open3DRenderer", "osmesa": "graspkit.render:OSMesaRenderer"}
 BACKGROUND = (1.0, 1.0, 1.0)
@@ -414,15 +416,28 @@ class RenderFailed(Exception):
     """A renderer could not start or render; the message is one line."""
 
 
-def render_batch(name: str, jobs: list[tuple[Scene, Camera]], timeout: float | None = None) -> list[np.ndarray]:
-    """Render every (scene, camera) with renderer `name` in a child process; RenderFailed if it cannot."""
+def render_batch(
+    name: str, jobs: list[tuple[Scene, Camera]], timeout: float | None = None, workers: int | None = None
+) -> list[np.ndarray]:
+    """Render every (scene, camera) with renderer `name` in child processes, images in the jobs' order;
+    RenderFailed if it cannot. A renderer with `frames_per_process` gets one child per that many
+    frames, `workers` of them at a time (default: one per usable core, at most MAX_RENDER_WORKERS):
+    most of a child's time is starting the renderer, on one core."""
     if name not in available():
         raise RenderFailed(f"unknown renderer {name!r}")
     per = int(_attribute(name, "frames_per_process", 0) or 0) or max(1, len(jobs))
-    images: list[np.ndarray] = []
-    for start in range(0, len(jobs), per):
-        images += _render_in_child(name, jobs[start : start + per], timeout)
-    return images
+    chunks = [jobs[start : start + per] for start in range(0, len(jobs), per)]
+    if workers is None:
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+        workers = min(cores, MAX_RENDER_WORKERS)
+    workers = max(1, min(workers, len(chunks)))
+    if workers == 1:
+        return [image for chunk in chunks for image in _render_in_child(name, chunk, timeout)]
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(workers) as pool:
+        done = list(pool.map(lambda chunk: _render_in_child(name, chunk, timeout), chunks))
+    return [image for images in done for image in images]
 
 
 def _render_in_child(name: str, jobs: list[tuple[Scene, Camera]], timeout: float | None) -> list[np.ndarray]:

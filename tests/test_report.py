@@ -179,6 +179,36 @@ def test_a_crashing_renderer_is_a_message_not_a_crash(monkeypatch):
         rd.render_batch("boom", [(rd.Scene(), cam)])
 
 
+def _windows(log) -> list[tuple[float, float]]:
+    return sorted(tuple(map(float, f.read_text().split())) for f in log.glob("*.txt"))
+
+
+def test_frames_rendered_side_by_side_come_back_in_order(monkeypatch, tmp_path):
+    """A renderer with one frame per process renders in several children at once (the first two
+    frames wait for each other, which children run one after another never could); the images come
+    back in the jobs' order, the same as one child after another gives them."""
+    monkeypatch.setattr(rd, "available", lambda: {"flat": "flat_renderer:Flat"})
+    here = os.path.dirname(os.path.abspath(__file__))
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(p for p in (here, os.environ.get("PYTHONPATH")) if p))
+    cube = rd.Geometry(np.zeros((3, 3)), np.array([[0, 1, 2]]), np.ones((3, 3)), np.ones((3, 3)))
+    jobs = [(rd.Scene([cube] * k), report.camera_for(np.array([0.0, 0.0, 1.0]), 8 + k, 6)) for k in range(4)]
+    (together := tmp_path / "together").mkdir()
+    monkeypatch.setenv("FLAT_RENDER_LOG", str(together))
+    monkeypatch.setenv("FLAT_RENDER_MEET", "2")
+    side_by_side = rd.render_batch("flat", jobs, workers=2)
+    (alone := tmp_path / "alone").mkdir()
+    monkeypatch.setenv("FLAT_RENDER_LOG", str(alone))
+    monkeypatch.delenv("FLAT_RENDER_MEET")
+    one_by_one = rd.render_batch("flat", jobs, workers=1)
+    w = _windows(together)
+    assert len(w) == 4 and any(b[0] < a[1] for a, b in zip(w, w[1:], strict=False))
+    w = _windows(alone)
+    assert len(w) == 4 and all(b[0] >= a[1] for a, b in zip(w, w[1:], strict=False))
+    assert [im.shape for im in side_by_side] == [(6, 8 + k, 3) for k in range(4)]
+    assert [int(im[0, 0, 0]) for im in side_by_side] == list(range(4))
+    assert all(np.array_equal(a, b) for a, b in zip(side_by_side, one_by_one, strict=True))
+
+
 def cli(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "graspkit", *args], capture_output=True, text=True, timeout=300)
 
