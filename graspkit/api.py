@@ -591,7 +591,8 @@ def sample(
     **changes: Any,
 ) -> Result:
     """Sec. V-E's baseline: per batch, the best of `samples` reachable grasps drawn uniformly from
-    the mesh's faces (L1 quality, centroid reachability; batch i uses seed + i)."""
+    the mesh's faces a fingertip can reach from outside (L1 quality, centroid reachability; batch i
+    uses seed + i)."""
     from graspkit import result
     from graspkit.study import baselines
 
@@ -607,12 +608,13 @@ def sample(
         raise GraspkitError(path, f"mesh has {level.n_faces} faces, fewer than {s.contacts} contacts")
     wrenches = baselines.primitive_wrenches(level.midpoints, level.normals, hierarchy.center, s.mu, s.cone_edges)
     evaluator = baselines.L1Level(wrenches)
+    exterior = _exterior(hierarchy)  # a sealed cavity's wall is no contact, as for `synthesize`
     runs, extra = [], []
     for i in range(batches):
         try:
             b = baselines.sample_batch(level, hierarchy.center, s.contacts, s.reach, samples,
                                        np.random.default_rng(s.seed + i), evaluator=evaluator,
-                                       exhaustive=s.exhaustive)  # fmt: skip
+                                       exhaustive=s.exhaustive, allowed=exterior)  # fmt: skip
         except ValueError as exc:
             raise GraspkitError(path, str(exc)) from None
         runs.append(baselines.batch_run(b, level, s.seed + i, s.reach, s.alpha))

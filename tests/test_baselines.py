@@ -200,3 +200,26 @@ def test_close_cli_uses_runs_starts(bean_file, tmp_path):
         q = l1_quality(np.array(g["points"]), np.array(g["normals"]), np.array(doc["mesh"]["center_of_mass"]))[0]
         assert g["quality"] == pytest.approx(q if q > 1e-7 else 0.0, abs=1e-9)
         assert g["closing"]["hit"]
+
+
+def test_draws_keep_to_the_allowed_faces(bean_level):
+    """With a mask, every drawn face is allowed and the draws replay the generator on the allowed
+    ids; an all-true mask draws exactly what no mask draws; too few allowed faces is a clear error."""
+    level, _ = bean_level
+    allowed = np.zeros(level.n_faces, dtype=bool)
+    allowed[::3] = True
+    rows, _ = baselines.draw_reachable(level, 3, 0.6, 300, np.random.default_rng(2), chunk=1000, allowed=allowed)
+    assert allowed[rows].all()
+    ids = np.flatnonzero(allowed)
+    first = ids[np.random.default_rng(2).integers(len(ids), size=(1000, 3))]
+    ok = (np.sort(first, axis=1)[:, 1:] != np.sort(first, axis=1)[:, :-1]).all(axis=1)
+    ok &= reference_reach(level.midpoints[first]) <= 0.6
+    assert np.array_equal(rows[: min(300, int(ok.sum()))], first[ok][:300])
+    every = np.ones(level.n_faces, dtype=bool)
+    a, da = baselines.draw_reachable(level, 3, 0.5, 200, np.random.default_rng(4), allowed=every)
+    b, db = baselines.draw_reachable(level, 3, 0.5, 200, np.random.default_rng(4))
+    assert np.array_equal(a, b) and da == db
+    two = np.zeros(level.n_faces, dtype=bool)
+    two[:2] = True
+    with pytest.raises(ValueError, match="cannot place 3 contacts on 2 allowed of"):
+        baselines.draw_reachable(level, 3, 0.5, 10, np.random.default_rng(0), allowed=two)

@@ -246,6 +246,25 @@ def test_no_run_on_a_hollow_box_touches_the_cavity(fingertip):
     assert prep.problem.allowed[0][~inner_level0].any()
 
 
+def test_random_sampling_never_draws_the_cavity_wall():
+    """`graspkit.sample` (Sec. V-E's baseline) draws from the faces a fingertip reaches from outside,
+    as the runs do: over a whole batch of the hollow box's grasps, none has a face on the cavity wall."""
+    v, f = hollow_box(2.0, 0.3, 4)
+    outer = len(box((2.0,) * 3, 4)[1])
+    result = graspkit.sample((v, f), samples=2000, batches=2, reach=0.6)
+    assert len(result.runs) == 2 and not any(_input_inner(run.grasp.faces, outer) for run in result.runs)
+    level = result.hierarchy.levels[0]
+    exterior = meshmod.exterior_faces(level.vertices, level.faces)
+    inner = np.asarray(result.mesh.source_faces) >= outer
+    assert np.array_equal(exterior, ~inner)
+    from graspkit.study import baselines
+
+    rows, _ = baselines.draw_reachable(level, 3, 0.6, 2000, np.random.default_rng(0), allowed=exterior)
+    assert not inner[rows].any()
+    unmasked, _ = baselines.draw_reachable(level, 3, 0.6, 2000, np.random.default_rng(0))
+    assert inner[unmasked].any()  # without the mask the same draws do land on the wall
+
+
 @pytest.mark.parametrize("fingertip", [False, True])
 def test_the_cavity_exclusion_holds_on_a_cached_hierarchy(tmp_path, fingertip):
     v, f = hollow_box(2.0, 0.3, 4)

@@ -234,7 +234,7 @@ def sample(
     quiet: Quiet = False,
     **given: Any,
 ) -> None:
-    """Sec. V-E baseline: best of N reachable grasps drawn uniformly from MESH's faces, per batch."""
+    """Sec. V-E baseline: best of N reachable grasps drawn uniformly from MESH's outside faces, per batch."""
     from graspkit import api
     from graspkit.files import check_output
 

@@ -50,11 +50,12 @@ class Anytime(Experiment):
         t0 = time.perf_counter()  # as `graspkit run --time-budget`: the same runner, on a warmed problem
         restarts.run_budget(problem, tasks, BUDGET, 1, record, time.perf_counter)
         level0 = problem.hierarchy.levels[0]
+        allowed = None if problem.allowed is None else problem.allowed[0]
         evaluator = problem.objective(0).quality
         rng = np.random.default_rng(seed)
         t0, top, drawn = time.perf_counter(), 0.0, 0
         while time.perf_counter() - t0 < BUDGET:
-            chunk, _ = draw_reachable(level0, 3, reach, int(p["samples"]), rng)
+            chunk, _ = draw_reachable(level0, 3, reach, int(p["samples"]), rng, allowed=allowed)
             _, q, _ = best_exact(evaluator, chunk)
             drawn += len(chunk)
             top = max(top, q)

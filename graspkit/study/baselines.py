@@ -47,23 +47,36 @@ class Batch:
 
 
 def draw_reachable(
-    level: Level, contacts: int, reach: float, size: int, rng: np.random.Generator, chunk: int = 200_000
+    level: Level,
+    contacts: int,
+    reach: float,
+    size: int,
+    rng: np.random.Generator,
+    chunk: int = 200_000,
+    allowed: np.ndarray | None = None,
 ) -> tuple[np.ndarray, int]:
     """`size` grasps (size, m) of distinct faces drawn uniformly, all with R <= reach; and the draws it took.
 
-    Draws whose faces repeat count as draws and are rejected, so the batch is uniform over
-    reachable grasps of distinct faces. GraspkitError-free: raises ValueError when reachable
-    grasps are too rare to fill the batch within MAX_DRAWS.
+    Faces are drawn from `allowed` (a (F,) mask, e.g. the faces reachable from outside: a sealed
+    cavity's wall is no contact), or from all faces when it is None (the same draws as before for a
+    mesh whose faces are all allowed). Draws whose faces repeat count as draws and are rejected, so
+    the batch is uniform over reachable grasps of distinct faces. GraspkitError-free: raises
+    ValueError when reachable grasps are too rare to fill the batch within MAX_DRAWS.
     """
-    if contacts > level.n_faces:
-        raise ValueError(f"cannot place {contacts} contacts on {level.n_faces} faces")
+    ids = None if allowed is None or np.all(allowed) else np.flatnonzero(allowed)
+    n = level.n_faces if ids is None else len(ids)
+    if contacts > n:
+        where = "" if ids is None else f" allowed of {level.n_faces}"
+        raise ValueError(f"cannot place {contacts} contacts on {n}{where} faces")
     kept: list[np.ndarray] = []
     have, draws = 0, 0
     while have < size:
         # give up at MAX_DRAWS, or early when the acceptance rate so far says it would be reached
         if draws >= MAX_DRAWS or (draws >= 10 * chunk and (have == 0 or draws / have * size > MAX_DRAWS)):
             raise ValueError(f"only {have} of {size} reachable grasps (r = {reach}) in {draws} draws")
-        rows = rng.integers(level.n_faces, size=(chunk, contacts))
+        rows = rng.integers(n, size=(chunk, contacts))
+        if ids is not None:
+            rows = ids[rows]
         draws += chunk
         s = np.sort(rows, axis=1)
         ok = np.all(s[:, 1:] != s[:, :-1], axis=1)
@@ -166,12 +179,14 @@ def sample_batch(
     edges: int = DEFAULTS.cone_edges,
     evaluator: L1Level | None = None,
     exhaustive: bool = DEFAULTS.exhaustive,
+    allowed: np.ndarray | None = None,
 ) -> Batch:
-    """Sec. V-E: draw `size` reachable grasps from `level` (the original mesh) and keep the best."""
+    """Sec. V-E: draw `size` reachable grasps from `level` (the original mesh), only on the faces
+    `allowed` marks when given, and keep the best."""
     t0 = time.perf_counter()
     rng = rng if rng is not None else np.random.default_rng(0)
     evaluator = evaluator or L1Level(primitive_wrenches(level.midpoints, level.normals, center, mu, edges))
-    rows, draws = draw_reachable(level, contacts, reach, size, rng)
+    rows, draws = draw_reachable(level, contacts, reach, size, rng, allowed=allowed)
     if exhaustive:
         i, q = brute_force_best(evaluator, rows)
         evaluations = len(rows)

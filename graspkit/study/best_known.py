@@ -45,7 +45,8 @@ class BestKnown(Experiment):
         if method == "sample":
             level0 = problem.hierarchy.levels[0]
             b = sample_batch(level0, problem.hierarchy.center, DEFAULTS.contacts, reach, int(p["samples"]),
-                             np.random.default_rng(seed0 + run), evaluator=problem.objective(0).quality)  # fmt: skip
+                             np.random.default_rng(seed0 + run), evaluator=problem.objective(0).quality,
+                             allowed=None if problem.allowed is None else problem.allowed[0])  # fmt: skip
             return [{"method": "sample", "seed": seed0 + run, "reach": reach, "contacts": DEFAULTS.contacts, "quality": b.quality,
                      "reachability": b.reachability, "objective": b.quality, "force_closed": int(b.quality > FORCE_CLOSURE_TOL),
                      "reachable": 1, "evaluations": b.evaluations, "candidates": b.size, "draws": b.draws,

@@ -32,7 +32,8 @@ class Sampling(Experiment):
         rows = [run_row(p, problem, run, time.perf_counter() - t0, "multilevel")]
         level0 = problem.hierarchy.levels[0]
         b = sample_batch(level0, problem.hierarchy.center, p["contacts"], p["reach"], p["samples"],
-                         np.random.default_rng(seed), evaluator=problem.objective(0).quality)  # fmt: skip
+                         np.random.default_rng(seed), evaluator=problem.objective(0).quality,
+                         allowed=None if problem.allowed is None else problem.allowed[0])  # fmt: skip
         rows.append({"method": "sampling", "seed": seed, "levels": 0, "faces_level0": level0.n_faces,
                      "reach": p["reach"], "contacts": p["contacts"], "quality": b.quality,
                      "reachability": b.reachability, "objective": b.quality, "force_closed": int(b.quality > FORCE_CLOSURE_TOL),
