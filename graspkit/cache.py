@@ -36,7 +36,7 @@ from graspkit.errors import GraspkitError
 from graspkit.files import atomic_write, sweep
 
 #: bump when mesh cleaning, normalisation or coarsening changes what they produce, or the entry format
-FORMAT = 5
+FORMAT = 6
 
 
 def cache_dir() -> Path:
@@ -186,6 +186,7 @@ def _save(target: Path, entry_key: str, mesh: meshmod.Mesh, hierarchy: hier.Hier
         "levels": len(hierarchy.levels),
         "key": entry_key,
         "checksum": checksum(arrays),
+        "union_center": mesh.center is not None,
     }
     target.parent.mkdir(parents=True, exist_ok=True)
     sweep([str(target.parent)])  # what writers killed mid-write left here (a crashed run)
@@ -202,6 +203,11 @@ def _load(target: Path, entry_key: str, steps: int, max_bytes: int) -> tuple[mes
         raise InvalidEntry("its payload does not match its checksum")
     check_entry(meta, z, steps)
     levels_n = int(meta["levels"])
+    union = None
+    if meta.get("union_center") is True:  # intersecting closed components: recomputed, not trusted
+        union = meshmod.union_center_of_mass(z["vertices"], z["faces"], meshmod.nesting(z["vertices"], z["faces"]))
+        if union is None:
+            raise InvalidEntry("it records intersecting components the mesh does not have")
     mesh = meshmod.Mesh(
         z["vertices"],
         z["faces"],
@@ -210,6 +216,7 @@ def _load(target: Path, entry_key: str, steps: int, max_bytes: int) -> tuple[mes
         float(meta["scale"]),
         tuple(meta["notes"]),
         z["source_faces"],
+        union,
     )
     want = mesh.center_of_mass  # what `hierarchy.build` stores
     if not np.allclose(z["center"], want, rtol=0.0, atol=1e-9 * max(1.0, float(np.abs(mesh.vertices).max()))):

@@ -37,6 +37,9 @@ class Mesh:
     scale: float  # input units per normalised unit
     notes: tuple[str, ...] = field(default=())
     source_faces: np.ndarray | None = None  # (F,) index of each face in the input file
+    #: the centre of mass when `center_of_mass(vertices, faces, closed)` is not it: closed components
+    #: that intersect (`union_center_of_mass`); None otherwise
+    center: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         what = "graspkit.Mesh"
@@ -58,9 +61,14 @@ class Mesh:
             if source.shape != (len(faces),) or (source.size and source.dtype.kind not in "iu"):
                 raise GraspkitError(what, f"source_faces must be {len(faces)} integers, one per face")
             source = source.astype(np.int64, copy=False)
+        center = self.center
+        if center is not None:
+            center = _numeric(center, what, "center")
+            if center.shape != (3,) or not np.isfinite(center).all():
+                raise GraspkitError(what, f"center must be None or 3 finite numbers, got shape {center.shape}")
         for name, value in (("vertices", vertices), ("faces", faces), ("closed", bool(self.closed)),
                             ("centroid", centroid), ("scale", float(self.scale)), ("notes", tuple(self.notes)),
-                            ("source_faces", source)):  # fmt: skip
+                            ("source_faces", source), ("center", center)):  # fmt: skip
             object.__setattr__(self, name, value)
 
     @property
@@ -75,7 +83,10 @@ class Mesh:
 
     @property
     def center_of_mass(self) -> np.ndarray:
-        """Volume centroid when closed, area-weighted surface centroid otherwise."""
+        """Volume centroid when closed (of the solid union when closed components intersect),
+        area-weighted surface centroid otherwise."""
+        if self.center is not None:
+            return self.center
         return center_of_mass(self.vertices, self.faces, self.closed)
 
     def to_input(self, points: np.ndarray) -> np.ndarray:
@@ -145,6 +156,56 @@ def center_of_mass(vertices: np.ndarray, faces: np.ndarray, closed: bool) -> np.
             return ref + (vol[:, None] * tri.sum(axis=1) / 4.0).sum(axis=0) / vol.sum()
     area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
     return ref + (area[:, None] * tri.mean(axis=1)).sum(axis=0) / area.sum()
+
+
+#: grid points for the volume that intersecting closed components share (`union_center_of_mass`)
+UNION_GRID_POINTS = 1 << 17
+
+
+def union_center_of_mass(vertices: np.ndarray, faces: np.ndarray, nest: Nesting) -> np.ndarray | None:
+    """The solid centroid of the union of a closed mesh's components where some of them intersect
+    (`nest.overlaps`), None where none do.
+
+    The divergence theorem over all faces integrates the winding number w(x): a region inside two
+    intersecting shells counts twice. The excess, w - [w > 0], is integrated on a grid of
+    UNION_GRID_POINTS cell centres over the box the intersecting pairs' bounding boxes share (ray
+    parity per component, signed by its orientation: a cavity wall counts -1) and taken off the
+    volume and the first moment. Exact where that volume is a union of grid cells; otherwise its
+    error is the grid's, confined to the shared volume.
+    """
+    pairs = sorted({(min(p), max(p)) for p in nest.overlaps if nest.closed[p[0]] and nest.closed[p[1]]})
+    if not pairs or not nest.closed.all():
+        return None
+    ref = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
+    tri = vertices[faces] - ref
+    vol = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) / 6.0
+    moment = (vol[:, None] * tri.sum(axis=1) / 4.0).sum(axis=0)
+    members = groups(nest.labels, nest.count)
+    low = np.array([vertices[faces[m]].reshape(-1, 3).min(axis=0) for m in members])
+    high = np.array([vertices[faces[m]].reshape(-1, 3).max(axis=0) for m in members])
+    shared_low = np.min([np.maximum(low[c], low[k]) for c, k in pairs], axis=0)
+    shared_high = np.max([np.minimum(high[c], high[k]) for c, k in pairs], axis=0)
+    size = np.maximum(shared_high - shared_low, 0.0)
+    if not np.all(size > 0):
+        return None
+    h = float(np.prod(size) / UNION_GRID_POINTS) ** (1.0 / 3.0)
+    n = np.maximum(1, np.round(size / h)).astype(int)
+    axes = [shared_low[a] + (np.arange(n[a]) + 0.5) * size[a] / n[a] for a in range(3)]
+    points = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    winding = np.zeros(len(points), dtype=np.int64)
+    for c in range(nest.count):
+        if np.any(high[c] < shared_low) or np.any(low[c] > shared_high):
+            continue
+        used, local = np.unique(faces[members[c]], return_inverse=True)
+        sign = 1 if vol[members[c]].sum() > 0 else -1
+        winding += sign * inside_closed(vertices[used], local.reshape(-1, 3), points)
+    excess = winding - (winding > 0)
+    cell = float(np.prod(size / n))
+    volume = float(vol.sum() - excess.sum() * cell)
+    if volume <= 1e-12 * float(np.ptp(tri.reshape(-1, 3), axis=0).max()) ** 3:
+        return None
+    moment = moment - (excess[:, None] * (points - ref)).sum(axis=0) * cell
+    return ref + moment / volume
 
 
 def _numeric(a: Any, source: str, what: str) -> np.ndarray:
@@ -476,7 +537,8 @@ def _orientation_notes(
         notes.append(f"{which}: {rule}")
     pairs = sorted({(min(p), max(p)) for p in nest.overlaps if nest.closed[p[0]]})
     for c, k in pairs[:8]:
-        notes.append(f"components {c + 1} and {k + 1} intersect: the centre of mass counts their common volume twice")
+        notes.append(f"components {c + 1} and {k + 1} intersect: the centre of mass is their union's, the volume "
+                     "they share estimated on a grid")  # fmt: skip
     if len(pairs) > 8:
         notes.append(f"{len(pairs) - 8} more pairs of components intersect")
     return notes
@@ -629,7 +691,8 @@ def prepare(vertices: Any, faces: Any, source: str = "<arrays>") -> Mesh:
             "component (a sealed cavity or an overlap), where no fingertip reaches"
         )
     centroid, scale = _input_frame(centre, mean, radius, e1, e2, source)
-    return Mesh(normalised, f, closed, centroid, scale, tuple(notes), kept)
+    center = union_center_of_mass(normalised, f, nest) if nest.overlaps else None
+    return Mesh(normalised, f, closed, centroid, scale, tuple(notes), kept, center)
 
 
 def load(path: str | os.PathLike) -> Mesh:

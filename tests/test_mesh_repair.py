@@ -211,6 +211,50 @@ def test_a_ball_in_a_hollow_ball_is_outward_and_excluded():
     assert np.allclose(m.to_input(m.center_of_mass), [want, 0, 0], atol=1e-12)
 
 
+def _two_boxes(turn: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """[0, 2]^3 and [0.5, 3.5] x [0.25, 2.25]^2, turned by `turn` and moved; and the turn."""
+    a, b = box((2.0, 2.0, 2.0), 4), box((3.0, 2.0, 2.0), 4)
+    v, f = combine((a[0] + [1.0, 1.0, 1.0], a[1]), (b[0] + [2.0, 1.25, 1.25], b[1]))
+    c, s = math.cos(turn), math.sin(turn)
+    tilt = np.array(
+        [[1.0, 0, 0], [0, math.cos(0.3 * turn), -math.sin(0.3 * turn)], [0, math.sin(0.3 * turn), math.cos(0.3 * turn)]]
+    )
+    rot = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]]) @ tilt
+    return v @ rot.T + [5.0, -3.0, 2.0], f, rot
+
+
+@pytest.mark.parametrize("turn, tol", [(0.0, 1e-9), (0.5, 2e-3)])
+def test_intersecting_boxes_have_their_unions_centre_of_mass(turn, tol):
+    """By hand: volumes 8 and 12 at (1, 1, 1) and (2, 1.25, 1.25), sharing 1.5 x 1.75 x 1.75 at
+    (1.25, 1.125, 1.125); the union's centre is their moments less the shared one over
+    8 + 12 - 4.59375. Counting the shared volume twice gives (1.6, 1.15, 1.15), 0.1 away."""
+    v, f, rot = _two_boxes(turn)
+    shared = 1.5 * 1.75 * 1.75
+    moment = 8.0 * np.array([1.0, 1, 1]) + 12.0 * np.array([2.0, 1.25, 1.25]) - shared * np.array([1.25, 1.125, 1.125])
+    want = rot @ (moment / (20.0 - shared)) + [5.0, -3.0, 2.0]
+    twice = rot @ np.array([1.6, 1.15, 1.15]) + [5.0, -3.0, 2.0]
+    m = meshmod.prepare(v, f)
+    got = m.to_input(m.center_of_mass)
+    assert np.abs(got - want).max() < tol < 0.01 < np.abs(twice - want).max()
+    assert "components 1 and 2 intersect: the centre of mass is their union's" in " ".join(m.notes)
+
+
+def test_the_unions_centre_survives_the_cache(tmp_path):
+    """A cached hierarchy of intersecting boxes carries the union's centre (recomputed on load, not
+    trusted), and a run from the cache uses it."""
+    v, f, _ = _two_boxes(0.5)
+    path = tmp_path / "two-boxes.off"
+    write_off(str(path), v, f)
+    s = graspkit.Settings(fingertip=False, **FAST)
+    first, second = api.prepare(str(path), s), api.prepare(str(path), s)
+    assert first.loading["cache"] == "miss" and second.loading["cache"] == "hit"
+    fresh = meshmod.load(str(path))
+    assert fresh.center is not None
+    for prep in (first, second):
+        assert np.allclose(prep.hierarchy.center, fresh.center, atol=1e-12)
+        assert np.allclose(prep.model.center_of_mass, fresh.center, atol=1e-12)
+
+
 def test_overlapping_spheres_exclude_exactly_the_buried_faces():
     v, f = icosphere(3)
     centre, radius = np.array([0.9, 0, 0]), 0.8
