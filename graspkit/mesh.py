@@ -188,8 +188,7 @@ def union_center_of_mass(vertices: np.ndarray, faces: np.ndarray, nest: Nesting)
     size = np.maximum(shared_high - shared_low, 0.0)
     if not np.all(size > 0):
         return None
-    h = float(np.prod(size) / UNION_GRID_POINTS) ** (1.0 / 3.0)
-    n = np.maximum(1, np.round(size / h)).astype(int)
+    n = _grid_shape(size, UNION_GRID_POINTS)
     axes = [shared_low[a] + (np.arange(n[a]) + 0.5) * size[a] / n[a] for a in range(3)]
     points = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
     winding = np.zeros(len(points), dtype=np.int64)
@@ -206,6 +205,22 @@ def union_center_of_mass(vertices: np.ndarray, faces: np.ndarray, nest: Nesting)
         return None
     moment = moment - (excess[:, None] * (points - ref)).sum(axis=0) * cell
     return ref + moment / volume
+
+
+def _grid_shape(size: np.ndarray, points: int) -> np.ndarray:
+    """Cells per axis of a grid of about `points` cubic-ish cells over a box of `size` (> 0): an
+    axis thinner than half a cell gets one cell and the others share the whole budget, so a thin
+    box keeps to about `points` cells instead of spreading them over its two wide axes."""
+    n = np.ones(3, dtype=int)
+    free = [0, 1, 2]
+    while free:
+        h = float(np.prod(size[free]) / points) ** (1.0 / len(free))
+        thin = [a for a in free if np.round(size[a] / h) < 1]
+        if not thin:
+            n[free] = np.round(size[free] / h).astype(int)
+            break
+        free = [a for a in free if a not in thin]
+    return n
 
 
 def _numeric(a: Any, source: str, what: str) -> np.ndarray:
