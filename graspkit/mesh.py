@@ -162,9 +162,11 @@ def center_of_mass(vertices: np.ndarray, faces: np.ndarray, closed: bool) -> np.
 UNION_GRID_POINTS = 1 << 17
 
 
-def union_center_of_mass(vertices: np.ndarray, faces: np.ndarray, nest: Nesting) -> np.ndarray | None:
+def union_center_of_mass(
+    vertices: np.ndarray, faces: np.ndarray, nest: Nesting, pairs: list[tuple[int, int]] | None = None
+) -> np.ndarray | None:
     """The solid centroid of the union of a closed mesh's components where some of them intersect
-    (`nest.overlaps`), None where none do.
+    (`intersecting_pairs`, or `pairs` when given: they), None where none do.
 
     The divergence theorem over all faces integrates the winding number w(x): a region inside two
     intersecting shells counts twice. The excess, w - [w > 0], is integrated on a grid of
@@ -173,8 +175,10 @@ def union_center_of_mass(vertices: np.ndarray, faces: np.ndarray, nest: Nesting)
     volume and the first moment. Exact where that volume is a union of grid cells; otherwise its
     error is the grid's, confined to the shared volume.
     """
-    pairs = sorted({(min(p), max(p)) for p in nest.overlaps if nest.closed[p[0]] and nest.closed[p[1]]})
-    if not pairs or not nest.closed.all():
+    if nest.count < 2 or not nest.closed.all():
+        return None
+    pairs = intersecting_pairs(vertices, faces, nest) if pairs is None else pairs
+    if not pairs:
         return None
     ref = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
     tri = vertices[faces] - ref
@@ -221,6 +225,70 @@ def _grid_shape(size: np.ndarray, points: int) -> np.ndarray:
             break
         free = [a for a in free if a not in thin]
     return n
+
+
+def intersecting_pairs(vertices: np.ndarray, faces: np.ndarray, nest: Nesting) -> list[tuple[int, int]]:
+    """The (c, k) pairs, c < k, of closed components whose solids intersect: `nest.overlaps`, and
+    the pairs whose surfaces cross though no face midpoint of either lies inside the other (coarse
+    triangles: two 12-triangle boxes crossing like a plus sign), found by casting each edge of one
+    along itself at the other. Pairs where one wholly holds the other (a cavity) are not crossings."""
+    pairs = {(min(p), max(p)) for p in nest.overlaps if nest.closed[p[0]] and nest.closed[p[1]]}
+    shut = np.flatnonzero(nest.closed)
+    if len(shut) < 2:
+        return sorted(pairs)
+    members = groups(nest.labels, nest.count)
+    low = np.array([vertices[faces[members[c]]].reshape(-1, 3).min(axis=0) for c in shut])
+    high = np.array([vertices[faces[members[c]]].reshape(-1, 3).max(axis=0) for c in shut])
+    rows = max(1, (1 << 20) // len(shut))  # bounding-box tests a chunk: about 25 MB of floats
+    aimed: dict[int, list[int]] = {}  # target component: the components whose edges are cast at it
+    for start in range(0, len(shut), rows):
+        part = slice(start, start + rows)
+        # bounding boxes that share a volume, not only a plane
+        meets = np.all(np.minimum(high[part, None], high[None]) > np.maximum(low[part, None], low[None]), axis=2)
+        for i, j in np.argwhere(meets):
+            c, k = int(shut[start + i]), int(shut[j])
+            if c >= k or (c, k) in pairs or k in nest.enclosers[c] or c in nest.enclosers[k]:
+                continue
+            aimed.setdefault(k, []).append(c)
+            aimed.setdefault(c, []).append(k)
+    if aimed:
+        pairs |= _crossings(vertices, faces, members, aimed)
+    return sorted(pairs)
+
+
+def _crossings(
+    vertices: np.ndarray, faces: np.ndarray, members: list[np.ndarray], aimed: dict[int, list[int]]
+) -> set[tuple[int, int]]:
+    """The (c, k) pairs, c < k, where an edge of c passes through a triangle of k or one of k through
+    one of c, strictly between its ends (touching at an end does not count): the edges of every
+    component in `aimed[k]` cast from both ends at component k, one scene and one cast per k."""
+    from graspkit._open3d import import_open3d
+
+    o3d = import_open3d()
+    edges: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    found: set[tuple[int, int]] = set()
+    for k, sources in aimed.items():
+        for c in sources:
+            if c not in edges:
+                f = faces[members[c]]
+                e = np.sort(f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+                key = np.unique(e[:, 0] * np.int64(len(vertices)) + e[:, 1])
+                e = np.stack([key // len(vertices), key % len(vertices)], axis=1)
+                a, b = vertices[e[:, 0]], vertices[e[:, 1]]
+                length = np.linalg.norm(b - a, axis=1)
+                d = (b - a) / length[:, None]
+                edges[c] = (np.vstack([np.hstack([a, d]), np.hstack([b, -d])]), np.concatenate([length, length]))
+        used, local = np.unique(faces[members[k]], return_inverse=True)
+        scene = o3d.t.geometry.RaycastingScene()
+        scene.add_triangles(np.ascontiguousarray(vertices[used], np.float32),
+                            np.ascontiguousarray(local.reshape(-1, 3), np.uint32))  # fmt: skip
+        rays = np.vstack([edges[c][0] for c in sources]).astype(np.float32)
+        span = np.concatenate([edges[c][1] for c in sources])
+        owner = np.repeat(sources, [len(edges[c][1]) for c in sources])
+        t = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy()
+        for c in np.unique(owner[(t > 1e-6 * span) & (t < (1.0 - 1e-6) * span)]):
+            found.add((min(int(c), k), max(int(c), k)))
+    return found
 
 
 def _numeric(a: Any, source: str, what: str) -> np.ndarray:
@@ -706,7 +774,13 @@ def prepare(vertices: Any, faces: Any, source: str = "<arrays>") -> Mesh:
             "component (a sealed cavity or an overlap), where no fingertip reaches"
         )
     centroid, scale = _input_frame(centre, mean, radius, e1, e2, source)
-    center = union_center_of_mass(normalised, f, nest) if nest.overlaps else None
+    pairs = intersecting_pairs(normalised, f, nest) if closed else []
+    center = union_center_of_mass(normalised, f, nest, pairs) if pairs else None
+    if center is not None:
+        known = {(min(p), max(p)) for p in nest.overlaps}
+        for c, k in [p for p in pairs if p not in known][:8]:
+            notes.append(f"components {c + 1} and {k + 1} intersect (their surfaces cross): the centre of mass is "
+                         "their union's, the volume they share estimated on a grid")  # fmt: skip
     return Mesh(normalised, f, closed, centroid, scale, tuple(notes), kept, center)
 
 

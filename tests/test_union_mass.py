@@ -4,6 +4,8 @@ the cells inside some box (our own point-in-box test, no ray parity), or by hand
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 
 from graspkit import mesh as meshmod
@@ -16,6 +18,46 @@ def solid(lo, hi, divisions: int = 4) -> tuple[np.ndarray, np.ndarray]:
     lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
     v, f = box(tuple(hi - lo), divisions)
     return v + (lo + hi) / 2.0, f
+
+
+def union_centre(boxes: list[Box], holes: tuple[Box, ...] = ()) -> np.ndarray:
+    """The centroid of the union of `boxes` less `holes` (each hole lies in the first box only and
+    another box may fill it again), exactly: every cell between consecutive face planes is wholly
+    in or out, judged at its centre."""
+    cuts = [sorted({b[s][a] for b in (*boxes, *holes) for s in (0, 1)}) for a in range(3)]
+
+    def inside(b: Box, p: np.ndarray) -> bool:
+        return bool(np.all((p > np.asarray(b[0])) & (p < np.asarray(b[1]))))
+
+    moment, volume = np.zeros(3), 0.0
+    for cell in itertools.product(*[list(zip(c[:-1], c[1:], strict=True)) for c in cuts]):
+        lo, hi = np.array([c[0] for c in cell]), np.array([c[1] for c in cell])
+        p = (lo + hi) / 2.0
+        first = inside(boxes[0], p) and not any(inside(h, p) for h in holes)
+        if first or any(inside(b, p) for b in boxes[1:]):
+            dv = float(np.prod(hi - lo))
+            moment, volume = moment + dv * p, volume + dv
+    return moment / volume
+
+
+def centre(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray, meshmod.Mesh]:
+    """(union's centre as graspkit has it, the plain divergence-theorem centre, mesh), in input units."""
+    m = meshmod.prepare(v, f)
+    plain = meshmod.center_of_mass(m.vertices, m.faces, m.closed)
+    return m.to_input(m.center_of_mass), m.to_input(plain), m
+
+
+def test_coarse_boxes_crossing_like_a_plus_sign_are_found_to_intersect():
+    """12 triangles a box: no face midpoint of either bar lies inside the other, only their edges
+    cross the other's faces. The union's centre is x = (7.2 * 2 - 1 * 2) / 12.2; counting the shared
+    cube twice gives 14.4 / 13.2, 0.075 away."""
+    boxes = [((-3, -0.5, -0.5), (3, 0.5, 0.5)), ((1.5, -3, -0.6), (2.5, 3, 0.6))]
+    got, plain, m = centre(*combine(*[solid(*b, divisions=1) for b in boxes]))
+    want = np.array([12.4 / 12.2, 0.0, 0.0])
+    assert np.allclose(union_centre(boxes), want)
+    assert np.abs(plain - want).max() > 0.07
+    assert np.abs(got - want).max() < 1e-9
+    assert "components 1 and 2 intersect" in " ".join(m.notes)
 
 
 def test_a_thin_shared_slab_keeps_the_grid_to_its_budget(monkeypatch):
