@@ -36,7 +36,7 @@ from graspkit.errors import GraspkitError
 from graspkit.files import atomic_write, sweep
 
 #: bump when mesh cleaning, normalisation or coarsening changes what they produce, or the entry format
-FORMAT = 6
+FORMAT = 7
 
 
 def cache_dir() -> Path:
@@ -203,11 +203,18 @@ def _load(target: Path, entry_key: str, steps: int, max_bytes: int) -> tuple[mes
         raise InvalidEntry("its payload does not match its checksum")
     check_entry(meta, z, steps)
     levels_n = int(meta["levels"])
-    union = None
-    if meta.get("union_center") is True:  # intersecting closed components: recomputed, not trusted
-        union = meshmod.union_center_of_mass(z["vertices"], z["faces"], meshmod.nesting(z["vertices"], z["faces"]))
-        if union is None:
-            raise InvalidEntry("it records intersecting components the mesh does not have")
+    edges = meshmod.edge_ids(z["faces"])
+    if meshmod.is_closed(z["faces"], edges) != bool(meta["closed"]):
+        raise InvalidEntry("its closed flag is not its faces'")
+    union = None  # intersecting closed components: recomputed, and the entry's word on them not trusted
+    if bool(meta["closed"]):
+        union = meshmod.union_center_of_mass(
+            z["vertices"], z["faces"], meshmod.nesting(z["vertices"], z["faces"], edges)
+        )
+    if meta.get("union_center") is True and union is None:
+        raise InvalidEntry("it records intersecting components the mesh does not have")
+    if meta.get("union_center") is not True and union is not None:
+        raise InvalidEntry("it does not record the intersecting components the mesh has")
     mesh = meshmod.Mesh(
         z["vertices"],
         z["faces"],

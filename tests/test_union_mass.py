@@ -7,9 +7,11 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+import pytest
 
+from graspkit import cache
 from graspkit import mesh as meshmod
-from graspkit.shapes import box, combine
+from graspkit.shapes import box, combine, write_off
 
 Box = tuple[tuple[float, float, float], tuple[float, float, float]]
 
@@ -81,3 +83,52 @@ def test_a_thin_shared_slab_keeps_the_grid_to_its_budget(monkeypatch):
     moment -= 1.5 * t * np.array([1.25, 1, 2 - t / 2])
     want = moment / (8 + 2.5 * (1 + t) - 1.5 * t)
     assert m.center is not None and np.abs(m.to_input(m.center_of_mass) - want).max() < 1e-9
+
+
+@pytest.fixture
+def crossing(tmp_path, monkeypatch):
+    """A cached entry for the two plus-sign bars: (mesh path, entry path, the centre on a miss)."""
+    monkeypatch.setenv("GRASPKIT_CACHE", str(tmp_path / "c"))
+    boxes = [((-3, -0.5, -0.5), (3, 0.5, 0.5)), ((1.5, -3, -0.6), (2.5, 3, 0.6))]
+    path = tmp_path / "cross.off"
+    write_off(str(path), *combine(*[solid(*b, divisions=2) for b in boxes]))
+    m, h, status = cache.load_hierarchy(path, 1, 100)
+    assert status["cache"] == "miss" and m.center is not None
+    return path, tmp_path / "c" / f"{cache.key(path, 1, 100)}.npz", h.center
+
+
+def test_a_hit_after_a_miss_gives_the_same_centre(crossing):
+    path, _, first = crossing
+    m, h, status = cache.load_hierarchy(path, 1, 100)
+    assert status["cache"] == "hit" and np.array_equal(h.center, first) and np.array_equal(m.center_of_mass, first)
+
+
+def _drop_union(meta, arrays):  # an entry that says "no intersection" and holds the plain centre
+    meta["union_center"] = False
+    arrays["center"] = meshmod.center_of_mass(arrays["vertices"], arrays["faces"], True)
+
+
+def _open(meta, arrays):  # an entry that calls the closed mesh open and holds its surface centroid
+    meta["closed"], meta["union_center"] = False, False
+    arrays["center"] = meshmod.center_of_mass(arrays["vertices"], arrays["faces"], False)
+
+
+@pytest.mark.parametrize(
+    ("edit", "reason"),
+    [
+        (_drop_union, "does not record the intersecting components"),
+        (_open, "closed flag is not its faces'"),
+        (lambda meta, arrays: arrays.__setitem__("center", arrays["center"] + 1e-3), "centre of mass is not"),
+    ],
+)
+def test_an_edited_entry_is_rebuilt_not_trusted(crossing, edit, reason):
+    """Each edit keeps the entry self-consistent (checksum recomputed): only recomputing the
+    intersection and the closed flag from the faces tells it from a build."""
+    path, target, first = crossing
+    meta, arrays = cache.read_entry(target, 1 << 30)
+    edit(meta, arrays)
+    meta["checksum"] = cache.checksum(arrays)
+    cache.write_entry(target, arrays, meta)
+    m, h, status = cache.load_hierarchy(path, 1, 100)
+    assert status["cache"] == "rebuilt" and reason in status["cache_note"]
+    assert np.array_equal(h.center, first)
