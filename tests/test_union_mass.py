@@ -11,7 +11,7 @@ import pytest
 
 from graspkit import cache
 from graspkit import mesh as meshmod
-from graspkit.shapes import box, combine, write_off
+from graspkit.shapes import box, combine, icosphere, inverted, write_off
 
 Box = tuple[tuple[float, float, float], tuple[float, float, float]]
 
@@ -49,6 +49,45 @@ def centre(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray, meshmo
     return m.to_input(m.center_of_mass), m.to_input(plain), m
 
 
+THREE = [((0, 0, 0), (2, 2, 2)), ((1, 0.5, 0.3), (3, 2.5, 1.7)), ((0.4, 1.2, 1), (1.6, 3.1, 2.9))]
+
+
+@pytest.mark.parametrize(
+    ("boxes", "tol"),
+    [
+        (THREE, 3e-3),  # three mutually intersecting: a grid over the hull of the shared boxes
+        ([((0, 0, 0), (4, 1, 1)), ((-0.5, 0.2, 0.2), (0.7, 2, 0.8)), ((3.1, -1, 0.1), (3.6, 0.6, 1.5))], 4e-3),
+        ([((0, 0, 0), (2, 2, 2)), ((1, 1, 1), (3, 2.5, 2.5)), ((5, 5, 5), (6, 7, 5.5))], 1e-9),  # + a disjoint one
+        ([((0, 0, 0), (10, 10, 10)), ((9.9, 4, 4), (10.3, 4.3, 4.2))], 1e-9),  # a small one on a big one
+    ],
+)
+def test_unions_of_boxes_match_the_exact_centroid(boxes, tol):
+    """Plain counting of the shared volumes would be off by 1.3e-2 to 1.7e-2 (and 3e-5 for the small
+    box); the grid keeps within `tol`, exact where the shared volume is one box of grid cells."""
+    got, plain, m = centre(*combine(*[solid(*b) for b in boxes]))
+    want = union_centre(boxes)
+    assert m.center is not None and np.abs(got - want).max() < tol < np.abs(plain - want).max()
+
+
+def test_a_cavity_in_one_of_two_intersecting_shells():
+    """A 3-cube with a 2-cube cavity, pierced by a bar whose end reaches into the cavity: by hand,
+    moments 27 (1.5) - 8 (1.5) + 3 (3.5) - 0.5 (2.75) over 21.5 put the centre at x = 1.75; the bar
+    fills the part of the cavity it crosses. A cell layer on the cavity's face costs 3e-4."""
+    bar = ((2, 1, 1), (5, 2, 2))
+    v, f = combine(solid((0, 0, 0), (3, 3, 3)), inverted(solid((0.5, 0.5, 0.5), (2.5, 2.5, 2.5), 3)), solid(*bar))
+    got, plain, m = centre(v, f)
+    want = np.array([1.75, 1.5, 1.5])
+    assert np.allclose(want, union_centre([((0, 0, 0), (3, 3, 3)), bar], holes=(((0.5, 0.5, 0.5), (2.5, 2.5, 2.5)),)))
+    assert m.center is not None and np.abs(got - want).max() < 1e-3 < 0.02 < np.abs(plain - want).max()
+
+
+def test_an_inside_out_component_is_flipped_before_the_union_is_taken():
+    boxes = [((0, 0, 0), (2, 2, 2)), ((1, 1, 1), (3, 2.5, 2.5))]
+    got, _, m = centre(*combine(solid(*boxes[0]), inverted(solid(*boxes[1]))))
+    assert np.abs(got - union_centre(boxes)).max() < 1e-9
+    assert any("flipped" in n or "inside out" in n for n in m.notes)
+
+
 def test_coarse_boxes_crossing_like_a_plus_sign_are_found_to_intersect():
     """12 triangles a box: no face midpoint of either bar lies inside the other, only their edges
     cross the other's faces. The union's centre is x = (7.2 * 2 - 1 * 2) / 12.2; counting the shared
@@ -83,6 +122,28 @@ def test_a_thin_shared_slab_keeps_the_grid_to_its_budget(monkeypatch):
     moment -= 1.5 * t * np.array([1.25, 1, 2 - t / 2])
     want = moment / (8 + 2.5 * (1 + t) - 1.5 * t)
     assert m.center is not None and np.abs(m.to_input(m.center_of_mass) - want).max() < 1e-9
+
+
+def test_bounding_boxes_that_share_a_volume_do_not_make_an_intersection():
+    """Two unit spheres 2.26 apart on a diagonal: their bounding boxes share a 0.4 x 0.4 x 2 box,
+    their solids nothing. No union is taken: the plain centre, midway by symmetry."""
+    s, f = icosphere(2)
+    got, plain, m = centre(*combine((s, f), (s + [1.6, 1.6, 0.0], f)))
+    assert m.center is None and np.array_equal(got, plain)
+    assert np.abs(got - [0.8, 0.8, 0.0]).max() < 1e-12
+    assert not any("intersect" in n for n in m.notes)
+
+
+@pytest.mark.parametrize(("offset", "scale"), [(1e6, 1.0), (0.0, 1e-4), (1e6, 1e-4)])
+def test_files_far_from_the_origin_and_tiny(tmp_path, offset, scale):
+    """Read from a file at 1e6 offsets and 1e-4 scales, the three boxes keep their centre to the
+    same fraction of their size as at the origin."""
+    v, f = combine(*[solid(*b) for b in THREE])
+    path = tmp_path / "three.off"
+    write_off(str(path), v * scale + offset, f)
+    m = meshmod.load(str(path))
+    err = np.abs(m.to_input(m.center_of_mass) - (union_centre(THREE) * scale + offset)).max() / scale
+    assert m.center is not None and err < 3e-3
 
 
 @pytest.fixture
