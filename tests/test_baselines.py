@@ -223,3 +223,21 @@ def test_draws_keep_to_the_allowed_faces(bean_level):
     two[:2] = True
     with pytest.raises(ValueError, match="cannot place 3 contacts on 2 allowed of"):
         baselines.draw_reachable(level, 3, 0.5, 10, np.random.default_rng(0), allowed=two)
+
+
+def test_the_sample_cli_on_a_hollow_box_keeps_every_batch_off_the_cavity_wall(tmp_path, monkeypatch):
+    """`graspkit sample` on a hollow box file (outer half-side 1, cavity half-side 0.7): every
+    batch's best grasp has its contacts on the outer shell, judged by the input coordinates the
+    JSON reports. Without the mask, 7 of 10 such batches pick a cavity-wall face."""
+    from graspkit.shapes import hollow_box
+
+    monkeypatch.setenv("GRASPKIT_CACHE", str(tmp_path / "c"))
+    path, out = tmp_path / "hollow.off", tmp_path / "s.json"
+    write_off(str(path), *hollow_box(2.0, 0.3, 4))
+    p = cli_in_process("sample", str(path), "-n", "1000", "--batches", "6", "-r", "0.8", "--json", str(out))
+    assert p.returncode == 0, p.stderr
+    runs = json.loads(out.read_text())["runs"]
+    assert len(runs) == 6
+    for run in runs:
+        points = np.array(run["grasp"]["points_input"])
+        assert np.allclose(np.abs(points).max(axis=1), 1.0), points
