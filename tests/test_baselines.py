@@ -223,6 +223,8 @@ def test_draws_keep_to_the_allowed_faces(bean_level):
     two[:2] = True
     with pytest.raises(ValueError, match="cannot place 3 contacts on 2 allowed of"):
         baselines.draw_reachable(level, 3, 0.5, 10, np.random.default_rng(0), allowed=two)
+    with pytest.raises(ValueError, match="mask has shape"):
+        baselines.draw_reachable(level, 3, 0.5, 10, np.random.default_rng(0), allowed=two[:-1])
 
 
 def test_the_sample_cli_on_a_hollow_box_keeps_every_batch_off_the_cavity_wall(tmp_path, monkeypatch):

@@ -63,6 +63,8 @@ def draw_reachable(
     the batch is uniform over reachable grasps of distinct faces. GraspkitError-free: raises
     ValueError when reachable grasps are too rare to fill the batch within MAX_DRAWS.
     """
+    if allowed is not None and np.shape(allowed) != (level.n_faces,):
+        raise ValueError(f"the allowed-face mask has shape {np.shape(allowed)}, not ({level.n_faces},): one per face")
     ids = None if allowed is None or np.all(allowed) else np.flatnonzero(allowed)
     n = level.n_faces if ids is None else len(ids)
     if contacts > n:
