@@ -185,8 +185,7 @@ def union_center_of_mass(
     vol = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) / 6.0
     moment = (vol[:, None] * tri.sum(axis=1) / 4.0).sum(axis=0)
     members = groups(nest.labels, nest.count)
-    low = np.array([vertices[faces[m]].reshape(-1, 3).min(axis=0) for m in members])
-    high = np.array([vertices[faces[m]].reshape(-1, 3).max(axis=0) for m in members])
+    low, high = _boxes(vertices, faces, members)
     shared_low = np.min([np.maximum(low[c], low[k]) for c, k in pairs], axis=0)
     shared_high = np.max([np.minimum(high[c], high[k]) for c, k in pairs], axis=0)
     size = np.maximum(shared_high - shared_low, 0.0)
@@ -209,6 +208,13 @@ def union_center_of_mass(
         return None
     moment = moment - (excess[:, None] * (points - ref)).sum(axis=0) * cell
     return ref + moment / volume
+
+
+def _boxes(vertices: np.ndarray, faces: np.ndarray, members: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """The bounding box (low, high), each (len(members), 3), of each group of faces."""
+    low = np.array([vertices[faces[m]].reshape(-1, 3).min(axis=0) for m in members])
+    high = np.array([vertices[faces[m]].reshape(-1, 3).max(axis=0) for m in members])
+    return low, high
 
 
 def _grid_shape(size: np.ndarray, points: int) -> np.ndarray:
@@ -237,8 +243,7 @@ def intersecting_pairs(vertices: np.ndarray, faces: np.ndarray, nest: Nesting) -
     if len(shut) < 2:
         return sorted(pairs)
     members = groups(nest.labels, nest.count)
-    low = np.array([vertices[faces[members[c]]].reshape(-1, 3).min(axis=0) for c in shut])
-    high = np.array([vertices[faces[members[c]]].reshape(-1, 3).max(axis=0) for c in shut])
+    low, high = _boxes(vertices, faces, [members[c] for c in shut])
     rows = max(1, (1 << 20) // len(shut))  # bounding-box tests a chunk: about 25 MB of floats
     aimed: dict[int, list[int]] = {}  # target component: the components whose edges are cast at it
     for start in range(0, len(shut), rows):
@@ -618,10 +623,22 @@ def _orientation_notes(
         rule = "outward side chosen by an area-weighted vote of the faces facing away from its centroid"
         which = "mesh is open" if count == 1 else f"{len(opened)} of {count} components are open"
         notes.append(f"{which}: {rule}")
-    pairs = sorted({(min(p), max(p)) for p in nest.overlaps if nest.closed[p[0]]})
-    for c, k in pairs[:8]:
-        notes.append(f"components {c + 1} and {k + 1} intersect: the centre of mass is their union's, the volume "
-                     "they share estimated on a grid")  # fmt: skip
+    return notes
+
+
+def _intersection_notes(
+    pairs: list[tuple[int, int]], crossing: set[tuple[int, int]], union: bool, closed: bool
+) -> list[str]:
+    """One note per intersecting pair of closed components (up to 8), saying what the centre of mass
+    is: their union's (`union`), the surface centroid (an open mesh), or a sum over the shells."""
+    if union:
+        mass = "the centre of mass is their union's, the volume they share estimated on a grid"
+    elif not closed:
+        mass = "the mesh is open, so the centre of mass is its surface centroid"
+    else:
+        mass = "the centre of mass counts the volume they share once per shell"
+    notes = [f"components {c + 1} and {k + 1} intersect{' (their surfaces cross)' if (c, k) in crossing else ''}: {mass}"
+             for c, k in pairs[:8]]  # fmt: skip
     if len(pairs) > 8:
         notes.append(f"{len(pairs) - 8} more pairs of components intersect")
     return notes
@@ -774,13 +791,10 @@ def prepare(vertices: Any, faces: Any, source: str = "<arrays>") -> Mesh:
             "component (a sealed cavity or an overlap), where no fingertip reaches"
         )
     centroid, scale = _input_frame(centre, mean, radius, e1, e2, source)
-    pairs = intersecting_pairs(normalised, f, nest) if closed else []
+    known = sorted({(min(p), max(p)) for p in nest.overlaps if nest.closed[p[0]] and nest.closed[p[1]]})
+    pairs = intersecting_pairs(normalised, f, nest) if closed else known
     center = union_center_of_mass(normalised, f, nest, pairs) if pairs else None
-    if center is not None:
-        known = {(min(p), max(p)) for p in nest.overlaps}
-        for c, k in [p for p in pairs if p not in known][:8]:
-            notes.append(f"components {c + 1} and {k + 1} intersect (their surfaces cross): the centre of mass is "
-                         "their union's, the volume they share estimated on a grid")  # fmt: skip
+    notes += _intersection_notes(pairs, set(pairs) - set(known), center is not None, closed)
     return Mesh(normalised, f, closed, centroid, scale, tuple(notes), kept, center)
 
 

@@ -211,13 +211,9 @@ def test_union_descent_tightens_and_a_dropped_set_is_caught(feasible_case, monke
     assert checked > 50 and bad > 0
 
 
-def test_descents_at_the_top_keep_the_optimum(feasible_case, monkeypatch):
-    """Tuples larger than DESCENT_FACES are descended once they reach the top of the search (up to
-    DESCENT_TOP faces): with a tiny DESCENT_FACES (so most tuples take that path) and no enumeration,
-    the search still exhausts to the enumerated optimum, its open bound never below it; and those
-    large tuples' descents happen only with DESCENT_TOP above DESCENT_FACES."""
-    h, problem, enum = feasible_case
-    truth = float(enum.values().max())
+def _large_descents(monkeypatch) -> list[bool]:
+    """No enumeration, DESCENT_FACES = 16, and a list that records, per union descent, whether its
+    tuple held more than 16 faces (a descent at the top)."""
     real, large = certification.union_descent, []
 
     def counted(w, faces, start, decide):
@@ -227,6 +223,17 @@ def test_descents_at_the_top_keep_the_optimum(feasible_case, monkeypatch):
     monkeypatch.setattr(certification, "union_descent", counted)
     monkeypatch.setattr(certification, "ENUMERATE", 0)
     monkeypatch.setattr(certification, "DESCENT_FACES", 16)
+    return large
+
+
+def test_descents_at_the_top_keep_the_optimum(feasible_case, monkeypatch):
+    """Tuples larger than DESCENT_FACES are descended once they reach the top of the search (up to
+    DESCENT_TOP faces): with a tiny DESCENT_FACES (so most tuples take that path) and no enumeration,
+    the search still exhausts to the enumerated optimum, its open bound never below it; and those
+    large tuples' descents happen only with DESCENT_TOP above DESCENT_FACES."""
+    h, problem, enum = feasible_case
+    truth = float(enum.values().max())
+    large = _large_descents(monkeypatch)
     bb, cert, uppers = _certify(problem())
     assert cert.exhausted and cert.best == pytest.approx(truth, abs=TOL)
     assert min(uppers) >= truth - TOL and sum(large) > 20
@@ -242,15 +249,7 @@ def test_top_descents_stop_where_they_do_not_prune(feasible_case, monkeypatch):
     the enumerated optimum, and the large tuples' descents are at most the probes."""
     h, problem, enum = feasible_case
     truth = float(enum.values().max())
-    real, large = certification.union_descent, []
-
-    def counted(w, faces, start, decide):
-        large.append(len(faces) > 16)
-        return real(w, faces, start, decide)
-
-    monkeypatch.setattr(certification, "union_descent", counted)
-    monkeypatch.setattr(certification, "ENUMERATE", 0)
-    monkeypatch.setattr(certification, "DESCENT_FACES", 16)
+    large = _large_descents(monkeypatch)
     monkeypatch.setattr(certification, "TOP_PRUNE_RATE", 2.0)  # no class ever keeps its descents
     bb, cert, uppers = _certify(problem())
     assert cert.exhausted and cert.best == pytest.approx(truth, abs=TOL) and min(uppers) >= truth - TOL

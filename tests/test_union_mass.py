@@ -193,3 +193,23 @@ def test_an_edited_entry_is_rebuilt_not_trusted(crossing, edit, reason):
     m, h, status = cache.load_hierarchy(path, 1, 100)
     assert status["cache"] == "rebuilt" and reason in status["cache_note"]
     assert np.array_equal(h.center, first)
+
+
+def test_the_intersection_note_says_what_the_centre_of_mass_is():
+    """Two intersecting boxes: the note says their union was taken; the same boxes with an open patch
+    beside them make an open mesh, whose centre of mass is the surface centroid, and the note says so
+    rather than claiming the union."""
+    a, b = solid((0, 0, 0), (2, 2, 2)), solid((0.5, 0.25, 0.25), (3.5, 2.25, 2.25))
+    v, f = icosphere(1)
+    patch = (v * 0.3 + [8.0, 0, 0], f[::2])  # half a small sphere's faces: open
+    closed = meshmod.prepare(*combine(a, b))
+    opened = meshmod.prepare(*combine(a, b, patch))
+    assert closed.closed and closed.center is not None
+    assert not opened.closed and opened.center is None
+    note = [n for n in closed.notes if "intersect" in n]
+    assert note == ["components 1 and 2 intersect: the centre of mass is their union's, the volume they share "
+                    "estimated on a grid"]  # fmt: skip
+    note = [n for n in opened.notes if "intersect" in n]
+    assert note == ["components 1 and 2 intersect: the mesh is open, so the centre of mass is its surface centroid"]
+    plain = meshmod.center_of_mass(opened.vertices, opened.faces, False)
+    assert np.allclose(opened.center_of_mass, plain)
